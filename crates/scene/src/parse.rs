@@ -1,0 +1,426 @@
+//! The `.rad` scene grammar (`readobj.c`, `fgetword.c`, `readfargs.c`):
+//! comments, `!command` lines run through `sh`, primitives with counted
+//! argument lists, aliases, modifier resolution to the most recent definition.
+
+use crate::object::{Loc, ObjId, Object};
+use crate::types::ObjType;
+use crate::{Result, Scene, SceneError};
+use std::collections::HashMap;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// Accumulates objects from any number of files, commands and streams.
+pub struct Parser {
+    objects: Vec<Object>,
+    /// name -> most recent modifier definition
+    modifiers: HashMap<String, ObjId>,
+    base_dir: PathBuf,
+    depth: usize,
+    /// Warnings collected (empty files, bad command status).
+    pub warnings: Vec<String>,
+}
+
+/// True if `s` is a number as Radiance's `isflt` accepts it (no inf/nan words).
+pub fn is_real(s: &str) -> bool {
+    let b = s.as_bytes();
+    let mut i = 0;
+    if i < b.len() && (b[i] == b'+' || b[i] == b'-') { i += 1; }
+    let d0 = i;
+    while i < b.len() && b[i].is_ascii_digit() { i += 1; }
+    let mut nd = i - d0;
+    if i < b.len() && b[i] == b'.' {
+        i += 1;
+        let d1 = i;
+        while i < b.len() && b[i].is_ascii_digit() { i += 1; }
+        nd += i - d1;
+    }
+    if nd == 0 { return false; }
+    if i < b.len() && (b[i] == b'e' || b[i] == b'E') {
+        i += 1;
+        if i < b.len() && (b[i] == b'+' || b[i] == b'-') { i += 1; }
+        let d2 = i;
+        while i < b.len() && b[i].is_ascii_digit() { i += 1; }
+        if i == d2 { return false; }
+    }
+    i == b.len()
+}
+
+/// Parse a real number word, Radiance style.
+pub fn parse_real(s: &str) -> Option<f64> {
+    if is_real(s) { s.parse().ok() } else { None }
+}
+
+fn is_int(s: &str) -> bool {
+    let t = s.strip_prefix(['+', '-']).unwrap_or(s);
+    !t.is_empty() && t.bytes().all(|c| c.is_ascii_digit())
+}
+
+/// Word scanner over one input buffer, tracking line numbers.
+struct Words<'a> {
+    b: &'a [u8],
+    pos: usize,
+    line: u32,
+}
+
+impl<'a> Words<'a> {
+    fn skip_ws(&mut self) {
+        while self.pos < self.b.len() && self.b[self.pos].is_ascii_whitespace() {
+            if self.b[self.pos] == b'\n' { self.line += 1; }
+            self.pos += 1;
+        }
+    }
+    fn peek(&self) -> Option<u8> { self.b.get(self.pos).copied() }
+    /// Rest of the line (for comments and commands); backslash-newline continues.
+    fn rest_of_line(&mut self, continuation: bool) -> String {
+        let mut out = Vec::new();
+        while self.pos < self.b.len() {
+            let c = self.b[self.pos];
+            if c == b'\n' || c == b'\r' {
+                let escaped = continuation && out.last() == Some(&b'\\');
+                self.pos += 1;
+                if c == b'\r' && self.peek() == Some(b'\n') { self.pos += 1; }
+                self.line += 1;
+                if escaped {
+                    out.pop();
+                    out.push(b' ');
+                    continue;
+                }
+                break;
+            }
+            out.push(c);
+            self.pos += 1;
+        }
+        String::from_utf8_lossy(&out).into_owned()
+    }
+    /// Next word (quotes removed, whitespace inside quotes kept); None at EOF.
+    fn word(&mut self) -> Option<String> {
+        self.skip_ws();
+        if self.pos >= self.b.len() { return None; }
+        let mut out = Vec::new();
+        let mut quote: Option<u8> = None;
+        while self.pos < self.b.len() {
+            let c = self.b[self.pos];
+            match quote {
+                Some(q) if c == q => { quote = None; }
+                Some(_) => { if c == b'\n' { self.line += 1; } out.push(c); }
+                None if c == b'"' || c == b'\'' => { quote = Some(c); }
+                None if c.is_ascii_whitespace() => break,
+                None => out.push(c),
+            }
+            self.pos += 1;
+        }
+        Some(String::from_utf8_lossy(&out).into_owned())
+    }
+}
+
+impl Parser {
+    /// A parser whose relative file names are taken from `base_dir`.
+    pub fn new(base_dir: &Path) -> Self {
+        Parser { objects: Vec::new(), modifiers: HashMap::new(), base_dir: base_dir.to_path_buf(), depth: 0, warnings: Vec::new() }
+    }
+
+    /// Parse a scene file (relative names are taken from the current directory).
+    pub fn parse_file(&mut self, path: &Path) -> Result<()> {
+        let data = std::fs::read(path).map_err(|e| SceneError::Open {
+            what: "scene file", path: path.display().to_string(), reason: e.to_string() })?;
+        let dir = path.parent().map(|p| if p.as_os_str().is_empty() { Path::new(".") } else { p })
+            .unwrap_or(Path::new(".")).to_path_buf();
+        let n0 = self.objects.len();
+        self.parse_bytes(&data, &path.display().to_string(), &dir)?;
+        if self.objects.len() == n0 {
+            self.warnings.push(format!("({}): empty file", path.display()));
+        }
+        Ok(())
+    }
+
+    /// Parse scene text from a reader.
+    pub fn parse_reader(&mut self, mut r: impl Read, name: &str, dir: &Path) -> Result<()> {
+        let mut data = Vec::new();
+        r.read_to_end(&mut data).map_err(|e| SceneError::Other(format!("{name}: read error: {e}")))?;
+        self.parse_bytes(&data, name, dir)
+    }
+
+    /// Run a command through `sh` in `dir` and parse its output.
+    pub fn parse_command(&mut self, cmd: &str, dir: &Path) -> Result<()> {
+        if self.depth > 32 {
+            return Err(SceneError::Other(format!("!{cmd}: commands nested too deeply")));
+        }
+        let out = std::process::Command::new("sh").arg("-c").arg(cmd).current_dir(dir)
+            .stdin(std::process::Stdio::null()).stderr(std::process::Stdio::inherit()).output()
+            .map_err(|e| SceneError::Other(format!("cannot run command \"{cmd}\": {e}")))?;
+        if !out.status.success() {
+            self.warnings.push(format!("bad status from \"{cmd}\""));
+            eprintln!("candela: warning - bad status from \"{cmd}\"");
+        }
+        self.depth += 1;
+        let r = self.parse_bytes(&out.stdout, &format!("!{cmd}"), dir);
+        self.depth -= 1;
+        r
+    }
+
+    /// Parse a buffer of scene text. `name` is used in messages, `dir` for commands.
+    pub fn parse_bytes(&mut self, data: &[u8], name: &str, dir: &Path) -> Result<()> {
+        let file: Arc<str> = Arc::from(name);
+        let mut w = Words { b: data, pos: 0, line: 1 };
+        loop {
+            w.skip_ws();
+            match w.peek() {
+                None => return Ok(()),
+                Some(b'#') => { w.rest_of_line(false); }
+                Some(b'!') => {
+                    w.pos += 1;
+                    let line = w.line;
+                    let cmd = w.rest_of_line(true);
+                    self.parse_command(&cmd, dir).map_err(|e| match e {
+                        SceneError::Other(m) => SceneError::at(Loc { file: file.clone(), line }, m),
+                        e => e,
+                    })?;
+                }
+                Some(_) => self.primitive(&mut w, &file)?,
+            }
+        }
+    }
+
+    fn primitive(&mut self, w: &mut Words, file: &Arc<str>) -> Result<()> {
+        let loc = Loc { file: file.clone(), line: w.line };
+        let modname = w.word().unwrap_or_default();
+        let Some(tname) = w.word() else {
+            return Err(SceneError::at(&loc, format!("missing type after modifier \"{}\" (truncated file?)", trunc(&modname))));
+        };
+        let Some(name) = w.word() else {
+            return Err(SceneError::at(&loc, format!("missing identifier after type \"{}\"", trunc(&tname))));
+        };
+        if modname.contains('\t') || name.contains('\t') {
+            return Err(SceneError::at(&loc, "tab in modifier or identifier name"));
+        }
+        if name == "void" || name == "inherit" {
+            return Err(SceneError::at(&loc, format!("illegal identifier \"{name}\"")));
+        }
+        if tname == "alias" {
+            let Some(refname) = w.word() else {
+                return Err(SceneError::at(&loc, format!("missing reference for alias \"{}\"", trunc(&name))));
+            };
+            let Some(target) = self.modifiers.get(&refname).copied() else {
+                return Err(SceneError::at(&loc, format!("undefined alias reference \"{}\" for \"{}\"", trunc(&refname), trunc(&name))));
+            };
+            let modifier = if modname == "inherit" {
+                self.objects[target].modifier
+            } else {
+                self.lookup_modifier(&modname, &loc, &name)?
+            };
+            let t = &self.objects[target];
+            let obj = Object {
+                otype: ObjType::Alias, name: name.clone(), modifier, sargs: vec![refname],
+                fargs: Vec::new(), alias_of: Some(target), loc,
+            };
+            let _ = t;
+            self.push(obj);
+            return Ok(());
+        }
+        let Some(otype) = ObjType::from_name(&tname) else {
+            return Err(SceneError::at(&loc, format!("unknown type \"{}\" for object \"{}\"", trunc(&tname), trunc(&name))));
+        };
+        let modifier = self.lookup_modifier(&modname, &loc, &name)?;
+        let bad = |what: &str| SceneError::at(&loc, format!("bad {what} arguments for {} \"{}\"", otype.name(), trunc(&name)));
+        // string arguments
+        let n = Self::count(w).ok_or_else(|| bad("string"))?;
+        let mut sargs = Vec::with_capacity(n.min(1024));
+        for _ in 0..n { sargs.push(w.word().ok_or_else(|| bad("string"))?); }
+        // integer arguments
+        let n = Self::count(w).ok_or_else(|| bad("integer"))?;
+        for _ in 0..n {
+            let s = w.word().ok_or_else(|| bad("integer"))?;
+            if !is_int(&s) { return Err(bad("integer")); }
+        }
+        if n != 0 { return Err(bad("integer")); }
+        // real arguments
+        let n = Self::count(w).ok_or_else(|| bad("real"))?;
+        let mut fargs = Vec::with_capacity(n.min(1 << 20));
+        for _ in 0..n {
+            let s = w.word().ok_or_else(|| bad("real"))?;
+            fargs.push(parse_real(&s).ok_or_else(|| bad("real"))?);
+        }
+        let obj = Object { otype, name, modifier, sargs, fargs, alias_of: None, loc };
+        crate::parse::check_args(&obj)?;
+        self.push(obj);
+        Ok(())
+    }
+
+    fn count(w: &mut Words) -> Option<usize> {
+        let s = w.word()?;
+        if !is_int(&s) { return None; }
+        let n: i64 = s.parse().ok()?;
+        if n < 0 || n > (1 << 28) { return None; }
+        Some(n as usize)
+    }
+
+    fn lookup_modifier(&self, modname: &str, loc: &Loc, name: &str) -> Result<Option<ObjId>> {
+        if modname == "void" { return Ok(None); }
+        match self.modifiers.get(modname) {
+            Some(&id) => Ok(Some(id)),
+            None => Err(SceneError::at(loc, format!("undefined modifier \"{}\" for object \"{}\"", trunc(modname), trunc(name)))),
+        }
+    }
+
+    fn push(&mut self, obj: Object) {
+        let id = self.objects.len();
+        if !obj.otype.is_geometry() {
+            self.modifiers.insert(obj.name.clone(), id);
+        }
+        self.objects.push(obj);
+    }
+
+    /// Add an already-built object (octree/mesh readers), keeping modifier lookup current.
+    pub fn push_object(&mut self, obj: Object) { self.push(obj) }
+
+    /// The scene read so far.
+    pub fn finish(self) -> Scene {
+        for w in &self.warnings { let _ = w; }
+        Scene { objects: self.objects, header: Vec::new(), cube: None, base_dir: self.base_dir }
+    }
+}
+
+fn trunc(s: &str) -> String {
+    if s.len() > 64 {
+        let mut e = 64;
+        while !s.is_char_boundary(e) { e -= 1; }
+        format!("{}...", &s[..e])
+    } else { s.to_string() }
+}
+
+/// Check argument counts of an object against its type (`bad number of arguments`).
+pub fn check_args(o: &Object) -> Result<()> {
+    use ObjType::*;
+    let ns = o.sargs.len();
+    let nf = o.fargs.len();
+    let ok = match o.otype {
+        Polygon => ns == 0 && nf >= 9 && nf % 3 == 0,
+        Sphere | Bubble => ns == 0 && nf == 4,
+        Cone | Cup => ns == 0 && nf == 8,
+        Cylinder | Tube => ns == 0 && nf == 7,
+        Ring => ns == 0 && nf == 8,
+        Source => ns == 0 && nf == 4,
+        Instance | Mesh => ns >= 1 && nf == 0,
+        Plastic | Metal => ns == 0 && nf == 5,
+        Trans => ns == 0 && nf == 7,
+        Glass => ns == 0 && (nf == 3 || nf == 4),
+        Dielectric => ns == 0 && nf == 5,
+        Interface => ns == 0 && nf == 8,
+        Light => ns == 0 && nf == 3,
+        Illum => ns <= 1 && nf == 3,
+        Glow => ns == 0 && nf == 4,
+        Spotlight => ns == 0 && nf == 7,
+        Mirror => ns <= 1 && nf == 3,
+        Plastic2 | Metal2 => ns >= 4 && nf == 6,
+        Trans2 => ns >= 4 && nf == 8,
+        Ashik2 => ns >= 4 && nf == 8,
+        Plasfunc | Metfunc => ns >= 2 && nf >= 4,
+        Transfunc => ns >= 2 && nf >= 6,
+        BRTDfunc => ns >= 10 && nf >= 9,
+        Plasdata | Metdata => ns >= 3 && nf >= 4,
+        Transdata => ns >= 3 && nf >= 6,
+        Colorfunc => ns >= 4,
+        Brightfunc => ns >= 2,
+        Colordata => ns >= 7,
+        Brightdata => ns >= 3,
+        Colorpict => ns >= 7 || ns == 5 || ns == 6 || ns == 4,
+        Texfunc => ns >= 4,
+        Texdata => ns >= 8,
+        Mixfunc => ns >= 4,
+        Mixdata => ns >= 5,
+        Mixpict => ns >= 7,
+        Mixtext => ns >= 4 && nf >= 9,
+        Colortext => ns >= 2 && nf >= 15,
+        Brighttext => ns >= 2 && nf >= 11,
+        Antimatter => nf == 0,
+        Mist => ns <= 32 && matches!(nf, 0 | 3 | 6 | 7),
+        BSDF => ns >= 6,
+        ABSDF => ns >= 5,
+        WGMDfunc => ns >= 13 && nf >= 9,
+        Prism1 => ns >= 5,
+        Prism2 => ns >= 9,
+        _ => true,
+    };
+    if ok { Ok(()) } else {
+        Err(SceneError::at(&o.loc, format!("bad number of arguments for {} ({} strings, {} reals)", o.describe(), ns, nf)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(s: &str) -> Result<Scene> {
+        let mut p = Parser::new(Path::new("."));
+        p.parse_bytes(s.as_bytes(), "test.rad", Path::new("."))?;
+        Ok(p.finish())
+    }
+
+    #[test]
+    fn basic_primitives_and_modifiers() {
+        let s = parse("# comment\nvoid plastic red 0 0 5 .5 .1 .1 0 0\nred sphere ball 0 0 4 0 0 0 1\nred polygon floor\n0\n0\n9 0 0 0 1 0 0 1 1 0\n").unwrap();
+        assert_eq!(s.objects.len(), 3);
+        assert_eq!(s.objects[1].modifier, Some(0));
+        assert_eq!(s.objects[2].loc.line, 4);
+        assert_eq!(s.objects[0].fargs, vec![0.5, 0.1, 0.1, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn redefinition_affects_later_only() {
+        let s = parse("void plastic m 0 0 5 1 1 1 0 0\nm sphere a 0 0 4 0 0 0 1\nvoid metal m 0 0 5 1 1 1 0 0\nm sphere b 0 0 4 0 0 0 1\n").unwrap();
+        assert_eq!(s.objects[1].modifier, Some(0));
+        assert_eq!(s.objects[3].modifier, Some(2));
+    }
+
+    #[test]
+    fn alias_and_inherit() {
+        let s = parse("void plastic m 0 0 5 1 1 1 0 0\nvoid brightfunc p 2 x y.cal 0 0\ninherit alias m2 m\np alias m3 m\n").unwrap();
+        assert_eq!(s.objects[2].alias_of, Some(0));
+        assert_eq!(s.objects[2].modifier, None);
+        assert_eq!(s.objects[3].modifier, Some(1));
+    }
+
+    #[test]
+    fn quoted_strings() {
+        let s = parse("void brightfunc f 2 \"a b\" x.cal 0 0\n").unwrap();
+        assert_eq!(s.objects[0].sargs[0], "a b");
+    }
+
+    #[test]
+    fn errors_name_place() {
+        let e = parse("void plastic m 0 0 5 1 1 1 0 0\n\nm sphere a 0 0 3 0 0 0\n").unwrap_err().to_string();
+        assert!(e.contains("test.rad:3") && e.contains("bad number of arguments"), "{e}");
+        let e = parse("void plastik m 0 0 5 1 1 1 0 0\n").unwrap_err().to_string();
+        assert!(e.contains("unknown type \"plastik\""), "{e}");
+        let e = parse("nomod sphere a 0 0 4 0 0 0 1\n").unwrap_err().to_string();
+        assert!(e.contains("undefined modifier \"nomod\""), "{e}");
+        let e = parse("void plastic m 0 0 5 1 1 1 0\n").unwrap_err().to_string();
+        assert!(e.contains("bad real arguments"), "{e}");
+        let e = parse("void plastic m 0 0 5 1 1 1 0 inf\n").unwrap_err().to_string();
+        assert!(e.contains("bad real"), "{e}");
+        let e = parse("void plastic m 0 1 3 5 1 1 1 0 0\n").unwrap_err().to_string();
+        assert!(e.contains("bad integer"), "{e}");
+        assert!(parse("void plastic").is_err());
+    }
+
+    #[test]
+    fn commands_run_through_sh() {
+        let s = parse("!echo void plastic m 0 0 5 1 1 1 0 0\nm sphere a 0 0 4 0 0 0 1\n").unwrap();
+        assert_eq!(s.objects.len(), 2);
+    }
+
+    #[test]
+    fn reals_like_radiance() {
+        for ok in ["1", "-1", ".5", "5.", "1e3", "1.5E-3", "+2"] { assert!(is_real(ok), "{ok}"); }
+        for bad in ["inf", "nan", "1e", ".", "-", "1x", "e5", ""] { assert!(!is_real(bad), "{bad}"); }
+    }
+
+    #[test]
+    fn garbage_is_an_error_not_a_panic() {
+        let mut data = vec![0u8, 255, 3, 7, 10, 13];
+        data.extend(std::iter::repeat(b'x').take(10_000_000));
+        let mut p = Parser::new(Path::new("."));
+        assert!(p.parse_bytes(&data, "g", Path::new(".")).is_err());
+    }
+}
