@@ -1,0 +1,1 @@
+//! OWNER: options helper. The option table for rtrace and rpict. Pending.

@@ -1,0 +1,1 @@
+//! OWNER: options helper (rtrace ray input/output formats). Pending.

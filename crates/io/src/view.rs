@@ -1,0 +1,1 @@
+//! OWNER: io helper (pictures/views). Pending.
