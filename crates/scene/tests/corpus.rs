@@ -220,3 +220,40 @@ fn instance_octrees() {
         eprintln!("{f}: {} objects, cube {:?}", objs.len(), o.cube);
     }
 }
+
+/// Alias forms (inherit, same/different modifier, chains) through `oconv -f`.
+#[test]
+fn aliases_match_oconv() {
+    let Some((corpus, bin)) = common::setup("aliases_match_oconv") else { return };
+    let tmp = common::tmpdir("alias");
+    let rad = "\
+void brightfunc pat 2 x y.cal 0 0
+void plastic m 0 0 5 .5 .5 .5 0 0
+pat plastic pm 0 0 5 .2 .3 .4 0 0
+inherit alias a1 m
+void alias a2 m
+pat alias a3 m
+inherit alias a4 a1
+void alias a5 a1
+pat alias a6 a3
+inherit alias a7 pm
+pat alias a8 pm
+void alias a9 pm
+a1 sphere s1 0 0 4 0 0 0 1
+a6 sphere s2 0 0 4 1 0 0 1
+a9 sphere s3 0 0 4 2 0 0 1
+void mixfunc mx 4 a1 pm mx .
+0 0
+mx polygon p 0 0 9 0 0 0 1 0 0 0 1 0
+";
+    let f = tmp.join("a.rad");
+    std::fs::write(&f, rad).unwrap();
+    let oct = tmp.join("a.oct");
+    assert!(common::run_to_file(&bin, "oconv", &["-f".into(), f.display().to_string()], &tmp, &corpus, &oct));
+    let o = read_octree(&oct).unwrap_or_else(|e| panic!("{e}"));
+    let s = load_scene(&[f.display().to_string()]).unwrap();
+    let mut redefs = 0;
+    compare(&s.objects, o.objects.as_ref().unwrap(), &mut redefs).unwrap();
+    assert_eq!(redefs, 0);
+    let _ = std::fs::remove_dir_all(&tmp);
+}
