@@ -101,6 +101,7 @@ pub fn encode_scanline(scan: &[Colr], out: &mut Vec<u8>) {
         return;
     }
     out.extend_from_slice(&[2, 2, (len >> 8) as u8, (len & 0xff) as u8]);
+    #[allow(clippy::needless_range_loop)]
     for i in 0..4 {
         let mut j = 0usize;
         let mut cnt = 1usize;

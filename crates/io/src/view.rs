@@ -116,7 +116,7 @@ pub fn normalize(v: &mut [f64; 3]) -> f64 {
         return 0.0;
     }
     let len;
-    if d <= 1.0 + FTINY && d >= 1.0 - FTINY {
+    if (1.0 - FTINY..=1.0 + FTINY).contains(&d) {
         len = 0.5 + 0.5 * d;
         d = 2.0 - len;
     } else {
@@ -299,10 +299,16 @@ pub fn parse_view_arg(view: &mut View, args: &[String]) -> Result<usize, String>
     }
     if av[0] == "-vf" && av.len() >= 2 && is_string_word(av[1]) {
         let name = av[1];
-        match read_view_file(view, name) {
-            Err(_) => Err(format!("cannot open view file \"{name}\"")),
-            Ok(0) => Err(format!("bad view file \"{name}\"")),
-            Ok(_) => Ok(2),
+        let n = if name == "-" {
+            read_view_from(view, &mut std::io::stdin().lock())?
+        } else {
+            let f = std::fs::File::open(name).map_err(|_| format!("cannot open view file \"{name}\""))?;
+            read_view_from(view, &mut std::io::BufReader::new(f))?
+        };
+        if n == 0 {
+            Err(format!("bad view file \"{name}\""))
+        } else {
+            Ok(2)
         }
     } else {
         Ok(0)
@@ -428,6 +434,7 @@ impl View {
     /// "zero view direction", "zero view up vector", "view up parallel to
     /// view direction", "illegal horizontal view size", "illegal vertical
     /// view size"). Calling it again on a set-up view gives the same result.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > FTINY)` also rejects NaN
     pub fn setup(&mut self) -> Result<(), String> {
         let ill_horiz = "illegal horizontal view size";
         let ill_vert = "illegal vertical view size";

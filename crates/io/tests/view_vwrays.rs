@@ -253,6 +253,10 @@ fn view_file_forms() {
     let mut v = View::default();
     let e = parse_view_arg(&mut v, &["-vf".into(), f.to_str().unwrap().into()]).unwrap_err();
     assert_eq!(e, format!("bad view file \"{}\"", f.display()));
+    // an unknown view type is reported as such
+    std::fs::write(&f, "VIEW= -vtq -vp 1 1 1\n").unwrap();
+    let e = parse_view_arg(&mut View::default(), &["-vf".into(), f.to_str().unwrap().into()]).unwrap_err();
+    assert_eq!(e, "unknown view type");
     // binary garbage: no view, no panic
     std::fs::write(&f, [0u8, 1, 2, 255, 10, 10]).unwrap();
     assert_eq!(read_view_file(&mut View::default(), f.to_str().unwrap()).unwrap(), 0);
