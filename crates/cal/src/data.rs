@@ -1,0 +1,1 @@
+//! Data files for the `*data` primitive types (Radiance `src/common/data.c`).

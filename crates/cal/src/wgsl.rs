@@ -1,0 +1,1 @@
+//! WGSL code generation (not yet implemented).
