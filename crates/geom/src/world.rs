@@ -249,6 +249,28 @@ impl World {
         }
     }
 
+    /// Intersect one top-level surface only (for aiming at light sources).
+    pub fn intersect_surface(&self, surf: usize, org: DVec3, dir: DVec3) -> Option<Hit> {
+        let g = &self.geoms[0];
+        let s = g.surfaces.get(surf)?;
+        let kind = s.kind();
+        let lh = match kind {
+            SurfKind::Polygon => hit_polygon(&g.polys[s.index as usize], &g.verts, org, dir, FHUGE_T),
+            SurfKind::Sphere | SurfKind::Bubble => hit_sphere(&g.spheres[s.index as usize], kind == SurfKind::Bubble, org, dir, FHUGE_T),
+            SurfKind::Cone | SurfKind::Cup | SurfKind::Cylinder | SurfKind::Tube => hit_cone(&g.cones[s.index as usize], kind, org, dir, FHUGE_T),
+            SurfKind::Ring => hit_ring(&g.rings[s.index as usize], org, dir, FHUGE_T),
+            _ => None,
+        }?;
+        let rod = -dir.dot(lh.normal);
+        Some(Hit { t: lh.t, point: org + dir * lh.t, normal: lh.normal, rod, obj: s.obj, modifier: s.modifier,
+            kind, uv: [0.0; 2], smooth_normal: None, xf: None })
+    }
+
+    /// Index of the top-level surface made from global object `obj`, if any.
+    pub fn surface_of_object(&self, obj: u32) -> Option<usize> {
+        self.geoms[0].surfaces.iter().position(|s| s.obj == obj && s.kind() != SurfKind::Instance)
+    }
+
     /// Bounding box of the top-level geometry.
     pub fn bounds(&self) -> Aabb { self.geoms[0].bvh.bounds() }
 
@@ -258,6 +280,8 @@ impl World {
     /// Count of surfaces by kind over the whole world (instances counted once).
     pub fn surface_count(&self) -> usize { self.geoms.iter().map(|g| g.surfaces.len()).sum() }
 }
+
+const FHUGE_T: f64 = 1e10;
 
 struct Best {
     t: f64,

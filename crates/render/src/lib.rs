@@ -1,5 +1,244 @@
 //! candela-render: the CPU renderer (Radiance's ray tree, materials, sources,
-//! ambient calculation) and the backend trait every renderer implements.
+//! ambient calculation) and the [`Backend`] trait every renderer implements.
+//!
+//! Data flows one way: a [`candela_geom::World`] (flat scene) plus compiled
+//! [`modifiers::Modifiers`] and [`source::Sources`] make a [`Renderer`]; a
+//! backend traces batches of [`PrimaryRay`]s into [`Traced`] records that the
+//! writers turn into rtrace records or picture pixels.
 
+pub mod ambient;
+pub mod color;
+pub mod func;
+pub mod m_dielectric;
+pub mod m_glass;
+pub mod m_light;
+pub mod m_mirror;
+pub mod m_normal;
+pub mod modifiers;
 pub mod params;
+pub mod ray;
+pub mod rng;
+pub mod source;
+pub mod trace;
+
+pub use color::Color;
 pub use params::{ColorSpace, RenderParams};
+
+use candela_cal::CalLibrary;
+use candela_geom::World;
+use candela_scene::{RayPath, SceneError};
+use glam::DVec3;
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// One ray to trace from the outside (rtrace input or an rpict pixel).
+#[derive(Clone, Copy, Debug)]
+pub struct PrimaryRay {
+    pub org: DVec3,
+    /// Unit direction; zero = no ray (output a black/empty record).
+    pub dir: DVec3,
+    /// Maximum distance (0 = none): `-ld`, aft clipping.
+    pub rmax: f64,
+    /// Sample index: selects the random stream.
+    pub index: u64,
+}
+
+/// What to compute for each primary ray.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TraceMode {
+    /// Radiance (or, with `-i`, irradiance at the first surface).
+    Value,
+    /// `-I`: irradiance at the ray origin facing the ray direction.
+    IrradianceAtOrigin,
+    /// Only intersect (outputs like `-oodLNpsmM`): no shading.
+    CastOnly,
+}
+
+/// The result of one primary ray, with everything rtrace's `-o` letters need.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Traced {
+    pub value: DVec3,
+    /// Mirrored part of the value (`-or`).
+    pub mirrored: DVec3,
+    /// First intersection distance (FHUGE if none).
+    pub dist_first: f64,
+    /// Effective distance (`-ol`).
+    pub dist_eff: f64,
+    pub dist_mirrored: f64,
+    pub dist_unmirrored: f64,
+    pub point: DVec3,
+    pub normal: DVec3,
+    pub normal_pert: DVec3,
+    pub uv: [f64; 2],
+    /// Global object hit (u32::MAX = none).
+    pub obj: u32,
+    /// Its modifier (u32::MAX = void/none).
+    pub modifier: u32,
+    /// True if the computation failed (non-finite result); value is then zero.
+    pub failed: bool,
+}
+
+/// A rendering backend: traces batches of primary rays. CPU and GPU implement it.
+pub trait Backend: Sync {
+    /// Trace `rays` into `out` (same length, same order).
+    fn trace_batch(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]);
+    /// Human-readable device description.
+    fn describe(&self) -> String;
+}
+
+/// The CPU renderer: the scene, its compiled modifiers and sources, settings,
+/// function library and the shared irradiance cache.
+pub struct Renderer {
+    pub world: World,
+    pub mods: modifiers::Modifiers,
+    pub sources: source::Sources,
+    pub params: RenderParams,
+    pub cal: CalLibrary,
+    pub ambcache: ambient::AmbCache,
+    pub minarad: f64,
+    pub maxarad: f64,
+    /// Modifiers listed by `-ae/-ai` (global numbers).
+    pub amb_set: Option<Vec<u32>>,
+    pub has_antimatter: bool,
+    /// Warnings gathered while setting up.
+    pub warnings: Vec<String>,
+    /// Count of failed computations.
+    pub failures: AtomicU64,
+    /// Worker threads.
+    pub threads: usize,
+}
+
+/// Load the function library: rayinit.cal along RAYPATH, then `-f`/`-e` definitions.
+pub fn load_cal(params: &RenderParams, raypath: &RayPath) -> Result<CalLibrary, SceneError> {
+    let mut cal = CalLibrary::new();
+    match raypath.find("rayinit.cal") {
+        Some(p) => cal.load_file(&p).map_err(|e| SceneError::Other(format!("rayinit.cal: {e}")))?,
+        None => return Err(SceneError::Other("cannot find rayinit.cal along RAYPATH (set RAYPATH to include Radiance's library)".into())),
+    }
+    for (is_file, text) in &params.cal_defs {
+        if *is_file {
+            let p = raypath.find(text).ok_or_else(|| SceneError::Other(format!("cannot find function file \"{text}\"")))?;
+            cal.load_file(&p).map_err(|e| SceneError::Other(e.to_string()))?;
+        } else {
+            cal.define(text, "-e").map_err(|e| SceneError::Other(e.to_string()))?;
+        }
+    }
+    Ok(cal)
+}
+
+impl Renderer {
+    /// Set up a renderer for a flattened world.
+    pub fn new(mut world: World, params: RenderParams, raypath: &RayPath) -> Result<Renderer, SceneError> {
+        let mut cal = load_cal(&params, raypath)?;
+        let mods = modifiers::Modifiers::compile(&mut world, &mut cal, raypath)?;
+        let mut warnings = std::mem::take(&mut world.warnings);
+        let sources = source::Sources::build(&world, &mods, params.ab, &mut warnings)?;
+        let cusize = world.cube.size;
+        let (mut minarad, mut maxarad);
+        if params.ar <= 0 {
+            minarad = 0.0;
+            maxarad = cusize * 0.2;
+        } else {
+            minarad = cusize / params.ar as f64;
+            maxarad = 64.0 * minarad;
+            if maxarad > cusize * 0.2 { maxarad = cusize * 0.2; }
+        }
+        if minarad <= ray::FTINY { minarad = 10.0 * ray::FTINY; }
+        if maxarad <= minarad { maxarad = 64.0 * minarad; }
+        let amb_set = if params.amb_list.is_empty() { None } else {
+            let mut v = Vec::new();
+            for name in &params.amb_list {
+                match world.objects.iter().rposition(|o| &o.name == name && !o.otype.is_geometry()) {
+                    Some(i) => v.push(i as u32),
+                    None => warnings.push(format!("unknown ambient modifier \"{name}\"")),
+                }
+            }
+            Some(v)
+        };
+        let has_antimatter = mods.mods.iter().flatten().any(|m| m.otype == candela_scene::ObjType::Antimatter);
+        let threads = if params.nproc == 0 { rayon::current_num_threads() } else { params.nproc };
+        Ok(Renderer { world, mods, sources, params, cal, ambcache: Default::default(), minarad, maxarad,
+            amb_set, has_antimatter, warnings, failures: AtomicU64::new(0), threads })
+    }
+
+    /// Trace one primary ray with per-thread state `t`.
+    pub fn trace_primary(&self, pr: &PrimaryRay, mode: TraceMode, t: &mut trace::Tls) -> Traced {
+        let mut out = Traced { dist_first: ray::FHUGE, dist_eff: ray::FHUGE, obj: u32::MAX, modifier: u32::MAX, point: pr.org, ..Default::default() };
+        if pr.dir == DVec3::ZERO { return out; }
+        t.rng = rng::Rng::for_ray(self.params.seed, pr.index);
+        let me = DVec3::from_array(self.params.me);
+        let ma = DVec3::from_array(self.params.ma);
+        let mut r;
+        match mode {
+            TraceMode::IrradianceAtOrigin => {
+                r = ray::Ray::primary(pr.org + pr.dir * 1.1e-4, -pr.dir, me, ma, self.params.mg);
+                r.rot = 1e-5;
+                r.rxt = 1e-5;
+                r.rop = r.org + r.dir * r.rot;
+                r.ron = -r.dir;
+                r.rod = 1.0;
+                m_normal::lambertian(self, &mut r, t);
+            }
+            TraceMode::Value => {
+                r = ray::Ray::primary(pr.org, pr.dir, me, ma, self.params.mg);
+                r.rmax = pr.rmax;
+                self.rayvalue(&mut r, t);
+            }
+            TraceMode::CastOnly => {
+                r = ray::Ray::primary(pr.org, pr.dir, me, ma, self.params.mg);
+                r.rmax = pr.rmax;
+                r.ron = -r.dir;
+                if !self.localhit(&mut r) {
+                    self.sources.sourcehit(self, &mut r);
+                }
+            }
+        }
+        let v = r.rcol;
+        if !(v.x.is_finite() && v.y.is_finite() && v.z.is_finite()) {
+            out.failed = true;
+            self.failures.fetch_add(1, Ordering::Relaxed);
+        } else {
+            out.value = v;
+            out.mirrored = r.mcol;
+        }
+        out.dist_first = r.rot;
+        out.dist_eff = r.distance();
+        out.dist_mirrored = r.rmt;
+        out.dist_unmirrored = r.rxt;
+        out.point = r.rop;
+        out.normal = r.ron;
+        out.normal_pert = if r.pert == DVec3::ZERO { r.ron } else { r.normal().0 };
+        out.uv = r.uv;
+        out.obj = r.robj;
+        out.modifier = r.rmod;
+        out
+    }
+}
+
+/// The multithreaded CPU backend.
+pub struct CpuBackend<'a> {
+    pub renderer: &'a Renderer,
+    pool: rayon::ThreadPool,
+}
+
+impl<'a> CpuBackend<'a> {
+    /// A backend using `renderer.threads` worker threads.
+    pub fn new(renderer: &'a Renderer) -> Self {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(renderer.threads.max(1)).build().expect("thread pool");
+        CpuBackend { renderer, pool }
+    }
+}
+
+impl<'a> Backend for CpuBackend<'a> {
+    fn trace_batch(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]) {
+        let rd = self.renderer;
+        let ns = rd.sources.list.len();
+        self.pool.install(|| {
+            out.par_iter_mut().zip(rays.par_iter()).with_min_len(1).for_each_init(
+                || trace::Tls::new(ns),
+                |t, (o, r)| { *o = rd.trace_primary(r, mode, t); },
+            );
+        });
+    }
+    fn describe(&self) -> String { format!("CPU, {} threads", self.renderer.threads) }
+}
