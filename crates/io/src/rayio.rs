@@ -423,19 +423,25 @@ pub fn is_flush_request(ray: &[f64; 6]) -> bool {
     ray[3] == 0.0 && ray[4] == 0.0 && ray[5] == 0.0
 }
 
-/// Normalise a direction in place, returning its original length (Radiance
-/// `normalize`: 0 for a zero vector, which is left unchanged).
+/// Normalise a direction in place, returning its original length, exactly as
+/// Radiance's `normalize` does (a first-order approximation when |d|² is
+/// within 1e-6 of 1, else multiplication by 1/|d|; 0 for a zero vector, which
+/// is left unchanged).
 pub fn normalize(d: &mut [f64; 3]) -> f64 {
-    let len2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-    if len2 <= 0.0 {
+    let mut k = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    if k == 0.0 {
         return 0.0;
     }
-    let len = len2.sqrt();
-    // Radiance skips the division when |d|² is within FTINY² of 1.
-    if (len2 - 1.0).abs() > 1e-7 * 1e-7 {
-        for c in d.iter_mut() {
-            *c /= len;
-        }
+    let len;
+    if k <= 1.0 + 1e-6 && k >= 1.0 - 1e-6 {
+        len = 0.5 + 0.5 * k;
+        k = 2.0 - len;
+    } else {
+        len = k.sqrt();
+        k = 1.0 / len;
+    }
+    for c in d.iter_mut() {
+        *c *= k;
     }
     len
 }
@@ -1057,10 +1063,10 @@ pub struct RayRecord<'a> {
     pub uv: [f64; 2],
     /// \[p] intersection point (the origin if no hit or a distant source).
     pub point: [f64; 3],
-    /// \[n] perturbed surface normal (written as 0 0 0 when `surface` is `None`).
+    /// \[n] perturbed surface normal (0 0 0 when no object was hit).
     pub normal_pert: [f64; 3],
-    /// \[N] unperturbed, un-flipped surface normal (written as 0 0 0 when
-    /// `surface` is `None`; −dir for a distant source).
+    /// \[N] unperturbed, un-flipped surface normal (0 0 0 when no object was
+    /// hit; −dir for a distant source).
     pub normal: [f64; 3],
     /// \[s] name of the object hit; `None` (written `*`) when nothing was hit.
     pub surface: Option<&'a str>,
@@ -1155,7 +1161,6 @@ impl ValueWriter {
 
     /// Append `fields` of `rec`, without indentation or record terminator.
     pub fn write_fields(&self, out: &mut Vec<u8>, fields: &[Field], rec: &RayRecord) {
-        let hit = rec.surface.is_some();
         for f in fields {
             match f {
                 Field::Origin => self.put_reals(out, &rec.org),
@@ -1171,8 +1176,8 @@ impl ValueWriter {
                 Field::LengthFirst => self.put_reals(out, &[rec.length_first]),
                 Field::LocalUv => self.put_reals(out, &rec.uv),
                 Field::Point => self.put_reals(out, &rec.point),
-                Field::Normal => self.put_reals(out, if hit { &rec.normal_pert } else { &[0.0; 3] }),
-                Field::NormalUnperturbed => self.put_reals(out, if hit { &rec.normal } else { &[0.0; 3] }),
+                Field::Normal => self.put_reals(out, &rec.normal_pert),
+                Field::NormalUnperturbed => self.put_reals(out, &rec.normal),
                 Field::Surface => Self::put_name(out, rec.surface),
                 Field::Modifier => Self::put_name(out, rec.modifier),
                 Field::Material => Self::put_name(out, rec.material),

@@ -217,7 +217,7 @@ fn binary_input() {
 fn normalise() {
     let mut d = [0.0, 3.0, 4.0];
     assert_eq!(normalize(&mut d), 5.0);
-    assert_eq!(d, [0.0, 0.6, 0.8]);
+    assert_eq!(d, [0.0, 3.0 * (1.0 / 5.0), 4.0 * (1.0 / 5.0)]); // multiply by 1/len, as Radiance
     let mut z = [0.0; 3];
     assert_eq!(normalize(&mut z), 0.0);
 }
