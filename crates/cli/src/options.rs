@@ -145,6 +145,49 @@ pub struct RtraceArgs {
 }
 
 impl RtraceArgs {
+    /// The writer for value records (`-f?o` format, `-p*` colour space).
+    pub fn writer(&self) -> rayio::ValueWriter {
+        rayio::ValueWriter::new(self.out_fmt, self.out_color.clone())
+    }
+
+    /// Rays between flushes of the output (rtrace's `nextflush` rule): `-x N`
+    /// when `-y` is 0 or `-x` ≤ 1, else 0 = flush only at the end (and on a
+    /// flush request). `-x 1` flushes after every ray.
+    pub fn flush_interval(&self) -> u64 {
+        if self.yres == 0 || self.xres <= 1 {
+            self.xres.max(0) as u64
+        } else {
+            0
+        }
+    }
+
+    /// Number of input rays after which rtrace stops (`vcount`): `x·y` if
+    /// `x > 1`, else `y`; 0 = until end of input (then no "unexpected EOF"
+    /// warning is due).
+    pub fn ray_limit(&self) -> u64 {
+        if self.xres > 1 {
+            (self.xres as u64).saturating_mul(self.yres.max(0) as u64)
+        } else {
+            self.yres.max(0) as u64
+        }
+    }
+
+    /// True when the `-Y %8d +X %8d` resolution line follows the header
+    /// (both `-x` and `-y` positive).
+    pub fn resolution_line(&self) -> Option<String> {
+        if self.xres > 0 && self.yres > 0 {
+            Some(rayio::resolution_line(self.xres, self.yres))
+        } else {
+            None
+        }
+    }
+
+    /// The banner Radiance appends to the `-e` error file before any message:
+    /// `**************\n*** PID %5d: <whole command line>\n`.
+    pub fn error_banner(&self, pid: u32) -> String {
+        error_banner(pid, &self.command_line, &self.scene)
+    }
+
     /// The header for this run, given the octree's header lines (without the
     /// `#?RADIANCE` and `FORMAT=` lines) and the time in seconds since the epoch.
     pub fn header_info(&self, octree_lines: Vec<String>, time: i64) -> rayio::RtraceHeader {
@@ -204,6 +247,19 @@ pub struct RpictArgs {
     pub command_line: Vec<String>,
     /// Warnings to print (full text with prefix and newline) when warnings are on.
     pub warnings: Vec<String>,
+}
+
+impl RpictArgs {
+    /// The banner for the `-e` error file (see [`RtraceArgs::error_banner`]).
+    pub fn error_banner(&self, pid: u32) -> String {
+        error_banner(pid, &self.command_line, &self.scene)
+    }
+}
+
+fn error_banner(pid: u32, cmd: &[String], scene: &[String]) -> String {
+    let mut all = cmd.to_vec();
+    all.extend(scene.iter().cloned());
+    format!("**************\n*** PID {pid:5}: {}\n", rayio::command_line_text(&all))
 }
 
 /// Parse rtrace's command line. `argv[0]` is the program name (its basename
@@ -478,10 +534,14 @@ fn finish_params(p: &mut RenderParams) {
     };
 }
 
-/// One octree (or `!command`), or one or more `.rad` files (our extension).
+/// One octree (or `!command`), or one or more scene files (our extension:
+/// scene files need not end in `.rad`; `basic.mat`, `desk` are common). An
+/// option word after the scene is still a command-line error.
 fn check_scene(st: &St, scene: &[String]) -> Result<(), String> {
-    if scene.len() > 1 && !scene.iter().all(|w| w.ends_with(".rad")) {
-        return Err(st.fatal(&format!("command line error at '{}'", scene[0])));
+    if scene.len() > 1 {
+        if let Some(w) = scene.iter().find(|w| w.starts_with('-') && w.len() > 1) {
+            return Err(st.fatal(&format!("command line error at '{w}'")));
+        }
     }
     Ok(())
 }

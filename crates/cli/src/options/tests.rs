@@ -72,7 +72,7 @@ fn errors() {
     assert_eq!(err(&["rtrace", "-fac", "-ovd", "s.oct"]), "rtrace: fatal - color format only with -ov, -or, -ox");
     assert_eq!(err(&["rtrace", "-I", "-ood", "s.oct"]), "rtrace: fatal - -I+ and -i+ options require some value output");
     assert_eq!(err(&["rtrace", "-n", "0", "s.oct"]), "rtrace: fatal - bad number of processes");
-    assert_eq!(err(&["rtrace", "a.oct", "b.oct"]), "rtrace: fatal - command line error at 'a.oct'");
+    assert_eq!(err(&["rtrace", "s.oct", "-ab", "2"]), "rtrace: fatal - command line error at '-ab'");
     assert_eq!(err(&["rtrace", "-am", "0", "s.oct"]), "rtrace: fatal - invalid max photon search radius");
     assert!(err(&["rtrace", "-ap", "x.pm", "s.oct"]).contains("'-ap' is not supported"));
     assert!(err(&["rtrace", "-P", "pf", "s.oct"]).contains("(-P) is not supported"));
@@ -315,4 +315,28 @@ fn command_line_errors_match_radiance() {
         // rpict adds a progress report line when it quits
         assert_eq!(got.unwrap_err(), err.lines().next().unwrap_or(""), "rpict {words:?}");
     }
+}
+
+#[test]
+fn rtrace_helpers() {
+    let run = |w: &[&str]| match parse_rtrace(&args(w)).unwrap() {
+        Parsed::Run(a) => a,
+        _ => panic!(),
+    };
+    let a = run(&["rtrace", "-x", "3", "-y", "2", "s.oct"]);
+    assert_eq!((a.flush_interval(), a.ray_limit()), (0, 6));
+    assert_eq!(a.resolution_line().as_deref(), Some("-Y        2 +X        3\n"));
+    let a = run(&["rtrace", "-x", "5", "s.oct"]);
+    assert_eq!((a.flush_interval(), a.ray_limit(), a.resolution_line()), (5, 0, None));
+    let a = run(&["rtrace", "-x", "1", "-y", "4", "s.oct"]);
+    assert_eq!((a.flush_interval(), a.ray_limit()), (1, 4));
+    let a = run(&["rtrace", "-e", "err file", "s.oct"]);
+    assert_eq!(a.error_banner(42), "**************\n*** PID    42: rtrace -e \"err file\" s.oct\n");
+    let a = run(&["rtrace", "-ffc", "-pXYZ", "-ab", "1", "s.oct"]);
+    let h = a.header_info(vec!["oconv s.rad".into()], 0);
+    assert_eq!(h.format, Format::Color);
+    assert!(h.xyz);
+    assert_eq!(h.ncomp, 3);
+    assert_eq!(a.params.color_space, ColorSpace::Xyz);
+    assert_eq!(a.writer().format, Format::Color);
 }
