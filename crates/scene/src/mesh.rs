@@ -89,14 +89,13 @@ pub fn encode_dir(dv: [f64; 3]) -> i32 {
         }
     }
     if cd == [0, 0, 0] { return 0; }
-    let cm;
-    if cd[0] <= cd[1] {
+    let cm = if cd[0] <= cd[1] {
         dc |= 0o10 | cd[0] << 5;
-        cm = cd[1];
+        cd[1]
     } else {
         dc |= cd[1] << 5;
-        cm = cd[0];
-    }
+        cd[0]
+    };
     if cd[2] <= cm { dc |= 0o20 | cd[2] << 18; } else { dc |= cm << 18; }
     if dc == 0 { 0o10 } else { dc }
 }
@@ -126,11 +125,9 @@ pub fn read_mesh_bytes(data: &[u8], name: &str) -> Result<Mesh> {
     }
     let objsize = objsize as usize;
     let cube = r.cube()?;
-    let mut uvlim = [[0.0; 2]; 2];
-    for i in 0..2 {
-        uvlim[0][i] = r.flt()?;
-        uvlim[1][i] = r.flt()?;
-    }
+    // stored as umin, umax, vmin, vmax
+    let (umin, umax, vmin, vmax) = (r.flt()?, r.flt()?, r.flt()?, r.flt()?);
+    let uvlim = [[umin, vmin], [umax, vmax]];
     if cube.size <= 1e-6 {
         return Err(r.err("illegal octree bounds in mesh"));
     }
@@ -237,12 +234,11 @@ pub fn read_mesh_bytes(data: &[u8], name: &str) -> Result<Mesh> {
     let mut triangles = Vec::with_capacity(raw.len());
     for t in &raw {
         let mut v = [0u32; 3];
-        for k in 0..3 {
-            let id = t.v[k];
+        for (vk, &id) in v.iter_mut().zip(&t.v) {
             let pn = usize::try_from(id >> 8).ok();
             let lv = (id & 0xff) as u32;
             match pn.and_then(|p| base.get(p)) {
-                Some(&(b, n)) if id >= 0 && lv < n => v[k] = b + lv,
+                Some(&(b, n)) if id >= 0 && lv < n => *vk = b + lv,
                 _ => return Err(r.err(format!("bad {} joiner vertex {id}", t.what))),
             }
         }

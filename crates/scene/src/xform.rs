@@ -143,7 +143,7 @@ fn next_step(av: &[&str], i: usize, inverse: bool) -> Option<(Step, usize)> {
             let f = atof(rest[0]);
             if f == 0.0 { return None; }
             let f = if inverse { 1.0 / f } else { f };
-            for k in 0..3 { m[k][k] = f; }
+            for (k, row) in m.iter_mut().enumerate().take(3) { row[k] = f; }
             Some((Step::M(m, f), 2))
         }
         b'm' => {
@@ -187,7 +187,7 @@ fn parse_impl(av: &[&str], inverse: bool) -> (Xform, usize) {
     let mut csca = 1.0;
     let mut i = 0;
     let flush = |ret: &mut Mat4, rsca: &mut f64, cur: &Mat4, csca: f64, n: i64| {
-        if n <= 1 << 16 {
+        if n <= 1024 {
             // the same order of multiplications as Radiance
             for _ in 0..n.max(0) {
                 *ret = if inverse { mul(cur, ret) } else { mul(ret, cur) };
