@@ -103,7 +103,6 @@ fn skip_float(s: &[u8]) -> Option<usize> {
     if i < s.len() && (s[i] == b'-' || s[i] == b'+') {
         i += 1;
     }
-    let start = i;
     let mut mark = i; // like fskip's `s`, advanced past a '.'
     while i < s.len() && s[i].is_ascii_digit() {
         i += 1;
@@ -115,7 +114,6 @@ fn skip_float(s: &[u8]) -> Option<usize> {
             i += 1;
         }
     }
-    let _ = start;
     if i == mark {
         return None;
     }
@@ -433,7 +431,7 @@ pub fn normalize(d: &mut [f64; 3]) -> f64 {
         return 0.0;
     }
     let len;
-    if k <= 1.0 + 1e-6 && k >= 1.0 - 1e-6 {
+    if (1.0 - 1e-6..=1.0 + 1e-6).contains(&k) {
         len = 0.5 + 0.5 * k;
         k = 2.0 - len;
     } else {
