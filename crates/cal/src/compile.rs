@@ -10,7 +10,11 @@ use std::collections::HashMap;
 pub(crate) type NodeId = u32;
 
 /// Total dynamic nesting (expression levels) allowed during evaluation.
-pub(crate) const DEPTH_BUDGET: u32 = 12_000;
+pub(crate) const DEPTH_BUDGET: u32 = 400_000;
+/// Stack head-room checked before function calls and variable bodies.
+const RED_ZONE: usize = 1 << 20;
+/// Size of extra stack segments allocated for deep recursion.
+const STACK_SEGMENT: usize = 8 << 20;
 /// Maximum static depth of one compiled body.
 const MAX_NODE_DEPTH: u32 = 3_000;
 /// Stop inlining once the program has this many nodes.
@@ -25,6 +29,8 @@ const MAX_FUNCS: usize = 4_000;
 #[derive(Clone, Copy, Debug)]
 pub(crate) enum Node {
     Num(f64),
+    /// A constant from a folded library call: still resets `errno` like the call did.
+    RNum(f64),
     Chan(u32),
     /// Cached global variable: absolute slot, body.
     Var(u32, NodeId),
@@ -143,7 +149,7 @@ impl<'a> Compiler<'a> {
             }
         }
         let d = 1 + match n {
-            Node::Num(_) | Node::Chan(_) | Node::Param(_) | Node::Input(_) | Node::Fatal(_) => 0,
+            Node::Num(_) | Node::RNum(_) | Node::Chan(_) | Node::Param(_) | Node::Input(_) | Node::Fatal(_) => 0,
             Node::Var(..) => 0,
             Node::Local(_, a) | Node::Neg(a) | Node::Un(_, a) | Node::Wrap(a) | Node::Arg(a) | Node::In(a) => {
                 self.dep(a)
@@ -185,10 +191,20 @@ impl<'a> Compiler<'a> {
         self.prog.nodes[id as usize]
     }
     fn num_of(&self, id: NodeId) -> Option<f64> {
-        if let Node::Num(v) = self.node(id) {
-            Some(v)
+        match self.node(id) {
+            Node::Num(v) | Node::RNum(v) => Some(v),
+            _ => None,
+        }
+    }
+    fn resets(&self, id: NodeId) -> bool {
+        matches!(self.node(id), Node::RNum(_))
+    }
+    /// A folded constant; `reset` keeps the errno reset of folded library calls.
+    fn konst(&mut self, v: f64, reset: bool) -> Result<NodeId, String> {
+        if reset {
+            self.push(Node::RNum(v))
         } else {
-            None
+            self.push(Node::Num(v))
         }
     }
     fn msg(&mut self, m: String) -> u32 {
@@ -270,7 +286,8 @@ impl<'a> Compiler<'a> {
             Ast::Neg(a) => {
                 let x = self.expr(a, sc)?;
                 if let Some(v) = self.num_of(x) {
-                    return self.push(Node::Num(-v));
+                    let r = self.resets(x);
+                    return self.konst(-v, r);
                 }
                 self.push(Node::Neg(x))
             }
@@ -283,7 +300,7 @@ impl<'a> Compiler<'a> {
                         Op::Sub => Some(u - v),
                         Op::Mul => Some(u * v),
                         Op::Div => {
-                            if v != 0.0 {
+                            if v != 0.0 && !v.is_nan() {
                                 Some(u / v)
                             } else {
                                 None
@@ -299,7 +316,8 @@ impl<'a> Compiler<'a> {
                         }
                     };
                     if let Some(r) = r {
-                        return self.push(Node::Num(r));
+                        let rs = *op == Op::Pow || self.resets(x) || self.resets(y);
+                        return self.konst(r, rs);
                     }
                 }
                 let n = match op {
@@ -311,7 +329,7 @@ impl<'a> Compiler<'a> {
                 };
                 self.push(n)
             }
-            Ast::Call(h, args) => self.call(*h, args, sc, false),
+            Ast::Call(h, args) => stacker::maybe_grow(RED_ZONE, STACK_SEGMENT, || self.call(*h, args, sc, false)),
         }
     }
 
@@ -483,7 +501,7 @@ impl<'a> Compiler<'a> {
                     let b = if cv > 0.0 { arg(self, 1)? } else { arg(self, 2)? };
                     if let Some(bv) = self.num_of(b) {
                         if !self.prog.checked || bv.is_finite() {
-                            return Ok(b);
+                            return self.konst(bv, true);
                         }
                     }
                     return self.push(Node::Wrap(b));
@@ -500,7 +518,7 @@ impl<'a> Compiler<'a> {
                 let vals: Option<Vec<f64>> = ns.iter().map(|&n| self.num_of(n)).collect();
                 if let Some(v) = vals {
                     if let Ok(r) = lib_fns::eval_const(lib, &v, self.names.mode) {
-                        return self.push(Node::Num(r));
+                        return self.konst(r, true);
                     }
                 }
                 let start = self.prog.pool.len() as u32;
@@ -517,7 +535,7 @@ impl<'a> Compiler<'a> {
                 let b = arg(self, 1)?;
                 if let (Some(x), Some(y)) = (self.num_of(a), self.num_of(b)) {
                     if let Ok(r) = lib_fns::eval_const(lib, &[x, y], self.names.mode) {
-                        return self.push(Node::Num(r));
+                        return self.konst(r, true);
                     }
                 }
                 self.push(Node::Atan2(a, b))
@@ -527,7 +545,7 @@ impl<'a> Compiler<'a> {
                 let vals: Option<Vec<f64>> = ns.iter().map(|&n| self.num_of(n)).collect();
                 if let Some(v) = vals {
                     if let Ok(r) = lib_fns::eval_const(lib, &v, self.names.mode) {
-                        return self.push(Node::Num(r));
+                        return self.konst(r, true);
                     }
                 }
                 let start = self.prog.pool.len() as u32;
@@ -555,7 +573,7 @@ impl<'a> Compiler<'a> {
                 let a = arg(self, 0)?;
                 if let Some(x) = self.num_of(a) {
                     if let Ok(r) = lib_fns::eval_const(lib, &[x], self.names.mode) {
-                        return self.push(Node::Num(r));
+                        return self.konst(r, true);
                     }
                 }
                 self.push(Node::Un(lib, a))
@@ -660,6 +678,10 @@ impl<'a> Ctx<'a> {
         let prog = self.prog;
         match prog.nodes[id as usize] {
             Node::Num(v) => v,
+            Node::RNum(v) => {
+                self.errno = 0;
+                v
+            }
             Node::Chan(c) => self.env.channel(c as usize),
             Node::Var(k, body) => {
                 let k = k as usize;
@@ -667,7 +689,7 @@ impl<'a> Ctx<'a> {
                     return self.st.vals[k];
                 }
                 self.st.marks[k] = self.st.epoch;
-                let v = self.ev(&GLOBAL, body);
+                let v = stacker::maybe_grow(RED_ZONE, STACK_SEGMENT, || self.ev(&GLOBAL, body));
                 self.st.vals[k] = v;
                 v
             }
@@ -701,17 +723,24 @@ impl<'a> Ctx<'a> {
             Node::Sub(a, b) => self.ev(f, a) - self.ev(f, b),
             Node::Mul(a, b) => self.ev(f, a) * self.ev(f, b),
             Node::Div(a, b) => {
+                // Radiance 6.0a (as built): a NaN denominator also counts as
+                // division by zero, but its NaN is returned.
                 let den = self.ev(f, b);
                 if den == 0.0 {
                     self.errno = ERANGE;
                     return 0.0;
                 }
+                if den.is_nan() {
+                    self.errno = ERANGE;
+                    return den;
+                }
                 self.ev(f, a) / den
             }
             Node::Pow(a, b) => {
+                // C evaluates pow()'s arguments right to left here
                 self.errno = 0;
-                let x = self.ev(f, a);
                 let y = self.ev(f, b);
+                let x = self.ev(f, a);
                 let d = x.powf(y);
                 self.lib_end(d)
             }
@@ -726,8 +755,8 @@ impl<'a> Ctx<'a> {
             }
             Node::Atan2(a, b) => {
                 self.errno = 0;
-                let y = self.ev(f, a);
                 let x = self.ev(f, b);
+                let y = self.ev(f, a);
                 self.lib_end(y.atan2(x))
             }
             Node::If(c, a, b) => {
@@ -744,9 +773,12 @@ impl<'a> Ctx<'a> {
                 self.errno = 0;
                 let args = &prog.pool[s as usize..(s + n) as usize];
                 let a1 = self.ev(f, args[0]);
-                let i = (a1 + 0.5) as i64;
-                let v = if a1 < -0.5 || i >= n as i64 {
+                let i = lib_fns::c_int(a1 + 0.5) as i64;
+                let v = if a1 < -0.5 || a1.is_nan() || i >= n as i64 {
                     self.errno = EDOM;
+                    0.0
+                } else if i < 0 {
+                    self.set_fatal("Bad call to argument!");
                     0.0
                 } else if i == 0 {
                     (n - 1) as f64
@@ -762,9 +794,7 @@ impl<'a> Ctx<'a> {
                 let mut m = self.ev(f, args[0]);
                 for &a in args[1..].iter().rev() {
                     let v = self.ev(f, a);
-                    if (is_max && m < v) || (!is_max && m > v) {
-                        m = v;
-                    }
+                    m = lib_fns::minmax_step(is_max, m, v);
                 }
                 self.lib_end(m)
             }
@@ -779,7 +809,7 @@ impl<'a> Ctx<'a> {
             }
             Node::Arg(a) => {
                 self.errno = 0;
-                let n = (self.ev(f, a) + 0.5) as i64;
+                let n = lib_fns::c_int(self.ev(f, a) + 0.5) as i64;
                 let na = self.env.nargs();
                 let v = if n < 1 {
                     na as f64
@@ -793,7 +823,7 @@ impl<'a> Ctx<'a> {
             }
             Node::In(a) => {
                 self.errno = 0;
-                let n = (self.ev(f, a) + 0.5) as i64;
+                let n = lib_fns::c_int(self.ev(f, a) + 0.5) as i64;
                 let v = if n == 0 {
                     self.env.nargs() as f64
                 } else if n < 0 {
@@ -828,7 +858,7 @@ impl<'a> Ctx<'a> {
                 self.st.marks.resize(base + ns, 0);
                 let args = &prog.pool[start as usize..(start + fun.nparams) as usize];
                 let child = FrameRef { parent: Some(f), args, base };
-                let v = self.ev(&child, fun.body);
+                let v = stacker::maybe_grow(RED_ZONE, STACK_SEGMENT, || self.ev(&child, fun.body));
                 self.st.vals.truncate(base);
                 self.st.marks.truncate(base);
                 self.depth -= charge;
@@ -854,7 +884,7 @@ impl<'a> Ctx<'a> {
         if adj <= 0.0 {
             return 0.0;
         }
-        let kind = (self.ev(f, b) + 0.5) as i64;
+        let kind = lib_fns::c_int(self.ev(f, b) + 0.5);
         let (dx, dy, dz) = (env.channel(1), env.channel(2), env.channel(3));
         match kind {
             0 => adj,
@@ -917,7 +947,7 @@ impl<'a> Ctx<'a> {
         if angle < 0.0 {
             angle += 360.0;
         }
-        match (self.ev(f, a) + 0.5) as i64 {
+        match lib_fns::c_int(self.ev(f, a) + 0.5) {
             90 => {
                 if angle >= 180.0 {
                     angle -= 180.0;

@@ -216,8 +216,8 @@ pub(crate) fn eval_const(f: LibFn, a: &[f64], mode: MathMode) -> Result<f64, Con
         }
         Select => {
             need(1)?;
-            let n = (a[0] + 0.5) as i64;
-            if a[0] < -0.5 || n >= a.len() as i64 {
+            let n = c_int(a[0] + 0.5) as i64;
+            if a[0] < -0.5 || a[0].is_nan() || n >= a.len() as i64 || n < 0 {
                 return Err(ConstErr::Math);
             }
             if n == 0 {
@@ -226,23 +226,11 @@ pub(crate) fn eval_const(f: LibFn, a: &[f64], mode: MathMode) -> Result<f64, Con
                 a[n as usize]
             }
         }
-        Min => {
+        Min | Max => {
             need(1)?;
             let mut m = a[0];
             for &v in a[1..].iter().rev() {
-                if m > v {
-                    m = v
-                }
-            }
-            m
-        }
-        Max => {
-            need(1)?;
-            let mut m = a[0];
-            for &v in a[1..].iter().rev() {
-                if m < v {
-                    m = v
-                }
+                m = minmax_step(f == Max, m, v);
             }
             m
         }
@@ -276,5 +264,32 @@ pub(crate) fn noise_value(f: LibFn, x: f64, y: f64, z: f64) -> f64 {
         LibFn::Noise3y => noise::noise3(x, y, z, 1),
         LibFn::Noise3z => noise::noise3(x, y, z, 2),
         _ => noise::fnoise3(x, y, z),
+    }
+}
+
+/// One step of `max`/`min` as the Radiance 6.0a binaries compute it
+/// (SSE max/min: a NaN on either side yields the new argument).
+#[inline]
+pub(crate) fn minmax_step(is_max: bool, m: f64, v: f64) -> f64 {
+    if is_max {
+        if m > v {
+            m
+        } else {
+            v
+        }
+    } else if m < v {
+        m
+    } else {
+        v
+    }
+}
+
+/// C `(int)x` as x86-64 computes it (out of range and NaN give `INT_MIN`).
+#[inline]
+pub(crate) fn c_int(x: f64) -> i32 {
+    if x.is_nan() || x >= 2147483648.0 || x <= -2147483649.0 {
+        i32::MIN
+    } else {
+        x as i32
     }
 }

@@ -581,7 +581,7 @@ impl<'a> Parser<'a> {
             }
             (Op::Mul, Ast::Num(x), Ast::Num(y)) => return Ok(Ast::Num(x * y)),
             (Op::Div, Ast::Num(x), Ast::Num(y)) => {
-                if *y == 0.0 {
+                if feq(*y, 0.0) {
                     return Err(self.syntax("bad constant expression"));
                 }
                 return Ok(Ast::Num(x / y));
@@ -595,37 +595,37 @@ impl<'a> Parser<'a> {
             }
             _ => {}
         }
+        // Radiance 6.0a was built so that `x == c` holds for NaN x: see feq()
         match op {
             Op::Mul | Op::Div => {
                 if let Ast::Num(y) = b {
                     if op == Op::Div {
-                        if y == 0.0 {
+                        if feq(y, 0.0) {
                             return Err(self.syntax("divide by zero constant"));
                         }
                         return Ok(Ast::Bin(Op::Mul, Box::new(a), Box::new(Ast::Num(1.0 / y))));
-                    } else if y == 0.0 {
-                        return Ok(Ast::Num(0.0));
+                    } else if feq(y, 0.0) {
+                        return Ok(Ast::Num(y));
                     }
                 } else if let Ast::Num(x) = a {
-                    if x == 0.0 {
-                        return Ok(Ast::Num(0.0));
+                    if feq(x, 0.0) {
+                        return Ok(Ast::Num(x));
                     }
                 }
             }
             Op::Pow => {
                 if let Ast::Num(x) = a {
-                    if x == 0.0 {
-                        return Ok(Ast::Num(0.0));
-                    }
-                    if x == 1.0 {
-                        return Ok(Ast::Num(1.0));
+                    if feq(x, 0.0) {
+                        return Ok(Ast::Num(x));
                     }
                 }
+                let b1 = matches!(b, Ast::Num(y) if feq(y, 0.0));
+                let a1 = matches!(a, Ast::Num(x) if feq(x, 1.0));
+                if b1 || a1 {
+                    return Ok(Ast::Num(1.0));
+                }
                 if let Ast::Num(y) = b {
-                    if y == 0.0 {
-                        return Ok(Ast::Num(1.0));
-                    }
-                    if y == 1.0 {
+                    if feq(y, 1.0) {
                         return Ok(a);
                     }
                 }
@@ -739,4 +739,9 @@ fn param_usage(a: &Ast, val: &mut [bool], fun: &mut [bool]) {
         }
         _ => {}
     }
+}
+
+/// Equality as the Radiance 6.0a binaries evaluate it (NaN compares equal).
+fn feq(x: f64, c: f64) -> bool {
+    x == c || x.is_nan()
 }
