@@ -723,14 +723,11 @@ impl<'a> Ctx<'a> {
             Node::Sub(a, b) => self.ev(f, a) - self.ev(f, b),
             Node::Mul(a, b) => self.ev(f, a) * self.ev(f, b),
             Node::Div(a, b) => {
-                // Radiance 6.0a (as built): a NaN denominator also counts as
-                // division by zero, but its NaN is returned.
+                // Radiance 6.0a (as built, fast-math): a zero or NaN denominator
+                // is a division by zero, and the denominator itself (0, -0 or
+                // NaN) is returned.
                 let den = self.ev(f, b);
-                if den == 0.0 {
-                    self.errno = ERANGE;
-                    return 0.0;
-                }
-                if den.is_nan() {
+                if den == 0.0 || den.is_nan() {
                     self.errno = ERANGE;
                     return den;
                 }

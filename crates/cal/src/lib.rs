@@ -106,9 +106,11 @@ impl Expr {
     pub fn size(&self) -> usize {
         self.prog.nodes.len()
     }
+    #[allow(dead_code)]
     pub(crate) fn program(&self) -> &Program {
         &self.prog
     }
+    #[allow(dead_code)]
     pub(crate) fn root_id(&self) -> u32 {
         self.root
     }

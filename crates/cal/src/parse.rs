@@ -69,6 +69,7 @@ pub(crate) struct Def {
     /// Parameter used as a function head.
     pub fn_used: Vec<bool>,
     /// "file, line N" for messages.
+    #[allow(dead_code)]
     pub origin: String,
 }
 

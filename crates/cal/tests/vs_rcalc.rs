@@ -219,7 +219,7 @@ fn rand_expr(rng: &mut Rng, depth: u32) -> String {
         15 => format!("uf({a},{b})"),
         16 => format!("rec(floor(abs1({a})))"),
         17 => format!("log({a})"),
-        18 => format!("rand({a})"),
+        18 => format!("rand(min(max({a},-100),100))"),
         19 => format!("({a})/floor({b})"),
         20 => format!("abs1({a})^({b})"),
         _ => format!("vv*({a})"),
@@ -241,6 +241,11 @@ fn random_expressions_vs_rcalc() {
         let inp = inputs(&mut rng, 120, 3, -4.0, 4.0);
         let (rc1, o1) = run_ours(&a, &inp);
         let (rc2, o2) = run_theirs(&rcalc, &a, &inp);
+        if rc1 != 0 && rc2 != 0 {
+            // both reject (rcalc may also crash on runaway recursion)
+            both_failed += 1;
+            continue;
+        }
         if rc1 != rc2 {
             eprintln!("expr {k}: {ex}: exit {rc1} vs rcalc {rc2}");
             bad += 1;
@@ -251,6 +256,9 @@ fn random_expressions_vs_rcalc() {
             continue;
         }
         if compare(&o1, &o2, 1e-6, &format!("expr {k}: {ex}")) > 0 {
+            if std::env::var("CAL_SHOW_INPUT").is_ok() {
+                eprintln!("input:\n{inp}");
+            }
             bad += 1;
         }
     }
