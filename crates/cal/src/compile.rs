@@ -10,9 +10,13 @@ use std::collections::HashMap;
 pub(crate) type NodeId = u32;
 
 /// Total dynamic nesting (expression levels) allowed during evaluation.
-pub(crate) const DEPTH_BUDGET: u32 = 400_000;
+pub(crate) const DEPTH_BUDGET: u32 = 200_000;
 /// Stack head-room checked before function calls and variable bodies.
-const RED_ZONE: usize = 1 << 20;
+const RED_ZONE: usize = 64 << 10;
+/// Out-of-line calls allowed in one evaluation.
+const CALL_BUDGET: u64 = 1_000_000;
+/// Generous estimate of the stack used per expression level.
+const FRAME_BYTES: usize = 256;
 /// Size of extra stack segments allocated for deep recursion.
 const STACK_SEGMENT: usize = 8 << 20;
 /// Maximum static depth of one compiled body.
@@ -634,17 +638,23 @@ pub(crate) struct Ctx<'a> {
     fatal: u32,
     fatal_msg: Option<String>,
     depth: u32,
+    calls: u64,
 }
 
 impl<'a> Ctx<'a> {
     pub(crate) fn new(prog: &'a Program, env: &'a dyn Env, inputs: &'a [f64], st: &'a mut EvalState) -> Self {
-        Ctx { prog, env, inputs, st, errno: 0, fatal: 0, fatal_msg: None, depth: 0 }
+        Ctx { prog, env, inputs, st, errno: 0, fatal: 0, fatal_msg: None, depth: 0, calls: 0 }
     }
 
     pub(crate) fn root(&mut self, r: NodeId) -> f64 {
         let d = self.prog.depth.get(r as usize).copied().unwrap_or(0);
         self.depth = d;
-        self.ev(&GLOBAL, r)
+        // static depth bounds the stack needed by this root (variables included)
+        let need = (d as usize) * FRAME_BYTES + RED_ZONE;
+        if d < 2000 {
+            return self.ev(&GLOBAL, r);
+        }
+        stacker::maybe_grow(need, need.max(STACK_SEGMENT), || self.ev(&GLOBAL, r))
     }
 
     pub(crate) fn outcome(&self) -> Outcome {
@@ -689,7 +699,7 @@ impl<'a> Ctx<'a> {
                     return self.st.vals[k];
                 }
                 self.st.marks[k] = self.st.epoch;
-                let v = stacker::maybe_grow(RED_ZONE, STACK_SEGMENT, || self.ev(&GLOBAL, body));
+                let v = self.ev(&GLOBAL, body);
                 self.st.vals[k] = v;
                 v
             }
@@ -744,12 +754,28 @@ impl<'a> Ctx<'a> {
             Node::Un(lib, a) => {
                 self.errno = 0;
                 let x = self.ev(f, a);
-                let r = match lib.unary() {
-                    Some(u) => u(x),
-                    None => 0.0,
+                let r = match lib {
+                    LibFn::Sqrt => x.sqrt(),
+                    LibFn::Exp => x.exp(),
+                    LibFn::Sin => x.sin(),
+                    LibFn::Cos => x.cos(),
+                    LibFn::Acos => x.acos(),
+                    LibFn::Floor => x.floor(),
+                    _ => match lib.unary() {
+                        Some(u) => u(x),
+                        None => 0.0,
+                    },
                 };
                 self.lib_end(r)
             }
+            _ => self.ev_rare(f, id),
+        }
+    }
+
+    #[inline(never)]
+    fn ev_rare(&mut self, f: &FrameRef, id: NodeId) -> f64 {
+        let prog = self.prog;
+        match prog.nodes[id as usize] {
             Node::Atan2(a, b) => {
                 self.errno = 0;
                 let x = self.ev(f, b);
@@ -844,6 +870,11 @@ impl<'a> Ctx<'a> {
             Node::Call(fid, start) => {
                 let fun = &prog.funcs[fid as usize];
                 let charge = fun.depth + prog.depth[id as usize];
+                self.calls += 1;
+                if self.calls > CALL_BUDGET {
+                    self.set_fatal(&format!("{}(): too many calls (runaway recursion?)", fun.name));
+                    return 0.0;
+                }
                 if self.depth + charge > DEPTH_BUDGET {
                     self.set_fatal(&format!("{}(): recursion too deep", fun.name));
                     return 0.0;
@@ -855,7 +886,8 @@ impl<'a> Ctx<'a> {
                 self.st.marks.resize(base + ns, 0);
                 let args = &prog.pool[start as usize..(start + fun.nparams) as usize];
                 let child = FrameRef { parent: Some(f), args, base };
-                let v = stacker::maybe_grow(RED_ZONE, STACK_SEGMENT, || self.ev(&child, fun.body));
+                let need = charge as usize * FRAME_BYTES + RED_ZONE;
+                let v = stacker::maybe_grow(need, need.max(STACK_SEGMENT), || self.ev(&child, fun.body));
                 self.st.vals.truncate(base);
                 self.st.marks.truncate(base);
                 self.depth -= charge;
@@ -867,9 +899,12 @@ impl<'a> Ctx<'a> {
                 }
                 0.0
             }
+            _ => self.ev(f, id),
         }
     }
 
+    #[cold]
+    #[inline(never)]
     fn source_corr(&mut self, f: &FrameRef, a: NodeId, b: NodeId) -> f64 {
         let env = self.env;
         let nr = env.nargs();
@@ -928,6 +963,8 @@ impl<'a> Ctx<'a> {
         }
     }
 
+    #[cold]
+    #[inline(never)]
     fn source_angle(&mut self, f: &FrameRef, phi: bool, a: NodeId) -> f64 {
         let env = self.env;
         if !phi {
