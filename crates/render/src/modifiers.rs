@@ -23,18 +23,7 @@ pub struct NormalMat {
 }
 
 /// A data array read from a file (for *data types), shared.
-pub type Data = Arc<DataStub>;
-
-/// Placeholder until the data-file reader lands in candela-cal.
-#[derive(Debug)]
-pub struct DataStub;
-impl DataStub {
-    fn read(_p: &std::path::Path) -> Result<DataStub, String> { Err("data files are not supported yet".into()) }
-    /// Number of dimensions.
-    pub fn ndim(&self) -> usize { 1 }
-    /// Interpolated value.
-    pub fn eval(&self, _c: &[f64]) -> f64 { 0.0 }
-}
+pub type Data = Arc<candela_cal::data::DataArray>;
 
 /// What a modifier does.
 #[derive(Clone, Debug)]
@@ -303,10 +292,10 @@ fn compile_one(ctx: &mut Ctx, o: &Object, id: usize) -> Result<ModKind, SceneErr
             for c in 0..nch {
                 let dname = &o.sargs[nch + c];
                 let p = ctx.raypath.find(dname).ok_or_else(|| oerr(o, format!("cannot find data file \"{dname}\"")))?;
-                let d = DataStub::read(&p).map_err(|e| oerr(o, e))?;
+                let d = candela_cal::data::DataArray::read(&p).map_err(|e| oerr(o, e))?;
                 data.push(Arc::new(d));
             }
-            let ndim = data[0].ndim();
+            let ndim = data[0].ndims();
             if o.sargs.len() < ff + 1 + ndim { return Err(oerr(o, "too few string arguments for data dimensions")); }
             // expressions: the nch filter functions are function names applied later; we
             // compile the coordinate expressions, then the filter calls as expressions
