@@ -265,10 +265,16 @@ impl Parser {
 
     fn push(&mut self, obj: Object) {
         let id = self.objects.len();
-        if !obj.otype.is_geometry() {
-            self.modifiers.insert(obj.name.clone(), id);
-        }
+        let is_mod = !obj.otype.is_geometry();
+        let name = obj.name.clone();
         self.objects.push(obj);
+        if is_mod {
+            // Radiance keeps the earlier index for an identical redefinition
+            if let Some(&prev) = self.modifiers.get(&name) {
+                if eq_objects(&self.objects, id, prev) { return; }
+            }
+            self.modifiers.insert(name, id);
+        }
     }
 
     /// Add an already-built object (octree/mesh readers), keeping modifier lookup current.
@@ -279,6 +285,33 @@ impl Parser {
         for w in &self.warnings { let _ = w; }
         Scene { objects: self.objects, header: Vec::new(), cube: None, base_dir: self.base_dir }
     }
+}
+
+/// Radiance's `eqreal`: equal to within FTINY relative.
+fn eq_real(a: f64, b: f64) -> bool {
+    let d = if b != 0.0 { a / b - 1.0 } else { a };
+    (-1e-7..=1e-7).contains(&d)
+}
+
+/// Radiance's `eqobjects`: same type, arguments and modifier chain. String
+/// arguments that name modifiers (alias, illum, mirror, mixtures, antimatter)
+/// are compared by name, a simplification of Radiance's recursive check.
+fn eq_objects(objs: &[Object], mut a: usize, mut b: usize) -> bool {
+    let mut guard = 0;
+    while a != b {
+        guard += 1;
+        if guard > 10_000 { return false; }
+        let (oa, ob) = (&objs[a], &objs[b]);
+        if oa.otype != ob.otype || oa.sargs != ob.sargs || oa.fargs.len() != ob.fargs.len() { return false; }
+        if !oa.fargs.iter().zip(&ob.fargs).all(|(x, y)| eq_real(*x, *y)) { return false; }
+        if oa.alias_of != ob.alias_of { return false; }
+        match (oa.modifier, ob.modifier) {
+            (None, None) => return true,
+            (Some(x), Some(y)) => { a = x; b = y; }
+            _ => return false,
+        }
+    }
+    true
 }
 
 fn trunc(s: &str) -> String {
@@ -379,6 +412,14 @@ mod tests {
         assert_eq!(s.objects[2].alias_of, Some(0));
         assert_eq!(s.objects[2].modifier, None);
         assert_eq!(s.objects[3].modifier, Some(1));
+    }
+
+    #[test]
+    fn identical_redefinition_keeps_earlier_number() {
+        let s = parse("void plastic m 0 0 5 1 1 1 0 0\nvoid plastic m 0 0 5 1 1 1 0 0\nm sphere a 0 0 4 0 0 0 1\n").unwrap();
+        assert_eq!(s.objects[2].modifier, Some(0));
+        let s = parse("void plastic m 0 0 5 1 1 1 0 0\nvoid plastic m 0 0 5 1 1 .5 0 0\nm sphere a 0 0 4 0 0 0 1\n").unwrap();
+        assert_eq!(s.objects[2].modifier, Some(1));
     }
 
     #[test]
