@@ -41,7 +41,7 @@ fn rcalc(argv: &[String]) -> i32 {
     let mut input = stdin.lock();
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
-    candela_cal::rcalc::main(argv, &mut input, &mut out)
+    candela_cal::rcalc::main(&argv[1..], &mut input, &mut out)
 }
 
 fn topng(argv: &[String]) -> i32 {

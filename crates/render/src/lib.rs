@@ -132,7 +132,7 @@ impl Renderer {
         let mut cal = load_cal(&params, raypath)?;
         let mods = modifiers::Modifiers::compile(&mut world, &mut cal, raypath)?;
         let mut warnings = std::mem::take(&mut world.warnings);
-        let sources = source::Sources::build(&world, &mods, params.ab, &mut warnings)?;
+        let sources = source::Sources::build(&world, &mods, params.ab, params.dr, &mut warnings)?;
         let cusize = world.cube.size;
         let (mut minarad, mut maxarad);
         if params.ar <= 0 {

@@ -36,7 +36,10 @@ pub fn m_mirror(rd: &Renderer, _m: u32, omod: u32, color: Color, alt: Alt, r: &m
     let Some(mut nr) = rd.child(r, REFLECTED, Some(mcolor), t) else { return true };
     let mut rpure = true;
     let mut dir = r.dir + r.ron * (2.0 * r.rod);
-    if r.crtype & AMBIENT == 0 && r.pert.dot(r.pert) > FTINY * FTINY {
+    if r.rsrc >= 0 {
+        // relayed light source: aim at the next source in the chain, ignore textures
+        nr.rsrc = rd.sources.list[r.rsrc as usize].vnext;
+    } else if r.crtype & AMBIENT == 0 && r.pert.dot(r.pert) > FTINY * FTINY {
         let (pn, pd) = r.normal();
         dir = r.dir + pn * (2.0 * pd);
         rpure = false;

@@ -50,6 +50,8 @@ pub struct Source {
     pub spot: Option<Spot>,
     /// Material (global modifier number).
     pub mat: u32,
+    /// For virtual sources: the source this one relays (Radiance's `sa.sv.sn`), else -1.
+    pub vnext: i32,
 }
 
 impl Source {
@@ -87,7 +89,7 @@ fn dist2line(p: DVec3, a: DVec3, b: DVec3) -> f64 {
 
 impl Sources {
     /// Find and set up every source (`marksources` + `distantsources`).
-    pub fn build(world: &World, mods: &Modifiers, ab: i32, warnings: &mut Vec<String>) -> Result<Sources, SceneError> {
+    pub fn build(world: &World, mods: &Modifiers, ab: i32, dr: i32, warnings: &mut Vec<String>) -> Result<Sources, SceneError> {
         let mut list = Vec::new();
         let mut rng = crate::rng::Rng::for_ray(12345, 0);
         let mut indirect = 0;
@@ -121,7 +123,7 @@ impl Sources {
             let a = &o.fargs;
             let oerr = |msg: &str| SceneError::at(&o.loc, format!("{}: {}", o.describe(), msg));
             let mut s = Source { obj, surf, flags: 0, sloc: DVec3::ZERO, snorm: DVec3::ZERO, ss: [DVec3::ZERO; 3],
-                ss2: 0.0, srad: 0.0, prox: 0.0, spot: None, mat };
+                ss2: 0.0, srad: 0.0, prox: 0.0, spot: None, mat, vnext: -1 };
             match o.otype {
                 ObjType::Source => {
                     s.flags |= SDISTANT | SCIR;
@@ -221,6 +223,15 @@ impl Sources {
         }
         let ndirect = list.iter().filter(|s| s.flags & SSKIP == 0).count();
         if ndirect == 0 && indirect == 0 { warnings.push("no light sources found".into()); }
+        if ndirect > 0 && dr > 0 {
+            let relays = find_relays(world, mods);
+            if !relays.is_empty() {
+                for sn in (0..list.len()).rev() {
+                    add_virtuals(world, &relays, &mut list, sn, dr, warnings);
+                }
+            }
+        }
+        let ndirect = list.iter().filter(|s| s.flags & SSKIP == 0).count();
         Ok(Sources { list, ndirect })
     }
 
@@ -287,6 +298,181 @@ impl Sources {
             None => false,
         }
     }
+}
+
+/// A planar surface whose material relays sources (mirror): its top-level
+/// surface index, object, plane and bounding disk.
+struct Relay {
+    surf: usize,
+    obj: u32,
+    mat: u32,
+    normal: DVec3,
+    offset: f64,
+    center: DVec3,
+    rad2: f64,
+}
+
+/// Mirrors among the top-level polygons and rings (`markvirtuals`).
+fn find_relays(world: &World, mods: &Modifiers) -> Vec<Relay> {
+    let g = &world.geoms[0];
+    let mut out = Vec::new();
+    for (si, sf) in g.surfaces.iter().enumerate() {
+        if sf.modifier == NONE { continue; }
+        let Some(m) = mods.find_material(sf.modifier) else { continue };
+        let md = mods.get(m).unwrap();
+        // vsmaterial: an illum's alternate material counts
+        let vm = match &md.kind {
+            ModKind::Illum { alt: crate::modifiers::Alt::Mod(a), .. } => *a,
+            _ => m,
+        };
+        let Some(vmd) = mods.get(vm) else { continue };
+        if vmd.otype != ObjType::Mirror { continue; }
+        match sf.kind() {
+            SurfKind::Polygon => {
+                let f = &g.polys[sf.index as usize];
+                let n = DVec3::from_array(f.normal);
+                let vs: Vec<DVec3> = g.verts[f.first as usize..(f.first + f.nv) as usize].iter().map(|v| DVec3::from_array(*v)).collect();
+                let mut c = vs.iter().copied().sum::<DVec3>() / vs.len() as f64;
+                c += n * (f.offset - c.dot(n));
+                let rad2 = vs.iter().map(|v| v.distance_squared(c)).fold(0.0, f64::max);
+                out.push(Relay { surf: si, obj: sf.obj, mat: vm, normal: n, offset: f.offset, center: c, rad2 });
+            }
+            SurfKind::Ring => {
+                let r = &g.rings[sf.index as usize];
+                let n = DVec3::from_array(r.n);
+                let c = DVec3::from_array(r.c);
+                out.push(Relay { surf: si, obj: sf.obj, mat: vm, normal: n, offset: n.dot(c), center: c, rad2: r.r1 * r.r1 });
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
+type M4 = [[f64; 4]; 4];
+
+fn multp3(p: DVec3, m: &M4) -> DVec3 {
+    DVec3::new(
+        p.x * m[0][0] + p.y * m[1][0] + p.z * m[2][0] + m[3][0],
+        p.x * m[0][1] + p.y * m[1][1] + p.z * m[2][1] + m[3][1],
+        p.x * m[0][2] + p.y * m[1][2] + p.z * m[2][2] + m[3][2],
+    )
+}
+
+fn multv3(v: DVec3, m: &M4) -> DVec3 {
+    DVec3::new(
+        v.x * m[0][0] + v.y * m[1][0] + v.z * m[2][0],
+        v.x * m[0][1] + v.y * m[1][1] + v.z * m[2][1],
+        v.x * m[0][2] + v.y * m[1][2] + v.z * m[2][2],
+    )
+}
+
+/// The mirror projection of source `s` in relay `o`, if the source is in front (`mir_proj`).
+fn mir_proj(o: &Relay, s: &Source) -> Option<M4> {
+    let od = o.offset;
+    let offs = if s.flags & SDISTANT != 0 { 0.0 } else { od };
+    let corr = if s.flags & SCIR != 0 {
+        if s.flags & (SFLAT | SDISTANT) != 0 { 1.12837917 } else { 1.0 / 0.7236 }
+    } else { 1.0 };
+    let mut sc = s.sloc;
+    let top = if s.flags & SFLAT != 0 { 1 } else { 2 };
+    for i in (0..=top).rev() {
+        if o.normal.dot(s.ss[i]) > offs { sc += s.ss[i] * corr; } else { sc -= s.ss[i] * corr; }
+    }
+    if sc.dot(o.normal) <= offs + FTINY { return None; }
+    let nv = o.normal;
+    let mut m = [[0.0; 4]; 4];
+    for i in 0..4 { m[i][i] = 1.0; }
+    for j in 0..3 {
+        for i in 0..3 { m[i][j] -= 2.0 * nv[i] * nv[j]; }
+        m[3][j] = 2.0 * od * nv[j];
+    }
+    Some(m)
+}
+
+/// Radiance's `getdisk` for relay `o` seen by source `sn`.
+fn relay_disk(list: &[Source], relays: &[Relay], o: &Relay, sn: usize) -> f64 {
+    let s = &list[sn];
+    if s.flags & SVIRTUAL == 0 { return o.rad2; }
+    let Some(prev) = relays.iter().find(|r| r.obj == s.obj) else { return o.rad2 };
+    let rnrm = prev.normal;
+    let roffs = prev.offset;
+    let mut rd = rnrm.dot(s.sloc);
+    if s.flags & SDISTANT == 0 { rd -= roffs; }
+    let d = rnrm.dot(o.center) - roffs;
+    if (d > 0.0) ^ (rd > 0.0) { return o.rad2; }
+    if d * d >= o.rad2 { return 0.0; }
+    let rdoto = rnrm.dot(o.normal);
+    if d * d >= o.rad2 * (1.0 - rdoto * rdoto) { return 0.0; }
+    o.rad2
+}
+
+/// Add the virtual sources of source `sn` up to `nr` relays deep (`addvirtuals`).
+/// Radiance's visibility pretest (`-dp`) is not done: every virtual source is
+/// kept and shadow-tested along its path, which changes cost, not the estimate.
+fn add_virtuals(world: &World, relays: &[Relay], list: &mut Vec<Source>, sn: usize, nr: i32, warnings: &mut Vec<String>) {
+    if nr <= 0 || list[sn].flags & SSKIP != 0 { return; }
+    for o in relays {
+        if o.obj == list[sn].obj { continue; }
+        let Some(pm) = mir_proj(o, &list[sn]) else { continue };
+        if let Some(ns) = make_vsrc(relays, list, o, sn, &pm, warnings) {
+            let _ = world;
+            add_virtuals(world, relays, list, ns, nr - 1, warnings);
+        }
+    }
+}
+
+fn make_vsrc(relays: &[Relay], list: &mut Vec<Source>, o: &Relay, sn: usize, pm: &M4, warnings: &mut Vec<String>) -> Option<usize> {
+    let src = list[sn].clone();
+    let mut nsflags = src.flags | SVIRTUAL | SSPOT | SFOLLOW;
+    let maxrad2 = relay_disk(list, relays, o, sn);
+    if maxrad2 <= FTINY { return None; }
+    if src.spot.is_some() && src.flags & SVIRTUAL == 0 {
+        warnings.push("virtual sources of spotlights are not supported yet; skipped".into());
+        return None;
+    }
+    let nsloc;
+    let mut nsnorm = DVec3::ZERO;
+    let ourspot;
+    if src.flags & SDISTANT != 0 {
+        if src.flags & SPROX != 0 { return None; }
+        nsloc = multv3(src.sloc, pm).normalize();
+        ourspot = Spot { aim: o.center, siz: PI * maxrad2, flen: -1.0 };
+        if src.spot.is_some() { return None; }
+    } else {
+        nsloc = multp3(src.sloc, pm);
+        let mut aim = o.center - nsloc;
+        let d = aim.length();
+        if d == 0.0 { return None; }
+        aim /= d;
+        if src.flags & SPROX != 0 && d > src.prox { return None; }
+        let dd = (maxrad2.sqrt() + src.srad) / d;
+        let mut siz = 0.0;
+        if dd < 1.0 - FTINY { siz = 2.0 * PI * (1.0 - (1.0 - dd * dd).sqrt()); } else { nsflags &= !SSPOT; }
+        if src.spot.is_some() { return None; }
+        ourspot = Spot { aim, siz, flen: 0.0 };
+        if src.flags & SFLAT != 0 {
+            nsnorm = multv3(src.snorm, pm).normalize();
+            if nsflags & SSPOT != 0 {
+                let dn = ourspot.aim.dot(nsnorm);
+                let ok = dn > FTINY || { let d1 = 1.0 - ourspot.siz / (2.0 * PI); 1.0 - FTINY - dn * dn < d1 * d1 };
+                if !ok { return None; }
+            }
+        }
+    }
+    let mut ss = [DVec3::ZERO; 3];
+    ss[0] = multv3(src.ss[0], pm);
+    ss[1] = multv3(src.ss[1], pm);
+    if nsflags & SFLAT == 0 { ss[2] = multv3(src.ss[2], pm); }
+    let v = Source {
+        obj: o.obj, surf: o.surf, flags: nsflags, sloc: nsloc,
+        snorm: if nsflags & SFLAT != 0 { nsnorm } else { src.snorm },
+        ss, ss2: src.ss2, srad: src.srad, prox: src.prox,
+        spot: if nsflags & SSPOT != 0 { Some(ourspot) } else { None },
+        mat: o.mat, vnext: sn as i32,
+    };
+    list.push(v);
+    Some(list.len() - 1)
 }
 
 fn setflatss(s: &mut Source, rng: &mut crate::rng::Rng) {

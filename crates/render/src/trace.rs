@@ -323,7 +323,9 @@ impl Renderer {
         if sn < 0 { return; }
         let src = &self.sources.list[sn as usize];
         r.ron = -r.dir;
-        let hit = if src.is_distant() {
+        let hit = if src.is_virtual() {
+            self.sources.hit_source_object(self, sn as usize, r)
+        } else if src.is_distant() {
             self.sources.sourcehit(self, r)
         } else {
             self.sources.hit_source_object(self, sn as usize, r)
