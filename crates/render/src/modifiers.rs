@@ -8,7 +8,10 @@ use candela_cal::CalLibrary;
 use candela_geom::{World, FLAG_MATERIAL, FLAG_TRANSPARENT, NONE};
 use candela_scene::{ObjType, Object, RayPath, SceneError, TypeClass, Xform};
 use glam::DVec3;
-use std::path::PathBuf;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use crate::p_text::Font;
+use crate::p_pict::PictData;
 use std::sync::Arc;
 
 /// plastic, metal, trans.
@@ -44,6 +47,26 @@ pub enum ModKind {
     Datapat { data: Vec<Data>, f: ModFunc, ndim: usize },
     Texfunc(ModFunc),
     Mixfunc { fore: u32, back: u32, f: ModFunc },
+    /// plastic2, metal2, trans2.
+    Aniso(Box<crate::m_aniso::AnisoMat>),
+    /// ashik2.
+    Ashik(Box<crate::m_ashik::AshikMat>),
+    /// plasfunc, metfunc, transfunc, plasdata, metdata, transdata.
+    Brdf2(Box<crate::m_brdf::Brdf2Mat>),
+    /// BRTDfunc.
+    Brtd(Box<crate::m_brdf::BrtdMat>),
+    /// brighttext, colortext, mixtext.
+    Text(Box<crate::p_text::TextPat>),
+    /// colorpict.
+    Pict(Box<crate::p_pict::PictPat>),
+    /// mixpict.
+    MixPict(Box<crate::p_pict::MixPict>),
+    /// texdata: three data arrays, coordinate expressions, three 3-argument functions.
+    Texdata(Box<crate::p_mxdata::TexData>),
+    /// mixdata: modifiers, data array, coordinate expressions, 1-argument function.
+    Mixdata(Box<crate::p_mxdata::MixData>),
+    /// A modifier that cannot be used: not supported, or its arguments are
+    /// wrong (the message; an error only if a surface uses it).
     Unsupported(String),
 }
 
@@ -70,6 +93,7 @@ impl Modifier {
     pub fn is_material(&self) -> bool { self.otype.class() == TypeClass::Material }
     /// Radiance's `istransp`.
     pub fn is_transparent(&self) -> bool {
+        if let ModKind::Brtd(b) = &self.kind { return b.transp; }
         matches!(self.otype, ObjType::Trans | ObjType::Trans2 | ObjType::Dielectric | ObjType::Interface
             | ObjType::Mist | ObjType::Glass | ObjType::ABSDF)
     }
@@ -93,6 +117,10 @@ struct Ctx<'a> {
     world: &'a World,
     cal: &'a mut CalLibrary,
     raypath: &'a RayPath,
+    /// Loaded fonts, pictures and data files by name (Radiance loads each once).
+    fonts: HashMap<String, Arc<Font>>,
+    picts: HashMap<String, Arc<PictData>>,
+    datas: HashMap<String, Data>,
 }
 
 impl<'a> Ctx<'a> {
@@ -141,7 +169,7 @@ impl Modifiers {
         let n = world.objects.len();
         let mut mods: Vec<Option<Modifier>> = vec![None; n];
         {
-            let mut ctx = Ctx { world, cal, raypath };
+            let mut ctx = Ctx { world, cal, raypath, fonts: HashMap::new(), picts: HashMap::new(), datas: HashMap::new() };
             for id in 0..n {
                 let o = &ctx.world.objects[id];
                 if o.otype.is_geometry() { continue; }
@@ -187,6 +215,9 @@ impl Modifiers {
                     let mut next = vec![md.omod];
                     match &md.kind {
                         ModKind::Mixfunc { fore, back, .. } => { next.push(*fore); next.push(*back); }
+                        ModKind::MixPict(p) => { next.push(p.fore); next.push(p.back); }
+                        ModKind::Mixdata(p) => { next.push(p.fore); next.push(p.back); }
+                        ModKind::Text(p) => if let crate::p_text::TextKind::Mix { fore, back } = p.kind { next.push(fore); next.push(back); },
                         ModKind::Illum { alt: Alt::Mod(a), .. } | ModKind::Mirror { alt: Alt::Mod(a), .. } => next.push(*a),
                         ModKind::Antimatter { shade, .. } => next.push(*shade),
                         _ => {}
@@ -312,19 +343,228 @@ fn compile_one(ctx: &mut Ctx, o: &Object, id: usize) -> Result<ModKind, SceneErr
             }
             ModKind::Datapat { data, f, ndim }
         }
-        Plasfunc | Metfunc | Transfunc | BRTDfunc | Plasdata | Metdata | Transdata =>
-            ModKind::Unsupported(format!("material type {} is not supported yet", o.otype.name())),
-        Plastic2 | Metal2 | Trans2 | Ashik2 | WGMDfunc =>
-            ModKind::Unsupported(format!("material type {} is not supported yet", o.otype.name())),
+        Plasfunc | Metfunc | Transfunc | BRTDfunc | Plasdata | Metdata | Transdata
+        | Plastic2 | Metal2 | Trans2 | Ashik2 | Brighttext | Colortext | Mixtext
+        | Colorpict | Mixpict | Texdata | Mixdata => match compile_more(ctx, o, id) {
+            Ok(k) => k,
+            Err(msg) => ModKind::Unsupported(msg),
+        },
+        WGMDfunc => ModKind::Unsupported(format!("material type {} is not supported yet", o.otype.name())),
         BSDF | ABSDF => ModKind::Unsupported(format!("material type {} (XML BSDF) is not supported yet", o.otype.name())),
         Mist => ModKind::Unsupported("material type mist is not supported yet".into()),
         Prism1 | Prism2 => ModKind::Unsupported(format!("material type {} is not supported yet", o.otype.name())),
-        Colorpict | Mixpict => ModKind::Unsupported(format!("pattern type {} is not supported yet", o.otype.name())),
-        Brighttext | Colortext | Mixtext => ModKind::Unsupported(format!("text pattern type {} is not supported yet", o.otype.name())),
-        Texdata | Mixdata => ModKind::Unsupported(format!("type {} is not supported yet", o.otype.name())),
         Spectrum | Specfile | Specfunc | Specdata | Specpict => ModKind::Unsupported(format!("spectral type {} is not supported", o.otype.name())),
         _ => ModKind::Unsupported(format!("type {} cannot be used as a modifier", o.otype.name())),
     })
 }
 
 const FTINY_ANGLE: f64 = 1e-7;
+
+/// Strip the "type \"name\": " prefix `oerr` adds, for deferred messages.
+fn unprefix(o: &Object, e: SceneError) -> String {
+    let m = match e { SceneError::At { msg, .. } => msg, other => other.to_string() };
+    let pre = format!("{}: ", o.describe());
+    m.strip_prefix(&pre).map(|s| s.to_string()).unwrap_or(m)
+}
+
+impl<'a> Ctx<'a> {
+    /// Compile calls of functions `sargs[i]` with `nargs` arguments each, in
+    /// the context of function file `sargs[ff]` (Radiance's `funvalue`).
+    fn funcalls(&mut self, o: &Object, ff: usize, calls: &[(usize, usize)]) -> Result<Vec<candela_cal::Expr>, String> {
+        if o.sargs.len() <= ff { return Err("too few string arguments".into()); }
+        let file = self.funcfile(o, &o.sargs[ff]).map_err(|e| unprefix(o, e))?;
+        let mut v = Vec::new();
+        for &(i, n) in calls {
+            let name = o.sargs.get(i).ok_or("too few string arguments")?;
+            v.push(self.cal.compile_function(name, n, file.as_deref()).map_err(|e| e.to_string())?);
+        }
+        Ok(v)
+    }
+
+    fn data(&mut self, name: &str) -> Result<Data, String> {
+        if let Some(d) = self.datas.get(name) { return Ok(d.clone()); }
+        let p = self.raypath.find(name).ok_or_else(|| format!("cannot find data file \"{name}\""))?;
+        let d = Arc::new(candela_cal::data::DataArray::read(&p).map_err(|e| e.to_string())?);
+        self.datas.insert(name.to_string(), d.clone());
+        Ok(d)
+    }
+
+    fn pict(&mut self, name: &str) -> Result<Arc<PictData>, String> {
+        if let Some(d) = self.picts.get(name) { return Ok(d.clone()); }
+        let p = self.raypath.find(name).ok_or_else(|| format!("cannot find picture file \"{name}\""))?;
+        let d = Arc::new(PictData::read(&p)?);
+        self.picts.insert(name.to_string(), d.clone());
+        Ok(d)
+    }
+
+    fn font(&mut self, name: &str) -> Result<Arc<Font>, String> {
+        if let Some(f) = self.fonts.get(name) { return Ok(f.clone()); }
+        let p = self.raypath.find(name).ok_or_else(|| format!("font load error (cannot find font file \"{name}\")"))?;
+        let f = Arc::new(Font::read(&p).map_err(|e| format!("font load error ({e})"))?);
+        self.fonts.insert(name.to_string(), f.clone());
+        Ok(f)
+    }
+
+    /// `fundefined`: parameters of function `name` seen from function file
+    /// `file` (the file's own definitions, then rayinit.cal); 3 if unknown.
+    fn arity(&self, name: &str, file: Option<&Path>) -> usize {
+        let mut texts = Vec::new();
+        if let Some(f) = file { texts.push(f.to_path_buf()); }
+        if let Some(p) = self.raypath.find("rayinit.cal") { texts.push(p); }
+        for p in texts {
+            if let Ok(t) = std::fs::read(&p) {
+                if let Some(n) = crate::p_pict::def_arity(&String::from_utf8_lossy(&t), name) { return n; }
+            }
+        }
+        3
+    }
+
+    /// Resolve a modifier named by a mixture (`lastmod`; "void" = none).
+    fn modname(&self, id: usize, name: &str) -> Result<u32, String> {
+        if name == "void" { return Ok(NONE); }
+        lastmod(&self.world.objects, id, name).map(|x| x as u32).ok_or_else(|| format!("undefined modifier \"{name}\""))
+    }
+}
+
+/// Compile the material and pattern types added after the first renderer
+/// (anisotropic, BRDF, text, picture, data mixtures). Errors are returned as
+/// messages, reported only if a surface uses the modifier (as Radiance
+/// reports them only when a ray hits it).
+fn compile_more(ctx: &mut Ctx, o: &Object, id: usize) -> Result<ModKind, String> {
+    use ObjType::*;
+    let a = &o.fargs;
+    let ns = o.sargs.len();
+    Ok(match o.otype {
+        Plastic2 | Metal2 | Trans2 => {
+            let nf = if o.otype == Trans2 { 8 } else { 6 };
+            if a.len() != nf { return Err("bad number of real arguments".into()); }
+            if a[4] <= FTINY || a[5] <= FTINY { return Err("roughness too small".into()); }
+            let f = ctx.modfunc(o, 3, &[0, 1, 2], 4).map_err(|e| unprefix(o, e))?;
+            ModKind::Aniso(Box::new(crate::m_aniso::AnisoMat {
+                color: col3(a), spec: a[3], urough: a[4], vrough: a[5], metal: o.otype == Metal2,
+                trans: if o.otype == Trans2 { Some((a[6], a[7])) } else { None }, f,
+            }))
+        }
+        Ashik2 => {
+            if a.len() != 8 { return Err("bad number of real arguments".into()); }
+            let f = ctx.modfunc(o, 3, &[0, 1, 2], 4).map_err(|e| unprefix(o, e))?;
+            ModKind::Ashik(Box::new(crate::m_ashik::AshikMat {
+                color: col3(a), scolor: col3(&a[3..]), upow: a[6], vpow: a[7], f,
+            }))
+        }
+        Plasfunc | Metfunc | Transfunc | Plasdata | Metdata | Transdata => {
+            let hasdata = matches!(o.otype, Plasdata | Metdata | Transdata);
+            let istrans = matches!(o.otype, Transfunc | Transdata);
+            if ns < if hasdata { 4 } else { 2 } || a.len() < if istrans { 6 } else { 4 } {
+                return Err("bad # arguments".into());
+            }
+            let ff = if hasdata { 2 } else { 1 };
+            let f = ctx.modfunc(o, ff, &[], ff + 1).map_err(|e| unprefix(o, e))?;
+            let (func, data) = if hasdata {
+                let d = ctx.data(&o.sargs[1])?;
+                let nd = d.ndims();
+                if ns < 3 + nd { return Err("too few string arguments for data dimensions".into()); }
+                let mut calls = vec![(0usize, 5usize)];
+                for i in 0..nd { calls.push((3 + i, 4)); }
+                let mut ex = ctx.funcalls(o, ff, &calls)?;
+                let func = ex.remove(0);
+                (func, Some((d, ex)))
+            } else {
+                let mut ex = ctx.funcalls(o, ff, &[(0, 4)])?;
+                (ex.remove(0), None)
+            };
+            ModKind::Brdf2(Box::new(crate::m_brdf::Brdf2Mat {
+                color: col3(a), spec: a[3], trans: if istrans { Some((a[4], a[5])) } else { None },
+                metal: matches!(o.otype, Metfunc | Metdata), func, data, f,
+            }))
+        }
+        BRTDfunc => {
+            if ns < 10 || a.len() < 9 { return Err("bad # arguments".into()); }
+            let f = ctx.modfunc(o, 9, &[0, 1, 2, 3, 4, 5], 10).map_err(|e| unprefix(o, e))?;
+            let sa = &o.sargs;
+            let mut brtd: [Option<candela_cal::Expr>; 3] = [None, None, None];
+            let mut same = [0usize, 1, 2];
+            for i in 0..3 {
+                let s = &sa[6 + i];
+                if s == "0" { continue; }
+                if let Some(j) = (0..i).find(|&j| sa[6 + j] == *s) { same[i] = j; continue; }
+                brtd[i] = Some(ctx.funcalls(o, 9, &[(6 + i, 4)])?.remove(0));
+            }
+            let transp = sa[3] != "0" || sa[4] != "0" || sa[5] != "0";
+            ModKind::Brtd(Box::new(crate::m_brdf::BrtdMat {
+                rdf: [col3(a), col3(&a[3..])], tdf: col3(&a[6..]), f, brtd, same,
+                direct_always: !sa[6].starts_with('0'), transp,
+            }))
+        }
+        Brighttext | Colortext | Mixtext => {
+            let (fndx, tndx) = if o.otype == Mixtext { (2, 3) } else { (0, 1) };
+            let sndx = match o.otype { Brighttext => 11, Colortext => 15, _ => 9 };
+            if ns < tndx + 1 || a.len() < sndx { return Err("bad # arguments".into()); }
+            let lines = if ns - tndx > 1 {
+                vec![o.sargs[tndx + 1..].join(" ").into_bytes()]
+            } else {
+                let name = &o.sargs[tndx];
+                let p = ctx.raypath.find(name).ok_or_else(|| format!("cannot find text file \"{name}\""))?;
+                let data = std::fs::read(&p).map_err(|_| format!("cannot open text file \"{}\"", p.display()))?;
+                crate::p_text::text_file_lines(&data)
+            };
+            let font = ctx.font(&o.sargs[fndx])?;
+            let text = Arc::new(crate::p_text::Text::new(a, sndx, font, lines)?);
+            let kind = match o.otype {
+                Brighttext => crate::p_text::TextKind::Bright { fg: a[9], bg: a[10] },
+                Colortext => crate::p_text::TextKind::Color { fg: col3(&a[9..]), bg: col3(&a[12..]) },
+                _ => crate::p_text::TextKind::Mix { fore: ctx.modname(id, &o.sargs[0])?, back: ctx.modname(id, &o.sargs[1])? },
+            };
+            ModKind::Text(Box::new(crate::p_text::TextPat { kind, text }))
+        }
+        Colorpict => {
+            if ns < 7 { return Err("bad # arguments".into()); }
+            let f = ctx.modfunc(o, 4, &[5, 6], 7).map_err(|e| unprefix(o, e))?;
+            let pict = ctx.pict(&o.sargs[3])?;
+            let file = if o.sargs[4] == "." { None } else { ctx.raypath.find(&o.sargs[4]) };
+            let mut one_arg = [false; 3];
+            for (i, x) in one_arg.iter_mut().enumerate().skip(1) { *x = ctx.arity(&o.sargs[i], file.as_deref()) < 3; }
+            let calls: Vec<(usize, usize)> = (0..3).map(|i| (i, if one_arg[i] { 1 } else { 3 })).collect();
+            let ex = ctx.funcalls(o, 4, &calls)?;
+            let funcs = [ex[0].clone(), ex[1].clone(), ex[2].clone()];
+            ModKind::Pict(Box::new(crate::p_pict::PictPat { pict, f, funcs, one_arg }))
+        }
+        Mixpict => {
+            if ns < 7 { return Err("bad # arguments".into()); }
+            let fore = ctx.modname(id, &o.sargs[0])?;
+            let back = ctx.modname(id, &o.sargs[1])?;
+            let f = ctx.modfunc(o, 4, &[5, 6], 7).map_err(|e| unprefix(o, e))?;
+            let pict = ctx.pict(&o.sargs[3])?;
+            let func = ctx.funcalls(o, 4, &[(2, 3)])?.remove(0);
+            ModKind::MixPict(Box::new(crate::p_pict::MixPict { fore, back, pict, f, func }))
+        }
+        Texdata => {
+            if ns < 8 { return Err("bad # arguments".into()); }
+            let d0 = ctx.data(&o.sargs[3])?;
+            let nv = d0.ndims();
+            let d1 = ctx.data(&o.sargs[4])?;
+            let d2 = ctx.data(&o.sargs[5])?;
+            if d1.ndims() != nv || d2.ndims() != nv { return Err("dimension error".into()); }
+            if ns < 7 + nv { return Err("too few string arguments".into()); }
+            let idx: Vec<usize> = (7..7 + nv).collect();
+            let f = ctx.modfunc(o, 6, &idx, 7 + nv).map_err(|e| unprefix(o, e))?;
+            let ex = ctx.funcalls(o, 6, &[(0, 3), (1, 3), (2, 3)])?;
+            ModKind::Texdata(Box::new(crate::p_mxdata::TexData { data: [d0, d1, d2], f, funcs: [ex[0].clone(), ex[1].clone(), ex[2].clone()] }))
+        }
+        Mixdata => {
+            if ns < 6 { return Err("bad # arguments".into()); }
+            let fore = ctx.modname(id, &o.sargs[0])?;
+            let back = ctx.modname(id, &o.sargs[1])?;
+            let data = ctx.data(&o.sargs[3])?;
+            let nd = data.ndims();
+            if ns < 5 + nd { return Err("too few string arguments".into()); }
+            let idx: Vec<usize> = (5..5 + nd).collect();
+            let f = ctx.modfunc(o, 4, &idx, 5 + nd).map_err(|e| unprefix(o, e))?;
+            let func = ctx.funcalls(o, 4, &[(2, 1)])?.remove(0);
+            ModKind::Mixdata(Box::new(crate::p_mxdata::MixData { fore, back, data, f, func }))
+        }
+        _ => return Err(format!("type {} cannot be used as a modifier", o.otype.name())),
+    })
+}
+
+const FTINY: f64 = 1e-7;

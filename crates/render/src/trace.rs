@@ -232,6 +232,15 @@ impl Renderer {
                 let coef = match func::eval(&self.cal, f, 0, r) { Some(v) => v, None => { t.errors += 1; return false; } };
                 self.raymixture(r, *fore, *back, coef, t)
             }
+            ModKind::Aniso(a) => crate::m_aniso::m_aniso(self, md.omod, a, r, t),
+            ModKind::Ashik(a) => crate::m_ashik::m_ashik(self, md.omod, a, r, t),
+            ModKind::Brdf2(b) => crate::m_brdf::m_brdf2(self, md.omod, b, r, t),
+            ModKind::Brtd(b) => crate::m_brdf::m_brtd(self, md.omod, b, r, t),
+            ModKind::Text(p) => self.p_text(p, md.omod, r, t),
+            ModKind::Pict(p) => self.p_pict(p, r, t),
+            ModKind::MixPict(p) => self.p_mixpict(p, r, t),
+            ModKind::Texdata(p) => self.p_texdata(p, r, t),
+            ModKind::Mixdata(p) => self.p_mixdata(p, r, t),
             ModKind::Unsupported(_) => false,
         }
     }
