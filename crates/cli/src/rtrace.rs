@@ -128,6 +128,10 @@ fn run(mut a: RtraceArgs, argv: &[String]) -> Result<(), String> {
     emit(&mut batch, &mut inputs, &mut results, &mut buf);
     out.write_all(&buf).map_err(|e| format!("rtrace: system error - write error: {e}"))?;
     out.flush().map_err(|e| format!("rtrace: system error - {e}"))?;
+    if std::env::var_os("CANDELA_STATS").is_some() {
+        eprintln!("rtrace: stats - {} ambient records, {} sources", rd.ambcache.len(), rd.sources.list.len());
+        if let Some(p) = std::env::var_os("CANDELA_AMBDUMP") { let _ = std::fs::write(p, rd.ambcache.dump()); }
+    }
     let nf = rd.failures.load(std::sync::atomic::Ordering::Relaxed);
     if nf > 0 && a.params.warnings {
         eprintln!("rtrace: warning - {nf} ray(s) failed (non-finite value); written as 0");

@@ -53,6 +53,17 @@ impl Default for AmbCache {
 impl AmbCache {
     /// Number of stored records.
     pub fn len(&self) -> usize { self.inner.read().recs.len() }
+    /// Records as text lines (pos normal udir lvl weight rad0 rad1 val gpos gdir corral), like `lookamb -d`.
+    pub fn dump(&self) -> String {
+        let tr = self.inner.read();
+        let mut out = String::new();
+        for a in &tr.recs {
+            out.push_str(&format!("{} {} {} {} {} {} {} {} {} {} {} {} {} {} {} {} {} {} {} {} {}\n",
+                a.pos.x, a.pos.y, a.pos.z, a.ndir.x, a.ndir.y, a.ndir.z, a.udir.x, a.udir.y, a.udir.z, a.lvl, a.weight,
+                a.rad[0], a.rad[1], a.val.x, a.val.y, a.val.z, a.gpos[0], a.gpos[1], a.gdir[0], a.gdir[1], a.corral));
+        }
+        out
+    }
     /// True if empty.
     pub fn is_empty(&self) -> bool { self.len() == 0 }
 }
@@ -212,7 +223,7 @@ impl Renderer {
         }
         if let Some(&first) = nd.list.first() {
             if tr.recs[first].lvl <= al && r.weight < 0.6 {
-                maxangle = (maxangle - PI / 2.0) * r.weight.powf(0.13) + PI / 2.0;
+                maxangle = (maxangle - PI / 2.0) * wpow(r.weight) + PI / 2.0;
             }
         }
         for &ai in &nd.list {
@@ -220,7 +231,7 @@ impl Renderer {
             if av.lvl > al || (av.lvl == al && av.weight < 0.9 * r.weight) { break; }
             let d = sgn * av.ndir.dot(r.ron);
             if d <= 0.0 { continue; }
-            let delta_r2 = 2.0 - 2.0 * d;
+            let delta_r2 = (2.0 - 2.0 * d).max(0.0);
             if delta_r2 >= maxangle * maxangle { continue; }
             let ck0 = r.rop - av.pos;
             let d = ck0.dot(av.ndir);
@@ -465,6 +476,18 @@ struct AmbResult {
     pg: [f64; 2],
     dg: [f64; 2],
     corral: u32,
+}
+
+/// `w^0.13`, memoised for the last weight (lookups repeat the same ray weight).
+fn wpow(w: f64) -> f64 {
+    thread_local!(static LAST: std::cell::Cell<(f64, f64)> = const { std::cell::Cell::new((-1.0, 0.0)) });
+    LAST.with(|c| {
+        let (lw, lv) = c.get();
+        if lw == w { return lv; }
+        let v = w.powf(0.13);
+        c.set((w, v));
+        v
+    })
 }
 
 fn extambient(ap: &AmbRecord, pv: DVec3, nv: DVec3) -> Option<Color> {
