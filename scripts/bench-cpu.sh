@@ -14,7 +14,7 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 . "$root/scripts/env.sh"
 shared=${CANDELA_SHARED:-$root/../shared}
 corpus=$shared/corpus
-candela=${CANDELA:-$root/target/release/candela}
+candela=${CANDELA:-${CARGO_TARGET_DIR:-$root/target}/release/candela}
 [ -x "$candela" ] || { echo "no $candela: cargo build --release" >&2; exit 1; }
 command -v rtrace >/dev/null || { echo "Radiance rtrace not on PATH: scripts/setup.sh" >&2; exit 1; }
 repeat=${BENCH_REPEAT:-1}

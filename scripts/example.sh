@@ -9,7 +9,7 @@
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 . "$root/scripts/env.sh"
-candela=${CANDELA:-$root/target/release/candela}
+candela=${CANDELA:-${CARGO_TARGET_DIR:-$root/target}/release/candela}
 [ -x "$candela" ] || { echo "no $candela: run scripts/setup.sh (or cargo build --release)" >&2; exit 1; }
 cd "$root/examples/room"
 mkdir -p out
