@@ -30,10 +30,19 @@ pub struct AmbRecord {
     pub corral: u32,
 }
 
+/// The part of a record the lookup tests first, kept contiguous in its node.
+#[derive(Clone, Copy)]
+struct Key {
+    ndir: [f32; 3],
+    weight: f32,
+    lvl: i32,
+    idx: u32,
+}
+
 #[derive(Default)]
 struct Node {
     kids: Option<usize>,
-    list: Vec<usize>,
+    list: Vec<Key>,
 }
 
 /// The irradiance cache: records in an octree over the scene cube.
@@ -185,11 +194,12 @@ impl Renderer {
         // keep list sorted by increasing level, then decreasing weight
         let pos = {
             let list = &tr.nodes[at].list;
-            let recs = &tr.recs;
-            list.iter().position(|&o| recs[o].lvl > rec.lvl || (recs[o].lvl == rec.lvl && recs[o].weight <= rec.weight)).unwrap_or(list.len())
+            let w = rec.weight as f32;
+            list.iter().position(|o| o.lvl > rec.lvl || (o.lvl == rec.lvl && o.weight <= w)).unwrap_or(list.len())
         };
+        let key = Key { ndir: rec.ndir.as_vec3().to_array(), weight: rec.weight as f32, lvl: rec.lvl, idx: ri as u32 };
         tr.recs.push(rec);
-        tr.nodes[at].list.insert(pos, ri);
+        tr.nodes[at].list.insert(pos, key);
     }
 
     fn sumambient(&self, r: &Ray, rn: DVec3, al: i32, t: &mut Tls) -> (Color, f64) {
@@ -221,18 +231,23 @@ impl Renderer {
             }
             if wsum >= 0.05 && s2 * aa > self.minarad { return wsum; }
         }
-        if let Some(&first) = nd.list.first() {
-            if tr.recs[first].lvl <= al && r.weight < 0.6 {
+        if let Some(first) = nd.list.first() {
+            if first.lvl <= al && r.weight < 0.6 {
                 maxangle = (maxangle - PI / 2.0) * wpow(r.weight) + PI / 2.0;
             }
         }
-        for &ai in &nd.list {
-            let av = &tr.recs[ai];
-            if av.lvl > al || (av.lvl == al && av.weight < 0.9 * r.weight) { break; }
+        let ron = r.ron.as_vec3() * sgn as f32;
+        let maxa2 = maxangle * maxangle;
+        let wlim = (0.9 * r.weight) as f32;
+        for k in &nd.list {
+            if k.lvl > al || (k.lvl == al && k.weight < wlim) { break; }
+            let dk = k.ndir[0] * ron.x + k.ndir[1] * ron.y + k.ndir[2] * ron.z;
+            if dk <= 0.0 || (2.0 - 2.0 * dk as f64) >= maxa2 * 1.0001 { continue; }
+            let av = &tr.recs[k.idx as usize];
             let d = sgn * av.ndir.dot(r.ron);
             if d <= 0.0 { continue; }
             let delta_r2 = (2.0 - 2.0 * d).max(0.0);
-            if delta_r2 >= maxangle * maxangle { continue; }
+            if delta_r2 >= maxa2 { continue; }
             let ck0 = r.rop - av.pos;
             let d = ck0.dot(av.ndir);
             if d < -self.minarad * aa { continue; }
