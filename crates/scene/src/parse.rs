@@ -150,8 +150,9 @@ impl Parser {
             .stdin(std::process::Stdio::null()).stderr(std::process::Stdio::inherit()).output()
             .map_err(|e| SceneError::Other(format!("cannot run command \"{cmd}\": {e}")))?;
         if !out.status.success() {
-            self.warnings.push(format!("bad status from \"{cmd}\""));
-            eprintln!("candela: warning - bad status from \"{cmd}\"");
+            // Radiance only warns here; a failed include (e.g. `!xform missing.rad`)
+            // would then silently render a different scene, so we stop instead.
+            return Err(SceneError::Other(format!("command \"{cmd}\" failed ({}) in {}", out.status, dir.display())));
         }
         self.depth += 1;
         let r = self.parse_bytes(&out.stdout, &format!("!{cmd}"), dir);
