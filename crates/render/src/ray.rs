@@ -128,18 +128,36 @@ impl Ray {
     /// limit, roulette). `rc` is the coefficient (`None` = 1). `lr`, `lw` are
     /// `-lr` and `-lw`; `u` is a uniform random number for roulette.
     pub fn child(&self, rt: u32, rc: Option<Color>, lr: i32, lw: f64, u: &mut dyn FnMut() -> f64) -> Option<Ray> {
+        let mut r = Ray::blank();
+        if self.child_into(&mut r, rt, rc, lr, lw, u) { Some(r) } else { None }
+    }
+
+    /// An empty ray (to be filled by [`Ray::child_into`]).
+    pub fn blank() -> Ray {
+        Ray::primary(DVec3::ZERO, DVec3::ZERO, BLACK, BLACK, 0.0)
+    }
+
+    /// Like [`Ray::child`], but fills `r` in place (no large moves); returns
+    /// false if the child should not be traced (then `r` is unspecified).
+    pub fn child_into(&self, r: &mut Ray, rt: u32, rc: Option<Color>, lr: i32, lw: f64, u: &mut dyn FnMut() -> f64) -> bool {
         let (rw, coef) = match rc { None => (1.0, WHITE), Some(c) => (intens(c).min(1.0), c) };
-        if self.rot >= FHUGE * 0.99 { return None; }
-        let mut r = Ray {
-            org: self.rop, dir: DVec3::ZERO, rmax: 0.0, rtype: rt, crtype: self.crtype | rt,
-            rlvl: self.rlvl, weight: self.weight * rw, coef, rsrc: self.rsrc,
-            clipset: None, newcset: None, cext: self.cext, albedo: self.albedo, gecc: self.gecc,
-            eval: self.eval, dist_before: self.dist_before + self.rot,
-            shadow_dist_before: if self.crtype & SHADOW != 0 { self.shadow_dist_before + self.rot } else { 0.0 },
-            rno: self.rno + 1, trans_hits: None,
-            hit: None, robj: u32::MAX, rot: FHUGE, rop: self.rop, ron: DVec3::ZERO, rod: 1.0, pert: DVec3::ZERO,
-            pcol: WHITE, rcol: BLACK, mcol: BLACK, rmt: FHUGE, rxt: FHUGE, uv: [0.0; 2], rmod: u32::MAX, rflips: 0,
-        };
+        if self.rot >= FHUGE * 0.99 { return false; }
+        r.org = self.rop;
+        r.dir = DVec3::ZERO;
+        r.rtype = rt;
+        r.crtype = self.crtype | rt;
+        r.rlvl = self.rlvl;
+        r.weight = self.weight * rw;
+        r.coef = coef;
+        r.rsrc = self.rsrc;
+        r.cext = self.cext;
+        r.albedo = self.albedo;
+        r.gecc = self.gecc;
+        r.eval = self.eval;
+        r.dist_before = self.dist_before + self.rot;
+        r.shadow_dist_before = if self.crtype & SHADOW != 0 { self.shadow_dist_before + self.rot } else { 0.0 };
+        r.rno = self.rno + 1;
+        r.trans_hits = None;
         if rt & RAYREFL != 0 {
             r.rlvl += 1;
             if r.rsrc >= 0 { r.rsrc = -1; }
@@ -154,18 +172,18 @@ impl Ray {
             if re > 92.0 { r.weight = 0.0; } else { r.weight *= (-re).exp(); }
         }
         r.clear();
-        if r.weight <= 0.0 { return None; }
-        if r.crtype & SHADOW != 0 { return Some(r); }
+        if r.weight <= 0.0 { return false; }
+        if r.crtype & SHADOW != 0 { return true; }
         if lr <= 0 && rc.is_some() {
-            if lr < 0 && r.rlvl > -lr { return None; }
-            if r.weight >= lw { return Some(r); }
-            if u() > r.weight / lw { return None; }
+            if lr < 0 && r.rlvl > -lr { return false; }
+            if r.weight >= lw { return true; }
+            if u() > r.weight / lw { return false; }
             let f = lw / r.weight;
             r.coef *= f;
             r.weight = lw;
-            return Some(r);
+            return true;
         }
-        if r.weight >= lw && r.rlvl <= lr.abs() { Some(r) } else { None }
+        r.weight >= lw && r.rlvl <= lr.abs()
     }
 
     /// Effective distance: mirrored length if the mirrored part dominates (`raydistance`).

@@ -633,6 +633,7 @@ impl Renderer {
         let mut cnts: Vec<Contrib> = Vec::new();
         let mut parts = Vec::new();
         let org = r.rop;
+        let mut sr = Ray::blank();
         for sn in 0..self.sources.list.len() {
             if self.srcskip(sn, org) { continue; }
             self.partitions(sn, org, r.weight, &mut parts);
@@ -655,7 +656,7 @@ impl Renderer {
                 let coef = f(dir, dom);
                 if intens(coef) <= 0.0 { continue; }
                 // potential: shade the source alone
-                let Some(mut sr) = self.child(r, SHADOW_SRC, None, t) else { continue };
+                if !self.child_into(r, &mut sr, SHADOW_SRC, None, t) { continue; }
                 sr.rtype = RSHADOW;
                 sr.crtype = r.crtype | RSHADOW;
                 sr.dir = dir;
@@ -692,7 +693,7 @@ impl Renderer {
             if st.1 > 0xffff_fff0 { st.1 >>= 1; st.0 >>= 1; }
             let mut blocked = false;
             let mut val = c.val;
-            if let Some(mut sr) = self.child(r, rt, None, t) {
+            if self.child_into(r, &mut sr, rt, None, t) {
                 sr.coef = c.coef;
                 sr.dir = c.dir;
                 sr.rsrc = c.sno as i32;

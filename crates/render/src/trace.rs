@@ -54,6 +54,23 @@ impl Renderer {
         Some(c)
     }
 
+    /// Spawn a child ray into `dst` in place (see [`Ray::child_into`]).
+    pub fn child_into(&self, parent: &Ray, dst: &mut Ray, rt: u32, rc: Option<Color>, t: &mut Tls) -> bool {
+        let (lr, lw) = (self.params.lr, self.params.lw);
+        let rng = &mut t.rng;
+        if !parent.child_into(dst, rt, rc, lr, lw, &mut || rng.f64()) { return false; }
+        if self.has_antimatter {
+            if rt & RAYREFL == 0 && parent.rmod != u32::MAX {
+                let mut v: Vec<(u32, bool)> = parent.trans_hits.as_deref().cloned().unwrap_or_default();
+                v.push((parent.rmod, parent.rod > 0.0));
+                dst.trans_hits = Some(std::sync::Arc::new(v));
+            } else {
+                dst.trans_hits = parent.trans_hits.clone();
+            }
+        }
+        true
+    }
+
     /// Compute a ray's value (`rayvalue`).
     pub fn rayvalue(&self, r: &mut Ray, t: &mut Tls) {
         t.nrays += 1;
