@@ -1,0 +1,311 @@
+//! The GPU backends: [`GpuBackend`] (a [`Backend`]: the path tracer) and
+//! [`GpuIntersector`] (nearest hits only, for checking against `World::intersect`).
+
+use crate::device::{AdapterPolicy, GpuContext};
+use crate::pack::{pack_geometry, pack_render, Packed};
+use crate::rng::Pcg32;
+use crate::shader::{generate, KernelOpts};
+use crate::GpuError;
+use bytemuck::{Pod, Zeroable};
+use candela_geom::World;
+use candela_render::{Backend, PrimaryRay, Renderer, TraceMode, Traced};
+use glam::DVec3;
+use std::sync::Mutex;
+use wgpu::util::DeviceExt;
+
+/// Uniform block (matches `Params` in kernel.wgsl).
+#[derive(Clone, Copy, Debug, Pod, Zeroable, Default)]
+#[repr(C)]
+pub struct Params {
+    pub nrays: u32,
+    pub mode: u32,
+    pub ab: i32,
+    pub ad: i32,
+    pub lr: i32,
+    pub lw: f32,
+    pub dt: f32,
+    pub ds: f32,
+    pub dj: f32,
+    pub st: f32,
+    pub ss: f32,
+    pub flags: u32,
+    pub av: [f32; 3],
+    pub eps: f32,
+    pub cube_size: f32,
+    pub nsrc: u32,
+    pub pad0: u32,
+    pub pad1: u32,
+}
+
+/// One input ray (matches `RayIn`).
+#[derive(Clone, Copy, Debug, Pod, Zeroable, Default)]
+#[repr(C)]
+pub struct RayIn {
+    pub org: [f32; 3],
+    pub rmax: f32,
+    pub dir: [f32; 3],
+    pub valid: u32,
+    pub rng: [u32; 4],
+}
+
+/// One result (matches `RayOut`).
+#[derive(Clone, Copy, Debug, Pod, Zeroable, Default)]
+#[repr(C)]
+pub struct RayOut {
+    pub value: [f32; 3],
+    pub dist: f32,
+    pub point: [f32; 3],
+    pub failed: u32,
+    pub normal: [f32; 3],
+    pub obj: u32,
+    pub modifier: u32,
+    pub surf: u32,
+    pub inst: u32,
+    pub pad: u32,
+}
+
+/// Device buffers and pipelines for one scene.
+struct Engine {
+    ctx: GpuContext,
+    pk: Packed,
+    nodes: wgpu::Buffer,
+    data: wgpu::Buffer,
+    layout: wgpu::BindGroupLayout,
+    cast: wgpu::ComputePipeline,
+    render: Option<wgpu::ComputePipeline>,
+    workgroup: u32,
+    batch: usize,
+    /// Serialises dispatches (the Backend trait is `Sync`).
+    lock: Mutex<()>,
+}
+
+fn storage(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only }, has_dynamic_offset: false, min_binding_size: None },
+        count: None,
+    }
+}
+
+impl Engine {
+    fn new(ctx: GpuContext, pk: Packed, opts: KernelOpts) -> Result<Engine, GpuError> {
+        let dev = &ctx.device;
+        let lim = dev.limits();
+        let nbytes = (pk.data.len() * 4).max((pk.nodes.len() * 16) as usize) as u64;
+        if nbytes > lim.max_storage_buffer_binding_size as u64 || nbytes > lim.max_buffer_size {
+            return Err(GpuError::Unsupported(format!("scene needs a {nbytes}-byte buffer, device allows {}", lim.max_storage_buffer_binding_size)));
+        }
+        let src = generate(&pk, &opts);
+        if let Ok(p) = std::env::var("CANDELA_GPU_DUMP") { let _ = std::fs::write(p, &src); }
+        let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("candela"), source: wgpu::ShaderSource::Wgsl(src.into()) });
+        let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("candela"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
+                    count: None,
+                },
+                storage(1, true), storage(2, true), storage(3, true), storage(4, false),
+            ],
+        });
+        let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("candela"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
+        let mk = |entry: &str| dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(entry), layout: Some(&pl), module: &module, entry_point: Some(entry),
+            compilation_options: Default::default(), cache: None,
+        });
+        let cast = mk("cast_main");
+        let render = if opts.render { Some(mk("render_main")) } else { None };
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Shader(e.to_string()));
+        }
+        let nodes = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("nodes"), contents: bytemuck::cast_slice(&pk.nodes), usage: wgpu::BufferUsages::STORAGE });
+        let data = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("data"), contents: bytemuck::cast_slice(&pk.data), usage: wgpu::BufferUsages::STORAGE });
+        let batch = std::env::var("CANDELA_GPU_BATCH").ok().and_then(|s| s.parse().ok()).unwrap_or(1 << 16);
+        Ok(Engine { ctx, pk, nodes, data, layout, cast, render, workgroup: opts.workgroup, batch, lock: Mutex::new(()) })
+    }
+
+    /// Run `entry` over `rays`, in batches.
+    fn dispatch(&self, render: bool, params: Params, rays: &[RayIn]) -> Result<Vec<RayOut>, GpuError> {
+        let _g = self.lock.lock().map_err(|_| GpuError::Runtime("lock poisoned".into()))?;
+        let dev = &self.ctx.device;
+        let pipe = if render { self.render.as_ref().ok_or_else(|| GpuError::Runtime("no render kernel".into()))? } else { &self.cast };
+        let mut out = Vec::with_capacity(rays.len());
+        for chunk in rays.chunks(self.batch.max(1)) {
+            let mut p = params;
+            p.nrays = chunk.len() as u32;
+            let ub = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("params"), contents: bytemuck::bytes_of(&p), usage: wgpu::BufferUsages::UNIFORM });
+            let rb = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("rays"), contents: bytemuck::cast_slice(chunk), usage: wgpu::BufferUsages::STORAGE });
+            let osize = (chunk.len() * std::mem::size_of::<RayOut>()) as u64;
+            let ob = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("out"), size: osize, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
+            let sb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("staging"), size: osize, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+            let bg = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("candela"),
+                layout: &self.layout,
+                entries: &[
+                    wgpu::BindGroupEntry { binding: 0, resource: ub.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 1, resource: self.nodes.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 2, resource: self.data.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 3, resource: rb.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 4, resource: ob.as_entire_binding() },
+                ],
+            });
+            let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("candela") });
+            {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("candela"), timestamp_writes: None });
+                pass.set_pipeline(pipe);
+                pass.set_bind_group(0, &bg, &[]);
+                let groups = (chunk.len() as u32).div_ceil(self.workgroup);
+                let maxg = dev.limits().max_compute_workgroups_per_dimension.max(1);
+                pass.dispatch_workgroups(groups.min(maxg), groups.div_ceil(maxg).max(1), 1);
+            }
+            enc.copy_buffer_to_buffer(&ob, 0, &sb, 0, osize);
+            self.ctx.queue.submit([enc.finish()]);
+            let (tx, rx) = std::sync::mpsc::channel();
+            sb.slice(..).map_async(wgpu::MapMode::Read, move |r| { let _ = tx.send(r); });
+            dev.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Runtime(e.to_string()))?;
+            match rx.recv() {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => return Err(GpuError::Runtime(e.to_string())),
+                Err(e) => return Err(GpuError::Runtime(e.to_string())),
+            }
+            {
+                let view = sb.slice(..).get_mapped_range().map_err(|e| GpuError::Runtime(e.to_string()))?;
+                out.extend_from_slice(bytemuck::cast_slice::<u8, RayOut>(&view[..]));
+            }
+            sb.unmap();
+        }
+        Ok(out)
+    }
+
+    fn ray_in(&self, r: &PrimaryRay, seed: u64) -> RayIn {
+        let c = self.pk.centre;
+        let o = r.org - c;
+        RayIn {
+            org: o.as_vec3().to_array(),
+            rmax: r.rmax as f32,
+            dir: r.dir.as_vec3().to_array(),
+            valid: (r.dir != DVec3::ZERO) as u32,
+            rng: Pcg32::for_ray(seed, r.index).words(),
+        }
+    }
+
+    fn eps(&self) -> f32 { (self.pk.size * 1e-6).max(1e-7) as f32 }
+}
+
+/// Nearest-hit queries on the GPU (the `cast` kernel).
+pub struct GpuIntersector {
+    eng: Engine,
+}
+
+/// One GPU hit, in world coordinates.
+#[derive(Clone, Copy, Debug)]
+pub struct GpuHit {
+    pub t: f64,
+    pub obj: u32,
+    pub modifier: u32,
+    pub normal: DVec3,
+    pub failed: bool,
+}
+
+impl GpuIntersector {
+    /// Upload `world`'s geometry.
+    pub fn new(world: &World, policy: AdapterPolicy) -> Result<GpuIntersector, GpuError> {
+        let ctx = GpuContext::open(policy)?;
+        let pk = pack_geometry(world)?;
+        let eng = Engine::new(ctx, pk, KernelOpts { render: false, ..Default::default() })?;
+        Ok(GpuIntersector { eng })
+    }
+    /// Device description.
+    pub fn describe(&self) -> String { self.eng.ctx.describe() }
+    /// Nearest hit of each ray (`None` = no hit).
+    pub fn intersect(&self, rays: &[PrimaryRay]) -> Result<Vec<Option<GpuHit>>, GpuError> {
+        let ins: Vec<RayIn> = rays.iter().map(|r| self.eng.ray_in(r, 0)).collect();
+        let p = Params { eps: self.eng.eps(), cube_size: self.eng.pk.size as f32, ..Default::default() };
+        let outs = self.eng.dispatch(false, p, &ins)?;
+        Ok(outs.iter().map(|o| {
+            if o.surf == u32::MAX && o.failed == 0 { None } else {
+                Some(GpuHit { t: o.dist as f64, obj: o.obj, modifier: o.modifier, normal: glam::Vec3::from_array(o.normal).as_dvec3(), failed: o.failed != 0 })
+            }
+        }).collect())
+    }
+}
+
+/// The GPU path tracer as a [`Backend`].
+pub struct GpuBackend {
+    eng: Engine,
+    params: Params,
+    seed: u64,
+    /// Rays marked failed so far.
+    pub failures: std::sync::atomic::AtomicU64,
+}
+
+impl GpuBackend {
+    /// Set up for `rd`'s scene and settings; `Err` says why the GPU cannot do it.
+    pub fn new(rd: &Renderer, policy: AdapterPolicy) -> Result<GpuBackend, GpuError> {
+        let pk = pack_render(rd)?;
+        let ctx = GpuContext::open(policy)?;
+        Self::with_context(rd, ctx, pk, KernelOpts::default())
+    }
+
+    /// Like [`GpuBackend::new`] with an opened device and kernel options.
+    pub fn with_context(rd: &Renderer, ctx: GpuContext, pk: Packed, opts: KernelOpts) -> Result<GpuBackend, GpuError> {
+        let p = &rd.params;
+        let eng = Engine::new(ctx, pk, opts)?;
+        let params = Params {
+            nrays: 0, mode: 0, ab: p.ab, ad: p.ad, lr: p.lr, lw: p.lw as f32, dt: p.dt as f32, ds: p.ds as f32,
+            dj: p.dj as f32, st: p.st as f32, ss: p.ss as f32, flags: (p.dv as u32) | ((p.backvis as u32) << 1),
+            av: [p.av[0] as f32, p.av[1] as f32, p.av[2] as f32], eps: eng.eps(), cube_size: eng.pk.size as f32,
+            nsrc: eng.pk.nsrc, pad0: 0, pad1: 0,
+        };
+        Ok(GpuBackend { eng, params, seed: p.seed, failures: Default::default() })
+    }
+
+    /// Trace a batch, returning an error instead of failing rays on a device error.
+    pub fn try_trace(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]) -> Result<(), GpuError> {
+        let ins: Vec<RayIn> = rays.iter().map(|r| self.eng.ray_in(r, self.seed)).collect();
+        let mut p = self.params;
+        p.mode = match mode { TraceMode::Value => 0, TraceMode::IrradianceAtOrigin => 1, TraceMode::CastOnly => 2 };
+        let render = mode != TraceMode::CastOnly;
+        let outs = self.eng.dispatch(render, p, &ins)?;
+        let c = self.eng.pk.centre;
+        for ((o, g), r) in out.iter_mut().zip(outs.iter()).zip(rays.iter()) {
+            let mut t = Traced { dist_first: 1e10, dist_eff: 1e10, obj: u32::MAX, modifier: u32::MAX, point: r.org, ..Default::default() };
+            if r.dir != DVec3::ZERO {
+                let v = glam::Vec3::from_array(g.value).as_dvec3();
+                t.failed = g.failed != 0;
+                if t.failed { self.failures.fetch_add(1, std::sync::atomic::Ordering::Relaxed); } else { t.value = v; }
+                t.dist_first = g.dist as f64;
+                t.dist_eff = g.dist as f64;
+                t.dist_unmirrored = g.dist as f64;
+                t.dist_mirrored = 1e10;
+                if g.dist < 1e9 || mode == TraceMode::IrradianceAtOrigin {
+                    t.point = glam::Vec3::from_array(g.point).as_dvec3() + c;
+                    t.normal = glam::Vec3::from_array(g.normal).as_dvec3();
+                    t.normal_pert = t.normal;
+                }
+                t.obj = g.obj;
+                t.modifier = g.modifier;
+            }
+            *o = t;
+        }
+        Ok(())
+    }
+
+    /// Device description.
+    pub fn device(&self) -> String { self.eng.ctx.describe() }
+}
+
+impl Backend for GpuBackend {
+    fn trace_batch(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]) {
+        if let Err(e) = self.try_trace(rays, mode, out) {
+            eprintln!("candela: GPU error: {e}");
+            for o in out.iter_mut() { *o = Traced { failed: true, dist_first: 1e10, dist_eff: 1e10, obj: u32::MAX, modifier: u32::MAX, ..Default::default() }; }
+            self.failures.fetch_add(out.len() as u64, std::sync::atomic::Ordering::Relaxed);
+        }
+    }
+    fn describe(&self) -> String { format!("GPU, {}", self.eng.ctx.describe()) }
+}

@@ -1,0 +1,1454 @@
+// Candela GPU megakernel (template). The host (`shader.rs`) replaces the
+// CONSTS marker below with the layout constants and keeps or drops the
+// `//#if NAME` ... `//#endif` blocks according to the features present, so
+// every scene gets a kernel specialised to its surface kinds and materials.
+//
+// Function names follow the CPU renderer (crates/render) and Radiance:
+// rayorigin (Ray::child), localhit, raytrace, sourcehit, m_normal,
+// shade_normal, dirnorm, gaussamp, m_glass, m_dielectric, m_light, direct,
+// partitions/flt_partit, sample_dir, multambient/samp_hemi/ambsample,
+// perpendicular, and the PCG32 stream of rng.rs.
+//
+// Coordinates: f32, relative to the scene cube centre (see docs/gpu.md).
+
+//{{CONSTS}}
+
+const FTINY: f32 = 1e-7;
+const FHUGE: f32 = 1e10;
+const PI: f32 = 3.14159265358979;
+const NONE: u32 = 0xffffffffu;
+
+// ray types (ray.rs)
+const PRIMARY: u32 = 1u;
+const RSHADOW: u32 = 2u;
+const REFLECTED: u32 = 4u;
+const REFRACTED: u32 = 8u;
+const TRANS: u32 = 16u;
+const RAMBIENT: u32 = 32u;
+const RSPECULAR: u32 = 64u;
+const TSHADOW: u32 = 128u;
+const TAMBIENT: u32 = 256u;
+const TSPECULAR: u32 = 512u;
+const SHADOW: u32 = 130u;
+const AMBIENT: u32 = 288u;
+const SPECULAR: u32 = 576u;
+const RAYREFL: u32 = 102u;
+
+// surface kinds (candela_geom::SurfKind)
+const K_POLY: u32 = 0u;
+const K_SPHERE: u32 = 1u;
+const K_BUBBLE: u32 = 2u;
+const K_CONE: u32 = 3u;
+const K_CUP: u32 = 4u;
+const K_CYL: u32 = 5u;
+const K_TUBE: u32 = 6u;
+const K_RING: u32 = 7u;
+const K_INST: u32 = 8u;
+const K_MESHTRI: u32 = 9u;
+
+// material types (pack.rs)
+const M_VOID: u32 = 0u;
+const M_NORMAL: u32 = 1u;
+const M_GLASS: u32 = 2u;
+const M_DIELECTRIC: u32 = 3u;
+const M_LIGHT: u32 = 4u;
+const M_ILLUM: u32 = 5u;
+const M_GLOW: u32 = 6u;
+
+// source flags (source.rs)
+const SDISTANT: u32 = 1u;
+const SFLAT: u32 = 2u;
+const SCIR: u32 = 4u;
+const SPROX: u32 = 32u;
+const SSKIP: u32 = 64u;
+
+// normal.c specular flags
+const SP_REFL: u32 = 1u;
+const SP_TRAN: u32 = 2u;
+const SP_PURE: u32 = 4u;
+const SP_FLAT: u32 = 8u;
+const SP_RBLT: u32 = 16u;
+const SP_TBLT: u32 = 32u;
+const FRESTHRESH: f32 = 0.017999;
+const MAXSPART: i32 = 64;
+
+struct Params {
+    nrays: u32,
+    mode: u32,      // 0 value, 1 irradiance at origin (-I), 2 cast only
+    ab: i32,
+    ad: i32,
+    lr: i32,
+    lw: f32,
+    dt: f32,
+    ds: f32,
+    dj: f32,
+    st: f32,
+    ss: f32,
+    flags: u32,     // bit0 dv, bit1 backvis
+    av: vec3f,
+    eps: f32,       // intersection epsilon (scene-scale dependent)
+    cube_size: f32,
+    nsrc: u32,
+    pad0: u32,
+    pad1: u32,
+}
+
+struct RayIn {
+    org: vec3f,
+    rmax: f32,
+    dir: vec3f,
+    valid: u32,
+    rng: vec4u,     // state lo, hi, inc lo, hi
+}
+
+struct RayOut {
+    value: vec3f,
+    dist: f32,
+    point: vec3f,
+    failed: u32,
+    normal: vec3f,
+    obj: u32,
+    modifier: u32,
+    surf: u32,
+    inst: u32,
+    pad: u32,
+}
+
+@group(0) @binding(0) var<uniform> P: Params;
+@group(0) @binding(1) var<storage, read> NODES: array<vec4f>;
+@group(0) @binding(2) var<storage, read> D: array<u32>;
+@group(0) @binding(3) var<storage, read> RAYS: array<RayIn>;
+@group(0) @binding(4) var<storage, read_write> OUT: array<RayOut>;
+
+fn df(i: u32) -> f32 { return bitcast<f32>(D[i]); }
+fn dv3(i: u32) -> vec3f { return vec3f(df(i), df(i + 1u), df(i + 2u)); }
+
+// ---------------------------------------------------------------- rng.rs
+var<private> rs: vec4u;   // PCG32 state (lo, hi) and increment (lo, hi)
+var<private> fail: bool;
+
+fn mul32(a: u32, b: u32) -> vec2u {
+    let a0 = a & 0xffffu; let a1 = a >> 16u;
+    let b0 = b & 0xffffu; let b1 = b >> 16u;
+    let p00 = a0 * b0; let p01 = a0 * b1; let p10 = a1 * b0; let p11 = a1 * b1;
+    let mid = (p00 >> 16u) + (p01 & 0xffffu) + (p10 & 0xffffu);
+    return vec2u((p00 & 0xffffu) | (mid << 16u), p11 + (p01 >> 16u) + (p10 >> 16u) + (mid >> 16u));
+}
+
+/// Next 32 random bits (`Rng::next_u32`).
+fn next_u32() -> u32 {
+    let lo = rs.x; let hi = rs.y;
+    // state = old * 6364136223846793005 + inc
+    let m = mul32(lo, 0x4C957F2Du);
+    let nhi = m.y + lo * 0x5851F42Du + hi * 0x4C957F2Du;
+    let slo = m.x + rs.z;
+    let carry = select(0u, 1u, slo < m.x);
+    rs.x = slo;
+    rs.y = nhi + rs.w + carry;
+    // xs = ((old >> 18) ^ old) >> 27 ; rot = old >> 59
+    let s_lo = ((lo >> 18u) | (hi << 14u)) ^ lo;
+    let s_hi = (hi >> 18u) ^ hi;
+    let xs = (s_lo >> 27u) | (s_hi << 5u);
+    let rot = hi >> 27u;
+    return (xs >> rot) | (xs << ((32u - rot) & 31u));
+}
+
+/// Uniform in [0,1) (`Rng::f64`: consumes two outputs, keeps 24 bits).
+fn rand() -> f32 {
+    let a = next_u32() >> 5u;
+    let b = next_u32();
+    return f32(a >> 3u) * (1.0 / 16777216.0);
+}
+
+/// Uniform integer below n (`Rng::below`).
+fn below(n: u32) -> u32 { return mul32(next_u32(), n).y; }
+
+// ---------------------------------------------------------------- colour
+fn bright(c: vec3f) -> f32 { return dot(c, vec3f(0.265074126, 0.670114631, 0.064811243)); }
+fn intens(c: vec3f) -> f32 { return max(c.x, max(c.y, c.z)); }
+fn cmean(c: vec3f) -> f32 { return (c.x + c.y + c.z) / 3.0; }
+
+// ---------------------------------------------------------------- intersection
+struct Best {
+    t: f32,
+    surf: u32,      // global surface index
+    inst: u32,      // instance record index, NONE at top level
+    modifier: u32,
+    rod: f32,
+    normal: vec3f,  // world (rebased frame) geometric normal
+    kind: u32,
+}
+
+fn rank(m: u32) -> u32 {
+    if (m == NONE) { return 0u; }
+    return D[OFF_MODMAP + m] >> 24u;
+}
+
+/// Should a hit at `t` replace the best (`World::better`, with an f32 tie band).
+fn better(b: Best, t: f32, rod: f32, m: u32) -> bool {
+    let tie = P.eps + 1e-6 * t;
+    if (t <= P.eps || t > b.t + tie) { return false; }
+    if (b.surf == NONE) { return true; }
+    if (t < b.t - tie) { return true; }
+    let rn = rank(m); let ro = rank(b.modifier);
+    if (rn != ro) { return rn > ro; }
+    if ((rod > 0.0) != (b.rod > 0.0)) { return rod > 0.0; }
+    let mo = select(i32(b.modifier), -1, b.modifier == NONE);
+    let mn = select(i32(m), -1, m == NONE);
+    return mn > mo;
+}
+
+struct LHit { ok: bool, t: f32, n: vec3f }
+
+fn no_hit() -> LHit { return LHit(false, 0.0, vec3f(0.0)); }
+
+// inface: crossing test in the plane of the dominant axis
+fn inface(p: vec3f, first: u32, nv: u32, axis: u32) -> bool {
+    let xi = (axis + 1u) % 3u;
+    let yi = (xi + 1u) % 3u;
+    let x = p[xi]; let y = p[yi];
+    var ncross = 0u;
+    var p0 = dv3(OFF_VERT + 3u * (first + nv - 1u));
+    for (var k = 0u; k < nv; k++) {
+        let p1 = dv3(OFF_VERT + 3u * (first + k));
+        if ((p0[yi] > y) != (p1[yi] > y)) {
+            let tst = select(0u, 1u, p0[xi] > x) + select(0u, 1u, p1[xi] > x);
+            if (tst == 2u) {
+                ncross++;
+            } else if (tst == 1u) {
+                let pa = (p0[yi] - y) * (p1[xi] - x);
+                let pb = (p0[xi] - x) * (p1[yi] - y);
+                if ((p1[yi] > p0[yi]) != (pa > pb)) { ncross++; }
+            }
+        }
+        p0 = p1;
+    }
+    return (ncross & 1u) == 1u;
+}
+
+fn hit_polygon(i: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
+    let b = OFF_POLY + 8u * i;
+    let n = dv3(b);
+    let rdot = -dot(dir, n);
+    if (abs(rdot) <= 1e-7) { return no_hit(); }
+    let t = (dot(org, n) - df(b + 3u)) / rdot;
+    if (t <= eps || t > tmax + eps) { return no_hit(); }
+    if (!inface(org + dir * t, D[b + 4u], D[b + 5u], D[b + 6u])) { return no_hit(); }
+    return LHit(true, t, n);
+}
+
+fn quadratic(a: f32, b: f32, c: f32) -> vec3f {
+    // returns (r0, r1, count)
+    if (abs(a) <= 1e-12) {
+        if (abs(b) > 1e-12) { return vec3f(-c / b, 0.0, 1.0); }
+        return vec3f(0.0);
+    }
+    let hb = 0.5 * b;
+    let disc = hb * hb - a * c;
+    if (disc < 0.0) { return vec3f(0.0); }
+    let d = sqrt(disc);
+    // numerically stable roots
+    let q = -(hb + select(-d, d, hb >= 0.0));
+    var r0: f32; var r1: f32;
+    if (q == 0.0) { r0 = 0.0; r1 = 0.0; } else { r0 = q / a; r1 = c / q; }
+    return vec3f(min(r0, r1), max(r0, r1), 2.0);
+}
+
+fn hit_sphere(i: u32, inward: bool, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
+    let s = vec4f(dv3(OFF_SPHERE + 4u * i), df(OFF_SPHERE + 4u * i + 3u));
+    let oc = org - s.xyz;
+    let q = quadratic(dot(dir, dir), 2.0 * dot(dir, oc), dot(oc, oc) - s.w * s.w);
+    var t = -1.0;
+    if (q.z > 0.0 && q.x > eps) { t = q.x; } else if (q.z > 1.0 && q.y > eps) { t = q.y; }
+    if (t < 0.0 || t > tmax + eps) { return no_hit(); }
+    let a = select(s.w, -s.w, inward);
+    return LHit(true, t, (org + dir * t - s.xyz) / a);
+}
+
+fn hit_cone(i: u32, kind: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
+    let b = OFF_CONE + 10u * i;
+    let p0 = dv3(b); let ax = dv3(b + 3u);
+    let len = df(b + 6u); let r0 = df(b + 7u); let r1 = df(b + 8u); let slant = df(b + 9u);
+    let w = org - p0;
+    let dh = dot(dir, ax); let wh = dot(w, ax);
+    let dp = dir - ax * dh; let wp = w - ax * wh;
+    let is_cone = kind == K_CONE || kind == K_CUP;
+    let k = select(0.0, (r1 - r0) / len, is_cone);
+    let rr = r0 + k * wh;
+    let q = quadratic(dot(dp, dp) - k * k * dh * dh, 2.0 * (dot(wp, dp) - k * dh * rr), dot(wp, wp) - rr * rr);
+    let inward = kind == K_CUP || kind == K_TUBE;
+    for (var m = 0u; m < u32(q.z); m++) {
+        let t = select(q.x, q.y, m == 1u);
+        if (t <= eps) { continue; }
+        if (t > tmax + eps) { break; }
+        let rel = org + dir * t - p0;
+        let h = dot(rel, ax);
+        if (h < 0.0 || h > len) { continue; }
+        let radial = rel - ax * h;
+        var n: vec3f;
+        if (is_cone) {
+            let rad = r0 + h * (r1 - r0) / len;
+            if (rad <= 0.0) { continue; }
+            n = (radial / rad * len - ax * (r1 - r0)) / slant;
+        } else {
+            n = radial / r0;
+        }
+        if (inward) { n = -n; }
+        return LHit(true, t, normalize(n));
+    }
+    return no_hit();
+}
+
+fn hit_ring(i: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
+    let b = OFF_RING + 8u * i;
+    let c = dv3(b); let n = dv3(b + 3u); let r0 = df(b + 6u); let r1 = df(b + 7u);
+    let dn = dot(dir, n);
+    if (abs(dn) <= 1e-7) { return no_hit(); }
+    let t = dot(c - org, n) / dn;
+    if (t <= eps || t > tmax + eps) { return no_hit(); }
+    let p = org + dir * t - c;
+    let pn = dot(p, n);
+    let d2 = dot(p, p) - pn * pn;
+    if (d2 > r1 * r1 || d2 < r0 * r0) { return no_hit(); }
+    return LHit(true, t, n);
+}
+
+fn hit_meshtri(i: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
+    let b = OFF_MTRI + 8u * i;
+    let n = dv3(b + 4u);
+    let rdot = -dot(dir, n);
+    if (abs(rdot) <= 1e-7) { return no_hit(); }
+    let t = (dot(org, n) - df(b + 7u)) / rdot;
+    if (t <= eps || t > tmax + eps) { return no_hit(); }
+    let p = org + dir * t;
+    let a = dv3(OFF_MVERT + 3u * D[b]);
+    let e1 = dv3(OFF_MVERT + 3u * D[b + 1u]) - a;
+    let e2 = dv3(OFF_MVERT + 3u * D[b + 2u]) - a;
+    let q = p - a;
+    let d00 = dot(e1, e1); let d01 = dot(e1, e2); let d11 = dot(e2, e2);
+    let d20 = dot(q, e1); let d21 = dot(q, e2);
+    let den = d00 * d11 - d01 * d01;
+    if (den == 0.0) { return no_hit(); }
+    let b1 = (d11 * d20 - d01 * d21) / den;
+    let b2 = (d00 * d21 - d01 * d20) / den;
+    let e = 1e-6;
+    if (b1 < -e || b2 < -e || b1 + b2 > 1.0 + e) { return no_hit(); }
+    return LHit(true, t, n);
+}
+
+/// One primitive (not an instance) by global surface index.
+fn hit_prim(si: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
+    let kind = D[OFF_SURF + 4u * si];
+    let idx = D[OFF_SURF + 4u * si + 1u];
+    switch kind {
+//#if POLY
+        case 0u: { return hit_polygon(idx, org, dir, tmax, eps); }
+//#endif
+//#if SPHERE
+        case 1u, 2u: { return hit_sphere(idx, kind == K_BUBBLE, org, dir, tmax, eps); }
+//#endif
+//#if CONE
+        case 3u, 4u, 5u, 6u: { return hit_cone(idx, kind, org, dir, tmax, eps); }
+//#endif
+//#if RING
+        case 7u: { return hit_ring(idx, org, dir, tmax, eps); }
+//#endif
+//#if MESH
+        case 9u: { return hit_meshtri(idx, org, dir, tmax, eps); }
+//#endif
+        default: { return no_hit(); }
+    }
+}
+
+fn box_hit(ni: u32, org: vec3f, inv: vec3f, tmax: f32) -> f32 {
+    let a = NODES[2u * ni]; let b = NODES[2u * ni + 1u];
+    let t0 = (a.xyz - org) * inv;
+    let t1 = (b.xyz - org) * inv;
+    let tn = min(t0, t1); let tf = max(t0, t1);
+    let tnear = max(max(tn.x, tn.y), max(tn.z, 0.0));
+    let tfar = min(min(tf.x, tf.y), min(tf.z, tmax));
+    if (tnear <= tfar * 1.000001 + 1e-30) { return tnear; }
+    return -1.0;
+}
+
+fn safe_inv(d: vec3f) -> vec3f {
+    var r: vec3f;
+    for (var k = 0; k < 3; k++) { r[k] = select(1.0 / d[k], select(-1e30, 1e30, d[k] >= 0.0), abs(d[k]) < 1e-30); }
+    return r;
+}
+
+const STACK: u32 = 48u;
+
+/// Nearest hit inside geometry `root` (an instanced octree or mesh), local frame.
+/// `b.t` is in local units on entry and exit.
+fn traverse_inst(root: u32, org: vec3f, dir: vec3f, ovr: u32, inst: u32, skip: u32, skip_inst: u32, eps: f32, b: ptr<function, Best>) {
+    var stack: array<u32, STACK>;
+    var sp = 1u;
+    stack[0] = root;
+    let inv = safe_inv(dir);
+    while (sp > 0u) {
+        sp--;
+        let ni = stack[sp];
+        if (box_hit(ni, org, inv, (*b).t + eps) < 0.0) { continue; }
+        let nm = bitcast<vec2u>(vec2f(NODES[2u * ni].w, NODES[2u * ni + 1u].w));
+        if (nm.y == 0u) {
+            let l = nm.x; let r = l + 1u;
+            let dl = box_hit(l, org, inv, (*b).t + eps);
+            let dr = box_hit(r, org, inv, (*b).t + eps);
+            if (sp + 2u > STACK) { fail = true; continue; }
+            if (dl >= 0.0 && dr >= 0.0) {
+                if (dl <= dr) { stack[sp] = r; stack[sp + 1u] = l; } else { stack[sp] = l; stack[sp + 1u] = r; }
+                sp += 2u;
+            } else if (dl >= 0.0) { stack[sp] = l; sp++; } else if (dr >= 0.0) { stack[sp] = r; sp++; }
+            continue;
+        }
+        for (var k = 0u; k < nm.y; k++) {
+            let si = D[OFF_PRIM + nm.x + k];
+            if (si == skip && inst == skip_inst) { continue; }
+            let h = hit_prim(si, org, dir, (*b).t, eps);
+            if (!h.ok) { continue; }
+            var m = D[OFF_SURF + 4u * si + 3u];
+            if (ovr != NONE) { m = ovr; }
+            let rod = -dot(dir, h.n);
+            if (!better(*b, h.t, rod, m)) { continue; }
+            (*b).t = h.t; (*b).surf = si; (*b).inst = inst; (*b).modifier = m; (*b).rod = rod;
+            (*b).normal = h.n; (*b).kind = D[OFF_SURF + 4u * si];
+        }
+    }
+}
+
+fn xf_point(base: u32, p: vec3f) -> vec3f {
+    return vec3f(dot(dv3(base), p) + df(base + 3u), dot(dv3(base + 4u), p) + df(base + 7u), dot(dv3(base + 8u), p) + df(base + 11u));
+}
+fn xf_vec(base: u32, v: vec3f) -> vec3f {
+    return vec3f(dot(dv3(base), v), dot(dv3(base + 4u), v), dot(dv3(base + 8u), v));
+}
+
+/// Nearest hit in the world (`World::intersect`), rebased frame.
+fn world_intersect(org: vec3f, dir: vec3f, tmax: f32, skip: u32, skip_inst: u32) -> Best {
+    var b = Best(tmax, NONE, NONE, NONE, 1.0, vec3f(0.0), 0u);
+    var stack: array<u32, STACK>;
+    var sp = 1u;
+    stack[0] = 0u;
+    let inv = safe_inv(dir);
+    while (sp > 0u) {
+        sp--;
+        let ni = stack[sp];
+        if (box_hit(ni, org, inv, b.t + P.eps) < 0.0) { continue; }
+        let nm = bitcast<vec2u>(vec2f(NODES[2u * ni].w, NODES[2u * ni + 1u].w));
+        if (nm.y == 0u) {
+            let l = nm.x; let r = l + 1u;
+            let dl = box_hit(l, org, inv, b.t + P.eps);
+            let dr = box_hit(r, org, inv, b.t + P.eps);
+            if (sp + 2u > STACK) { fail = true; continue; }
+            if (dl >= 0.0 && dr >= 0.0) {
+                if (dl <= dr) { stack[sp] = r; stack[sp + 1u] = l; } else { stack[sp] = l; stack[sp + 1u] = r; }
+                sp += 2u;
+            } else if (dl >= 0.0) { stack[sp] = l; sp++; } else if (dr >= 0.0) { stack[sp] = r; sp++; }
+            continue;
+        }
+        for (var k = 0u; k < nm.y; k++) {
+            let si = D[OFF_PRIM + nm.x + k];
+            let kind = D[OFF_SURF + 4u * si];
+//#if INST
+            if (kind == K_INST) {
+                let ii = D[OFF_SURF + 4u * si + 1u];
+                let ib = OFF_INST + 28u * ii;
+                let lo = xf_point(ib, org);
+                var ld = xf_vec(ib, dir);
+                let len = length(ld);
+                if (len == 0.0) { continue; }
+                ld = ld / len;
+                var sub = Best(b.t * len, NONE, NONE, NONE, 1.0, vec3f(0.0), 0u);
+                traverse_inst(D[ib + 24u], lo, ld, D[ib + 25u], ii, skip, skip_inst, P.eps * len, &sub);
+                if (sub.surf != NONE) {
+                    let tw = sub.t / len;
+                    let nw = normalize(xf_vec(ib + 12u, sub.normal));
+                    let rod = -dot(dir, nw);
+                    if (better(b, tw, rod, sub.modifier)) {
+                        b = sub; b.t = tw; b.normal = nw; b.rod = rod;
+                    }
+                }
+                continue;
+            }
+//#endif
+            if (si == skip && skip_inst == NONE) { continue; }
+            let h = hit_prim(si, org, dir, b.t, P.eps);
+            if (!h.ok) { continue; }
+            let m = D[OFF_SURF + 4u * si + 3u];
+            let rod = -dot(dir, h.n);
+            if (!better(b, h.t, rod, m)) { continue; }
+            b.t = h.t; b.surf = si; b.inst = NONE; b.modifier = m; b.rod = rod; b.normal = h.n; b.kind = kind;
+        }
+    }
+    return b;
+}
+
+// ---------------------------------------------------------------- cast-only entry (tests)
+@compute @workgroup_size(WG)
+fn cast_main(@builtin(global_invocation_id) gid: vec3u) {
+    let i = gid.x;
+    if (i >= P.nrays) { return; }
+    fail = false;
+    let ri = RAYS[i];
+    var o: RayOut;
+    o.obj = NONE; o.modifier = NONE; o.surf = NONE; o.inst = NONE; o.dist = FHUGE;
+    if (ri.valid != 0u) {
+        let tmax = select(FHUGE, ri.rmax, ri.rmax > FTINY);
+        let b = world_intersect(ri.org, ri.dir, tmax, NONE, NONE);
+        if (b.surf != NONE) {
+            o.dist = b.t; o.point = ri.org + ri.dir * b.t; o.normal = b.normal;
+            o.obj = D[OFF_SURF + 4u * b.surf + 2u]; o.modifier = b.modifier; o.surf = b.surf; o.inst = b.inst;
+        }
+    }
+    o.failed = select(0u, 1u, fail);
+    OUT[i] = o;
+}
+
+//#if RENDER
+// ---------------------------------------------------------------- materials and patterns
+// material record (16 words): type, pattern, flags, pad, color(3), p0..p8
+fn mat_of(m: u32) -> u32 {
+    if (m == NONE) { return NONE; }
+    let v = D[OFF_MODMAP + m] & 0xffffffu;
+    return select(v, NONE, v == 0xffffffu);
+}
+fn mtype(mi: u32) -> u32 { if (mi == NONE) { return M_VOID; } return D[OFF_MAT + 16u * mi]; }
+fn mcol(mi: u32) -> vec3f { return dv3(OFF_MAT + 16u * mi + 4u); }
+fn mp(mi: u32, k: u32) -> f32 { return df(OFF_MAT + 16u * mi + 7u + k); }
+
+fn wmean(a: f32, x: f32, b: f32, y: f32) -> f32 { return (a * x + b * y) / (a + b); }
+fn Acos(x: f32) -> f32 { return acos(clamp(x, -1.0, 1.0)); }
+fn Exp(x: f32) -> f32 { if (-x - 100.0 > 0.0) { return 0.0; } return exp(x); }
+
+/// Pattern value for direction `d` (function space): hand-ported brightfuncs.
+fn pattern(pi: u32, dir: vec3f) -> f32 {
+    let b = OFF_PAT + 24u * pi;
+    let kind = D[b];
+    var d = dir;
+    if (D[b + 1u] != 0u) { d = vec3f(dot(dv3(b + 12u), dir), dot(dv3(b + 15u), dir), dot(dv3(b + 18u), dir)); }
+    let a1 = df(b + 2u); let a2 = df(b + 3u); let a3 = df(b + 4u); let a4 = df(b + 5u); let a5 = df(b + 6u);
+    let a6 = df(b + 7u); let a7 = df(b + 8u); let a8 = df(b + 9u); let a9 = df(b + 10u); let a10 = df(b + 11u);
+    let dz = d.z;
+    let wa = pow(dz + 1.01, 10.0);
+    let wb = pow(dz + 1.01, -10.0);
+//#if SKYBR
+    if (kind == 1u) {
+        // skybright.cal: skybr
+        let cosgamma = d.x * a5 + d.y * a6 + dz * a7;
+        let gamma = Acos(cosgamma);
+        let zt = Acos(a7);
+        let eta = Acos(dz);
+        let sel = i32(a1 + 0.5);
+        var sky: f32;
+        if (sel == 1) {
+            sky = a2 * (0.91 + 10.0 * exp(-3.0 * gamma) + 0.45 * cosgamma * cosgamma) * select(1.0, 1.0 - exp(-0.32 / dz), dz - 0.01 > 0.0) / a4;
+        } else if (sel == 2) {
+            sky = a2 * (1.0 + 2.0 * dz) / 3.0;
+        } else if (sel == 3) {
+            sky = a2;
+        } else {
+            sky = a2 * ((1.35 * sin(5.631 - 3.59 * eta) + 3.12) * sin(4.396 - 2.6 * zt) + 6.37 - eta) / 2.326
+                * exp(gamma * -0.563 * ((2.629 - eta) * (1.562 - zt) + 0.812)) / a4;
+        }
+        return wmean(wa, sky, wb, a3);
+    }
+//#endif
+//#if PEREZ
+    if (kind == 2u) {
+        // perezlum.cal: skybright
+        let cosgamma = d.x * a8 + d.y * a9 + dz * a10;
+        let gamma = Acos(cosgamma);
+        let dd = select(0.01, dz, dz - 0.01 > 0.0);
+        let inter = a1 * (1.0 + a3 * Exp(a4 / dd)) * (1.0 + a5 * Exp(a6 * gamma) + a7 * cosgamma * cosgamma);
+        return wmean(wa, inter, wb, a2);
+    }
+//#endif
+    return 1.0;
+}
+
+fn mat_pcol(mi: u32, dir: vec3f) -> f32 {
+    let p = D[OFF_MAT + 16u * mi + 1u];
+    if (p == NONE) { return 1.0; }
+    let v = pattern(p, dir);
+    if (!(abs(v) < 1e30)) { return 1.0; }  // evaluation error: Radiance keeps pcol
+    return v;
+}
+
+// ---------------------------------------------------------------- sources
+// source record (28 words): flags, obj, surf, mat, sloc(3), snorm(3), ss0(3), ss1(3), ss2v(3), ss2, srad, prox, transillum, weak, pad...
+fn sflags(s: u32) -> u32 { return D[OFF_SRC + 28u * s]; }
+fn sb(s: u32) -> u32 { return OFF_SRC + 28u * s; }
+
+/// A ray that escaped: which distant source does it hit (`Sources::sourcehit`)? NONE if none.
+fn sourcehit(dir: vec3f, crtype: u32) -> u32 {
+    var glowsrc = NONE;
+    var transrc = NONE;
+    for (var i = 0u; i < P.nsrc; i++) {
+        let b = sb(i);
+        let f = D[b];
+        if ((f & SDISTANT) == 0u) { continue; }
+        if (2.0 * PI * (1.0 - dot(dv3(b + 4u), dir)) > df(b + 19u)) { continue; }
+        if ((f & SSKIP) != 0u) { if (glowsrc == NONE) { glowsrc = i; } continue; }
+        if (D[b + 22u] != 0u) { if (transrc == NONE) { transrc = i; } continue; }
+        return i;
+    }
+    if (transrc != NONE && (crtype & (AMBIENT | SPECULAR)) != 0u) { return NONE; }
+    return glowsrc;
+}
+
+// ---------------------------------------------------------------- the ray tree as a stack
+// Item kinds
+const IT_RAY: u32 = 0u;        // a ray to trace; `roul` set: roulette decided when popped
+const IT_HEMI: u32 = 1u;       // an ambient hemisphere: generates its samples one by one
+const IT_GAUSST: u32 = 2u;     // gaussamp's transmitted sample, drawn when popped
+
+struct Item {
+    kind: u32,
+    rtype: u32,
+    crtype: u32,
+    rlvl: i32,
+    org: vec3f,
+    weight: f32,
+    dir: vec3f,
+    rmax: f32,
+    cp: vec3f,          // product of coefficients from the primary ray
+    dist_before: f32,
+    cext: vec3f,
+    amb_depth: i32,
+    va: vec3f,          // HEMI: onrm; GAUSST: u
+    roul: u32,
+    vb: vec3f,          // HEMI: ux;   GAUSST: v
+    n: u32,             // HEMI: samples per side
+    vc: vec3f,          // HEMI: uy;   GAUSST: prdir
+    k: u32,             // HEMI: next sample index + 1 (n*n+1 before setup)
+    vd: vec3f,          // HEMI/GAUSST: acoef / coefficient colour of the children
+    skip: u32,          // surface to ignore (planar self-intersection)
+    skip_inst: u32,
+    pw: f32,            // parent weight (for rayorigin of generated children)
+    prot: f32,          // parent distance
+    alpha2: f32,        // GAUSST
+}
+
+const NSTACK: u32 = MAXSTACK;
+var<private> st: array<Item, NSTACK>;
+var<private> sp: u32;
+var<private> acc: vec3f;
+
+fn push(it: Item) {
+    if (sp >= NSTACK) { fail = true; return; }
+    st[sp] = it;
+    sp++;
+}
+
+/// The node being shaded (Radiance's RAY after intersection).
+struct Node {
+    org: vec3f,
+    dir: vec3f,
+    rop: vec3f,
+    ron: vec3f,
+    rod: f32,
+    rot: f32,
+    weight: f32,
+    rlvl: i32,
+    crtype: u32,
+    rmax: f32,
+    cext: vec3f,
+    amb_depth: i32,
+    dist_before: f32,
+    cp: vec3f,       // multiplier of this node's value (coefficients x extinction)
+    surf: u32,
+    inst: u32,
+    kind: u32,
+    flat: bool,
+}
+
+fn ext1(x: f32) -> f32 { if (x <= FTINY) { return 1.0; } if (x > 92.0) { return 0.0; } return exp(-x); }
+
+/// Child ray weight and level checks (`Ray::child`, the deterministic part).
+/// Returns the item with weight set; kind IT_RAY; `weight <= 0` means no child.
+fn rayorigin(r: Node, rt: u32, rc: vec3f, has_rc: bool) -> Item {
+    var c: Item;
+    c.kind = IT_RAY;
+    c.rtype = rt;
+    c.crtype = r.crtype | rt;
+    c.rlvl = r.rlvl;
+    c.org = r.rop;
+    c.cext = r.cext;
+    c.amb_depth = r.amb_depth;
+    c.dist_before = r.dist_before + r.rot;
+    c.skip = select(NONE, r.surf, r.flat || r.kind == K_MESHTRI);
+    c.skip_inst = r.inst;
+    var rw = 1.0;
+    c.cp = r.cp;
+    if (has_rc) { rw = min(intens(rc), 1.0); c.cp = r.cp * rc; }
+    c.weight = r.weight * rw;
+    if ((rt & RAYREFL) != 0u) {
+        c.rlvl = r.rlvl + 1;
+        c.rmax = 0.0;
+    } else {
+        c.rmax = select(0.0, r.rmax - r.rot, r.rmax > FTINY);
+    }
+    let re = min(r.cext.x, min(r.cext.y, r.cext.z)) * r.rot;
+    if (re > 0.1) { if (re > 92.0) { c.weight = 0.0; } else { c.weight *= exp(-re); } }
+    c.roul = 0u;
+    if (r.rot >= FHUGE * 0.99) { c.weight = 0.0; }
+    if (c.weight <= 0.0) { return c; }
+    if ((c.crtype & SHADOW) != 0u) { return c; }
+    if (P.lr <= 0 && has_rc) {
+        if (P.lr < 0 && c.rlvl > -P.lr) { c.weight = 0.0; return c; }
+        c.roul = 1u;   // decided when the child is traced
+        return c;
+    }
+    if (!(c.weight >= P.lw && c.rlvl <= abs(P.lr))) { c.weight = 0.0; }
+    return c;
+}
+
+/// The random part of `Ray::child`: Russian roulette below `-lw`.
+fn roulette(c: ptr<function, Item>) -> bool {
+    if ((*c).roul == 0u) { return true; }
+    (*c).roul = 0u;
+    if ((*c).weight >= P.lw) { return true; }
+    if (rand() > (*c).weight / P.lw) { return false; }
+    (*c).cp *= P.lw / (*c).weight;
+    (*c).weight = P.lw;
+    return true;
+}
+
+/// A child that continues the ray unchanged (`raytrans`).
+fn raytrans(r: Node) {
+    var c = rayorigin(r, TRANS, vec3f(1.0), false);
+    if (c.weight <= 0.0) { return; }
+    c.dir = r.dir;
+    push(c);
+}
+
+/// A unit vector perpendicular to `v`, randomly oriented (`perpendicular`).
+fn perpendicular(v: vec3f) -> vec3f {
+    var v1 = vec3f(0.5 - rand(), 0.5 - rand(), 0.5 - rand());
+    let o = below(6u);
+    var ord: vec3u;
+    switch o { case 0u: { ord = vec3u(0u, 1u, 2u); } case 1u: { ord = vec3u(0u, 2u, 1u); } case 2u: { ord = vec3u(1u, 0u, 2u); }
+        case 3u: { ord = vec3u(1u, 2u, 0u); } case 4u: { ord = vec3u(2u, 0u, 1u); } default: { ord = vec3u(2u, 1u, 0u); } }
+    for (var i = 2; i >= 0; i--) {
+        let a = ord[i];
+        if (v[a] > -0.6 && v[a] < 0.6) {
+            v1[a] = 1.0;
+            let p = cross(v1, v);
+            let l = length(p);
+            if (l > 0.0) { return p / l; }
+            break;
+        }
+    }
+    // any orthonormal vector (glam's construction)
+    let sg = select(-1.0, 1.0, v.z >= 0.0);
+    let a = -1.0 / (sg + v.z);
+    let bb = v.x * v.y * a;
+    return vec3f(1.0 + sg * v.x * v.x * a, sg * bb, -sg * v.x);
+}
+
+// -------- direct lighting (source.rs `direct`)
+struct NormDat {
+    mcolor: vec3f,
+    scolor: vec3f,
+    specfl: u32,
+    alpha2: f32,
+    rdiff: f32,
+    rspec: f32,
+    trans: f32,
+    tdiff: f32,
+    tspec: f32,
+    pnorm: vec3f,
+    pdot: f32,
+    prdir: vec3f,
+    rdir: vec3f,
+}
+
+fn fresne(ci: f32) -> f32 { return exp(-5.85 * ci) - 0.00287989916; }
+
+/// Direct-light coefficient (`dirnorm`).
+fn dirnorm(np: NormDat, ldir: vec3f, omega: f32) -> vec3f {
+    var cval = vec3f(0.0);
+    let ldot = dot(np.pnorm, ldir);
+    if (ldot < 0.0) { if (np.trans <= FTINY) { return cval; } } else { if (np.trans >= 1.0 - FTINY) { return cval; } }
+    var lrdiff = np.rdiff;
+    var ltdiff = np.tdiff;
+    if ((np.specfl & SP_PURE) != 0u && np.rspec >= FRESTHRESH && (lrdiff > FTINY || ltdiff > FTINY)) {
+        let d = 1.0 - fresne(abs(ldot));
+        lrdiff *= d; ltdiff *= d;
+    }
+    if (ldot > FTINY && lrdiff > FTINY) { cval += np.mcolor * (ldot * omega * lrdiff / PI); }
+    if (ldot < -FTINY && ltdiff > FTINY) { cval += np.mcolor * (-ldot * omega * ltdiff / PI); }
+    if (ldot > FTINY && (np.specfl & (SP_REFL | SP_PURE)) == SP_REFL) {
+        var dtmp = np.alpha2;
+        if ((np.specfl & SP_FLAT) != 0u) { dtmp += (1.0 - P.dj) * omega * (0.25 / PI); }
+        let v = ldir - np.rdir;
+        var d2 = dot(v, np.pnorm);
+        d2 *= d2;
+        let d3 = dot(v, v);
+        let d4 = (d3 - d2) / d2;
+        let d = exp(-d4 / dtmp) * d3 / (PI * d2 * d2 * dtmp);
+        if (d > FTINY) { cval += np.scolor * (d * ldot * omega); }
+    }
+    if (ldot < -FTINY && (np.specfl & (SP_TRAN | SP_PURE)) == SP_TRAN) {
+        let dtmp = np.alpha2 + omega / PI;
+        let d = exp((2.0 * dot(np.prdir, ldir) - 2.0) / dtmp) / (PI * dtmp);
+        if (d > FTINY) { cval += np.mcolor * (d * np.tspec * omega * sqrt(-ldot / np.pdot)); }
+    }
+    return cval;
+}
+
+/// Potential of source `sn` in direction `dir` from `org` (`srcvalue`): the
+/// emitted radiance, or zero if the source's own surface is not hit.
+fn srcvalue(sn: u32, org: vec3f, dir: vec3f) -> vec3f {
+    let b = sb(sn);
+    let f = D[b];
+    let mi = D[b + 3u];
+    if ((f & SDISTANT) != 0u) {
+        if (2.0 * PI * (1.0 - dot(dv3(b + 4u), dir)) > df(b + 19u)) { return vec3f(0.0); }
+    } else {
+        let h = hit_prim(D[b + 2u], org, dir, FHUGE, P.eps);
+        if (!h.ok) { return vec3f(0.0); }
+        if (-dot(dir, h.n) < 0.0) { return vec3f(0.0); }   // back of the emitter
+    }
+    return mcol(mi) * mat_pcol(mi, dir);
+}
+
+/// Transmission along a shadow ray toward source `sn` (the shadow branch of
+/// `raycont` through trans, glass, dielectric, void and illum); zero if blocked.
+fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32) -> vec3f {
+    let b = sb(sn);
+    let sobj = D[b + 1u];
+    let distant = (D[b] & SDISTANT) != 0u;
+    var org = org0; var dir = dir0; var skip = skip0; var skip_inst = skip_inst0;
+    var tr = vec3f(1.0);
+    var bent = false;
+    var cext = vec3f(0.0);
+    for (var it = 0; it < 32; it++) {
+        let h = world_intersect(org, dir, FHUGE, skip, skip_inst);
+        if (h.surf == NONE) {
+            if (!distant) { return vec3f(0.0); }
+            if (bent && 2.0 * PI * (1.0 - dot(dv3(b + 4u), dir)) > df(b + 19u)) { return vec3f(0.0); }
+            if (max(cext.x, max(cext.y, cext.z)) > 0.0) { return vec3f(0.0); }
+            return tr;
+        }
+        let e = cext * h.t;
+        tr *= vec3f(ext1(e.x), ext1(e.y), ext1(e.z));
+        if (D[OFF_SURF + 4u * h.surf + 2u] == sobj && h.inst == NONE) { return tr; }
+        let mi = mat_of(h.modifier);
+        let mt = mtype(mi);
+        var ron = h.normal; var rod = h.rod;
+        let p = org + dir * h.t;
+        let planar = h.kind == K_POLY || h.kind == K_RING || h.kind == K_MESHTRI;
+        if (mt == M_VOID) {
+        } else if (mt == M_NORMAL) {
+            let mf = D[OFF_MAT + 16u * mi + 2u];
+            if ((mf & 2u) == 0u) { return vec3f(0.0); }
+            if (rod < 0.0) { if ((P.flags & 2u) == 0u) { skip = select(NONE, h.surf, planar); skip_inst = h.inst; org = p; continue; } ron = -ron; rod = -rod; }
+            // shade_normal, shadow branch: pure specular transmission only
+            let alpha2 = mp(mi, 1u) * mp(mi, 1u);
+            if (alpha2 > FTINY) { return vec3f(0.0); }
+            var rspec = mp(mi, 0u);
+            let pdot = max(rod, 0.001);
+            if (rspec >= FRESTHRESH) { rspec += fresne(pdot) * (1.0 - rspec); }
+            let trans = mp(mi, 2u) * (1.0 - rspec);
+            let tspec = trans * mp(mi, 3u);
+            if (tspec <= FTINY) { return vec3f(0.0); }
+            tr *= mcol(mi) * mat_pcol(mi, dir) * tspec;
+        } else if (mt == M_GLASS) {
+            if ((P.flags & 2u) == 0u && rod <= 0.0) { skip = select(NONE, h.surf, planar); skip_inst = h.inst; org = p; continue; }
+            var mc = mcol(mi);
+            if (intens(mc) <= 1e-15) { return vec3f(0.0); }
+            mc = max(mc, vec3f(1e-15));
+            if (rod < 0.0) { rod = -rod; }
+            let rindex = mp(mi, 0u);
+            let n2 = rindex * rindex;
+            let cos2 = sqrt((1.0 - 1.0 / n2) + rod * rod / n2);
+            mc = pow(mc, vec3f(1.0 / cos2));
+            let r1e = pow((rod - rindex * cos2) / (rod + rindex * cos2), 2.0);
+            let r1m = pow((1.0 / rod - rindex / cos2) / (1.0 / rod + rindex / cos2), 2.0);
+            let tc = 0.5 * (1.0 - r1e) * (1.0 - r1e) * mc / (1.0 - r1e * r1e * mc * mc)
+                + 0.5 * (1.0 - r1m) * (1.0 - r1m) * mc / (1.0 - r1m * r1m * mc * mc);
+            tr *= tc * mat_pcol(mi, dir);
+        } else if (mt == M_DIELECTRIC) {
+            // refracted shadow ray, absorbed inside
+            var cos1 = rod;
+            var dnorm = ron;
+            var nratio = mp(mi, 0u);
+            let pcd = mat_pcol(mi, dir);
+            if (cos1 < 0.0) { cos1 = -cos1; dnorm = -dnorm; cext = vec3f(0.0); } else { nratio = 1.0 / nratio; cext = extinction(mcol(mi), pcd); }
+            let d2 = 1.0 - nratio * nratio * (1.0 - cos1 * cos1);
+            if (d2 < FTINY) { return vec3f(0.0); }
+            let cos2 = sqrt(d2);
+            let a = (cos1 - nratio * cos2) / (cos1 + nratio * cos2);
+            let bq = (1.0 / cos1 - nratio / cos2) / (1.0 / cos1 + nratio / cos2);
+            let refl = 0.5 * (a * a + bq * bq);
+            tr *= (1.0 - refl) * nratio * nratio;
+            dir = normalize(dir * nratio + dnorm * (nratio * cos1 - cos2));
+            bent = true;
+        } else if (mt == M_ILLUM) {
+            let illumblock = rod > 0.0 && D[b + 23u] != 0u;
+            if (illumblock) { return vec3f(0.0); }
+        } else {
+            return vec3f(0.0);   // another emitter, or opaque
+        }
+        if (cmean(tr) <= 0.0) { return vec3f(0.0); }
+        org = p;
+        skip = select(NONE, h.surf, planar);
+        skip_inst = h.inst;
+    }
+    fail = true;
+    return vec3f(0.0);
+}
+
+fn dist2(a: vec3f, b: vec3f) -> f32 { let d = a - b; return dot(d, d); }
+
+/// Sample direction and solid angle on a partition of source `sn` (`sample_dir`).
+/// Returns (dir, dom) with dom <= 0 for a rejected sample; `dist` gets the distance.
+fn sample_dir(sn: u32, ct: vec3i, sz: vec3i, org: vec3f, nparts: u32, dist: ptr<function, f32>) -> vec4f {
+    let b = sb(sn);
+    let f = D[b];
+    var vpos = vec3f(0.0);
+    if (P.dj > FTINY) {
+        let nn = select(3, 2, (f & SFLAT) != 0u);
+        for (var i = 0; i < nn; i++) { vpos[i] = P.dj * (1.0 - 2.0 * rand()) * f32(sz[i]) / f32(MAXSPART); }
+    }
+    vpos += vec3f(ct) / f32(MAXSPART);
+    if ((f & SCIR) != 0u && (nparts > 1u || P.dj > 0.7)) {
+        var trim: vec3f;
+        if ((f & (SFLAT | SDISTANT)) != 0u) {
+            let d = 1.12837917;
+            trim = vec3f(d * sqrt(1.0 - 0.5 * vpos.y * vpos.y), d * sqrt(1.0 - 0.5 * vpos.x * vpos.x), 0.0);
+        } else {
+            let q = vpos * vpos;
+            let mx = max(q.x, max(q.y, q.z));
+            let sum = q.x + q.y + q.z;
+            let tv = select(0.0, (1.0 / 0.7236) * sqrt(mx / sum), sum > FTINY * FTINY);
+            trim = vec3f(tv);
+        }
+        vpos *= trim;
+    }
+    var dir = dv3(b + 4u) + dv3(b + 10u) * vpos.x + dv3(b + 13u) * vpos.y + dv3(b + 16u) * vpos.z;
+    if ((f & SDISTANT) == 0u) { dir -= org; }
+    let d = length(dir);
+    if (d == 0.0) { return vec4f(0.0); }
+    dir /= d;
+    var dom: f32;
+    if ((f & SFLAT) != 0u) {
+        dom = -dot(dv3(b + 7u), dir) * f32(sz.x * sz.y) / f32(MAXSPART * MAXSPART);
+    } else {
+        dom = f32(sz.x * sz.y) * f32(sz.z) / (64.0 * 64.0 * 64.0);
+    }
+    if ((f & SDISTANT) != 0u) {
+        *dist = FHUGE;
+        return vec4f(dir, dom * df(b + 19u));
+    }
+    if (dom <= 1e-4) { return vec4f(0.0); }
+    *dist = d;
+    return vec4f(dir, dom * df(b + 19u) / (d * d));
+}
+
+/// One source sample: potential, coefficient, shadow test; adds to `acc`.
+fn direct_sample(r: Node, np: NormDat, sn: u32, ct: vec3i, sz: vec3i, nparts: u32) {
+    let b = sb(sn);
+    let f = D[b];
+    var d = 0.0;
+    let s = sample_dir(sn, ct, sz, r.rop, nparts, &d);
+    if (s.w == 0.0) { return; }
+    let dir = s.xyz;
+    let dom = s.w;
+    if ((f & SDISTANT) == 0u && (f & SPROX) != 0u && d > df(b + 21u)) { return; }
+    let coef = dirnorm(np, dir, dom);
+    if (intens(coef) <= 0.0) { return; }
+    let srccol = srcvalue(sn, r.rop, dir);
+    let val = srccol * coef;
+    if (bright(val) <= 0.0) { return; }
+    let skip = select(NONE, r.surf, r.flat || r.kind == K_MESHTRI);
+    let tr = shadow_trans(sn, r.rop, dir, skip, r.inst);
+    if (cmean(srccol * tr) <= FTINY) { return; }
+    acc += r.cp * val * tr;
+}
+
+/// Direct contribution of every source (`direct`; all samples are shadow-tested,
+/// none are skipped by the -dt/-dc heuristic).
+fn direct(r: Node, np: NormDat) {
+    for (var sn = 0u; sn < P.nsrc; sn++) {
+        let b = sb(sn);
+        let f = D[b];
+        // srcskip
+        if ((f & SSKIP) != 0u) { continue; }
+        if ((f & (SPROX | SDISTANT)) == SPROX) {
+            let pr = df(b + 21u) + df(b + 20u);
+            if (dist2(r.rop, dv3(b + 4u)) > pr * pr) { continue; }
+        }
+        let whole_ct = vec3i(0); let whole_sz = vec3i(MAXSPART);
+        if (P.ds <= FTINY || (f & SFLAT) == 0u || (f & SDISTANT) != 0u) {
+            direct_sample(r, np, sn, whole_ct, whole_sz, 1u);
+            continue;
+        }
+        // flat source: flt_partit, iteratively; first ipass counts leaves, second samples
+        if (dot(r.rop - dv3(b + 4u), dv3(b + 7u)) <= 0.0) { continue; }
+        var dv2 = 2.0 * r.weight / P.ds;
+        dv2 *= dv2;
+        let ss0 = dv3(b + 10u); let ss1 = dv3(b + 13u);
+        let du2_0 = dv2 * dot(ss0, ss0);
+        let dv2_0 = dv2 * dot(ss1, ss1);
+        var nparts = 0u;
+        for (var ipass = 0; ipass < 2; ipass++) {
+            // stack of (cent, u, v, du2, dv2, mp, ct, sz)
+            var s_cent: array<vec3f, 8>; var s_u: array<vec3f, 8>; var s_v: array<vec3f, 8>;
+            var s_d: array<vec3f, 8>;  // du2, dv2, mp
+            var s_ct: array<vec3i, 8>; var s_sz: array<vec3i, 8>;
+            var top = 1;
+            s_cent[0] = dv3(b + 4u); s_u[0] = ss0; s_v[0] = ss1; s_d[0] = vec3f(du2_0, dv2_0, f32(MAXSPART));
+            s_ct[0] = whole_ct; s_sz[0] = whole_sz;
+            while (top > 0) {
+                top--;
+                let cent = s_cent[top]; let u = s_u[top]; let v = s_v[top]; let dd = s_d[top];
+                let ct = s_ct[top]; let sz = s_sz[top];
+                let d2 = dist2(r.rop, cent);
+                if (dd.z < 2.0 || (d2 >= dd.x && d2 >= dd.y)) {
+                    if (ipass == 0) { nparts++; } else { direct_sample(r, np, sn, ct, sz, nparts); }
+                    continue;
+                }
+                var lo_ct = ct; var lo_sz = sz; var hi_ct = ct; var hi_sz = sz;
+                var nu = u; var nv = v; var ndu2 = dd.x; var ndv2 = dd.y; var half: vec3f;
+                if (dd.x > dd.y) {
+                    nu = u * 0.5; ndu2 = dd.x * 0.25; half = u * 0.5;
+                    lo_sz.x = sz.x >> 1u; lo_ct.x = ct.x - lo_sz.x; hi_sz.x = sz.x >> 1u; hi_ct.x = ct.x + hi_sz.x;
+                } else {
+                    nv = v * 0.5; ndv2 = dd.y * 0.25; half = v * 0.5;
+                    lo_sz.y = sz.y >> 1u; lo_ct.y = ct.y - lo_sz.y; hi_sz.y = sz.y >> 1u; hi_ct.y = ct.y + hi_sz.y;
+                }
+                let nmp = f32(i32(dd.z) / 2);
+                // push hi first so lo is processed first (recursion order)
+                s_cent[top] = cent + half; s_u[top] = nu; s_v[top] = nv; s_d[top] = vec3f(ndu2, ndv2, nmp); s_ct[top] = hi_ct; s_sz[top] = hi_sz;
+                top++;
+                s_cent[top] = cent - half; s_u[top] = nu; s_v[top] = nv; s_d[top] = vec3f(ndu2, ndv2, nmp); s_ct[top] = lo_ct; s_sz[top] = lo_sz;
+                top++;
+            }
+        }
+    }
+}
+
+// -------- ambient (ambient.rs, -aa 0)
+fn square2disk(sx: f32, sy: f32) -> vec2f {
+    let a = 2.0 * sx - 1.0;
+    let b = 2.0 * sy - 1.0;
+    var r: f32; var phi: f32;
+    if (a > -b) {
+        if (a > b) { r = a; phi = (PI / 4.0) * (b / a); } else { r = b; phi = (PI / 4.0) * (2.0 - a / b); }
+    } else if (a < b) {
+        r = -a; phi = (PI / 4.0) * (4.0 + b / a);
+    } else {
+        r = -b;
+        phi = select(0.0, (PI / 4.0) * (6.0 - a / b), b != 0.0);
+    }
+    r *= 0.9999999;
+    return vec2f(r * cos(phi), r * sin(phi));
+}
+
+/// Indirect irradiance (`multambient` with -aa 0): queue a hemisphere whose
+/// samples are drawn lazily, in the CPU's order.
+fn multambient(aval: vec3f, r: Node, nrm: vec3f) {
+    if (P.ad <= 0 || r.amb_depth >= P.ab) { acc += r.cp * aval * P.av; return; }
+    let rdot = dot(nrm, r.ron);
+    let sgn = select(1.0, -1.0, rdot < 0.0);
+    // samp_hemi's sample count
+    var d = intens(aval);
+    if (d <= FTINY) { return; }
+    var wt = r.weight;
+    d *= 0.8 * r.weight / (f32(P.ad) * P.lw + 1e-20);
+    if (wt > d) { wt = d; }
+    var n = u32(sqrt(f32(P.ad) * wt) + 0.5);
+    if (n < 1u) { n = 1u; }
+    var h: Item;
+    h.kind = IT_HEMI;
+    h.rtype = select(RAMBIENT, TAMBIENT, sgn < 0.0);
+    h.crtype = r.crtype;
+    h.rlvl = r.rlvl;
+    h.org = r.rop;
+    h.weight = r.weight;
+    h.dir = r.dir;
+    h.rmax = r.rmax;
+    h.cp = r.cp;
+    h.dist_before = r.dist_before;
+    h.cext = r.cext;
+    h.amb_depth = r.amb_depth;
+    h.va = r.ron * sgn;
+    h.n = n;
+    h.k = n * n + 1u;
+    h.vd = aval / f32(n * n);
+    h.skip = select(NONE, r.surf, r.flat || r.kind == K_MESHTRI);
+    h.skip_inst = r.inst;
+    h.prot = r.rot;
+    h.roul = 0u;
+    push(h);
+}
+
+/// Pop an ambient hemisphere: set up its frame first (`samp_hemi`), then
+/// generate the next sample (`ambsample`).
+fn hemi_step(hin: Item) {
+    var h = hin;
+    if (h.k == h.n * h.n + 1u) {
+        h.vb = perpendicular(h.va);
+        h.vc = cross(h.va, h.vb);
+        h.k = h.n * h.n;
+    }
+    if (h.k == 0u) { return; }
+    h.k -= 1u;
+    let idx = h.k;
+    if (h.k > 0u) { push(h); }
+    // the parent ray, as rayorigin sees it
+    var r: Node;
+    r.rop = h.org; r.rot = h.prot; r.weight = h.weight; r.rlvl = h.rlvl; r.crtype = h.crtype; r.rmax = h.rmax;
+    r.cext = h.cext; r.amb_depth = h.amb_depth + 1; r.dist_before = h.dist_before; r.cp = h.cp;
+    r.surf = h.skip; r.inst = h.skip_inst; r.flat = true; r.kind = 0u;
+    var c = rayorigin(r, h.rtype, h.vd, true);
+    if (c.weight <= 0.0) { return; }
+    if (!roulette(&c)) { return; }
+    let i = idx / h.n; let j = idx % h.n;
+    let ns = f32(h.n);
+    let s0 = rand(); let s1 = rand();
+    let xy = square2disk((f32(j) + s1) / ns, (f32(i) + s0) / ns);
+    let zd = sqrt(max(1.0 - xy.x * xy.x - xy.y * xy.y, 0.0));
+    c.dir = normalize(h.vb * xy.x + h.vc * xy.y + h.va * zd);
+    push(c);
+}
+
+/// gaussamp's transmitted sample, drawn when popped.
+fn gausst_step(g: Item) {
+    var r: Node;
+    r.rop = g.org; r.rot = g.prot; r.weight = g.weight; r.rlvl = g.rlvl; r.crtype = g.crtype; r.rmax = g.rmax;
+    r.cext = g.cext; r.amb_depth = g.amb_depth; r.dist_before = g.dist_before; r.cp = g.cp;
+    r.surf = g.skip; r.inst = g.skip_inst; r.flat = true; r.kind = 0u;
+    var c = rayorigin(r, TSPECULAR, g.vd, true);
+    if (c.weight <= 0.0) { return; }
+    if (!roulette(&c)) { return; }
+    for (var tr = 0; tr < 10; tr++) {
+        let phi = 2.0 * PI * rand();
+        let rv1 = rand();
+        let d = select(sqrt(g.alpha2 * -log(rv1)), 1.0, rv1 <= FTINY);
+        let dir = g.vc + (g.va * cos(phi) + g.vb * sin(phi)) * d;
+        if (dot(dir, g.dir) >= -FTINY) { continue; }   // g.dir holds ron
+        c.dir = normalize(dir);
+        push(c);
+        return;
+    }
+}
+
+// -------- materials
+fn m_normal(rin: Node, mi: u32) {
+    var r = rin;
+    let mf = D[OFF_MAT + 16u * mi + 2u];
+    let has_trans = (mf & 2u) != 0u;
+    if (r.rod < 0.0) {
+        if ((P.flags & 2u) == 0u) { raytrans(r); return; }
+        r.ron = -r.ron; r.rod = -r.rod;
+    }
+    let pc = mat_pcol(mi, r.dir);
+    shade_normal(r, mcol(mi) * pc, mp(mi, 0u), mp(mi, 1u), (mf & 1u) != 0u, has_trans, mp(mi, 2u), mp(mi, 3u));
+}
+
+fn shade_normal(r: Node, color: vec3f, spec: f32, rough: f32, metal: bool, has_trans: bool, trans: f32, tsp: f32) {
+    var nd: NormDat;
+    nd.mcolor = color; nd.scolor = vec3f(0.0); nd.specfl = 0u; nd.alpha2 = rough * rough; nd.rdiff = 0.0;
+    nd.rspec = spec; nd.trans = 0.0; nd.tdiff = 0.0; nd.tspec = 0.0; nd.pnorm = r.ron; nd.pdot = r.rod;
+    nd.prdir = r.dir; nd.rdir = r.dir;
+    if (nd.alpha2 <= FTINY) { nd.specfl |= SP_PURE; }
+    if (r.flat) { nd.specfl |= SP_FLAT; }
+    if (nd.pdot < 0.001) { nd.pdot = 0.001; }
+    var fest = 0.0;
+    if ((nd.specfl & SP_PURE) != 0u && nd.rspec >= FRESTHRESH) {
+        fest = fresne(nd.pdot);
+        nd.rspec += fest * (1.0 - nd.rspec);
+    }
+    if (has_trans) {
+        nd.trans = trans * (1.0 - nd.rspec);
+        nd.tspec = nd.trans * tsp;
+        nd.tdiff = nd.trans - nd.tspec;
+        if (nd.tspec > FTINY) {
+            nd.specfl |= SP_TRAN;
+            if ((nd.specfl & SP_PURE) == 0u && P.st >= nd.tspec - FTINY) { nd.specfl |= SP_TBLT; }
+            nd.prdir = r.dir;
+        }
+    }
+    nd.rdiff = 1.0 - nd.trans - nd.rspec;
+    if (nd.rspec > FTINY) {
+        nd.specfl |= SP_REFL;
+        if (!metal) {
+            nd.scolor = vec3f(nd.rspec);
+        } else if (fest > FTINY) {
+            nd.scolor = vec3f(fest) + nd.mcolor * (spec * (1.0 - fest));
+        } else {
+            nd.scolor = nd.mcolor * nd.rspec;
+        }
+        if ((nd.specfl & SP_PURE) == 0u && P.st >= nd.rspec - FTINY) { nd.specfl |= SP_RBLT; }
+    }
+    // stack order (LIFO): direct now; then queue, last first: back ambient,
+    // front ambient, gaussamp transmitted, (gaussamp reflected drawn now),
+    // pure reflection, pure transmission.
+    if (!((nd.specfl & SP_PURE) != 0u && nd.rdiff <= FTINY && nd.tdiff <= FTINY)) {
+        direct(r, nd);
+        if (nd.tdiff > FTINY) {
+            let a = select(nd.mcolor * nd.tdiff, nd.mcolor * nd.trans, (nd.specfl & SP_TBLT) != 0u);
+            multambient(a, r, -nd.pnorm);
+        }
+        if (nd.rdiff > FTINY) {
+            var a = nd.mcolor * nd.rdiff;
+            if ((nd.specfl & SP_RBLT) != 0u) { a += nd.scolor; }
+            multambient(a, r, nd.pnorm);
+        }
+        if ((nd.specfl & SP_PURE) == 0u) { gaussamp(r, nd); }
+    }
+    // pure specular reflection
+    if ((nd.specfl & (SP_REFL | SP_PURE | SP_RBLT)) == (SP_REFL | SP_PURE)) {
+        var c = rayorigin(r, REFLECTED, nd.scolor, true);
+        if (c.weight > 0.0) {
+            c.dir = normalize(r.dir + nd.pnorm * (2.0 * nd.pdot));
+            push(c);
+        }
+    }
+    // pure specular transmission
+    if ((nd.specfl & (SP_TRAN | SP_PURE | SP_TBLT)) == (SP_TRAN | SP_PURE)) {
+        var c = rayorigin(r, TRANS, nd.mcolor * nd.tspec, true);
+        if (c.weight > 0.0) {
+            c.dir = nd.prdir;
+            push(c);
+        }
+    }
+}
+
+/// Sample the Gaussian lobes (`gaussamp`, -ss <= 1.5: one sample each).
+fn gaussamp(r: Node, np: NormDat) {
+    let refl = (np.specfl & (SP_REFL | SP_RBLT)) == SP_REFL;
+    let tran = (np.specfl & (SP_TRAN | SP_TBLT)) == SP_TRAN;
+    if (!refl && !tran) { return; }
+    let u = perpendicular(np.pnorm);
+    let v = cross(np.pnorm, u);
+    if (tran) {
+        // drawn after the reflected sample's subtree, as on the CPU
+        var g: Item;
+        g.kind = IT_GAUSST;
+        g.crtype = r.crtype; g.rlvl = r.rlvl; g.org = r.rop; g.weight = r.weight; g.dir = r.ron; g.rmax = r.rmax;
+        g.cp = r.cp; g.dist_before = r.dist_before; g.cext = r.cext; g.amb_depth = r.amb_depth;
+        g.va = u; g.vb = v; g.vc = np.prdir; g.vd = np.mcolor * np.tspec;
+        g.skip = select(NONE, r.surf, r.flat || r.kind == K_MESHTRI); g.skip_inst = r.inst;
+        g.prot = r.rot; g.alpha2 = np.alpha2; g.roul = 0u;
+        push(g);
+    }
+    if (refl) {
+        var c = rayorigin(r, RSPECULAR, np.scolor, true);
+        if (c.weight > 0.0 && roulette(&c)) {
+            for (var tr = 0; tr < 10; tr++) {
+                let phi = 2.0 * PI * rand();
+                var rv1 = rand();
+                let d = select(sqrt(np.alpha2 * -log(rv1)), 1.0, rv1 <= FTINY);
+                let hv = np.pnorm + (u * cos(phi) + v * sin(phi)) * d;
+                let dd = -2.0 * dot(hv, r.dir) / (1.0 + d * d);
+                let dir = r.dir + hv * dd;
+                if (dot(dir, r.ron) <= FTINY) { continue; }
+                c.dir = normalize(dir);
+                push(c);
+                break;
+            }
+        }
+    }
+}
+
+fn m_glass(rin: Node, mi: u32) {
+    var r = rin;
+    if ((P.flags & 2u) == 0u && r.rod <= 0.0) { raytrans(r); return; }
+    var mc = mcol(mi);
+    let hastrans = intens(mc) > 1e-15;
+    if (hastrans) { mc = max(mc, vec3f(1e-15)); }
+    let pc = mat_pcol(mi, r.dir);
+    if (r.rod < 0.0) { r.ron = -r.ron; r.rod = -r.rod; }
+    let pdot = r.rod;
+    let rindex = mp(mi, 0u);
+    let n2 = rindex * rindex;
+    let cos2 = sqrt((1.0 - 1.0 / n2) + pdot * pdot / n2);
+    if (hastrans) { mc = pow(mc, vec3f(1.0 / cos2)); }
+    let r1e = pow((pdot - rindex * cos2) / (pdot + rindex * cos2), 2.0);
+    let r1m = pow((1.0 / pdot - rindex / cos2) / (1.0 / pdot + rindex / cos2), 2.0);
+    // reflection (pushed first: traced after the transmission)
+    let dd = mc * mc;
+    let rc = 0.5 * r1e * (1.0 + (1.0 - 2.0 * r1e) * dd) / (1.0 - r1e * r1e * dd) + 0.5 * r1m * (1.0 + (1.0 - 2.0 * r1m) * dd) / (1.0 - r1m * r1m * dd);
+    var c = rayorigin(r, REFLECTED, rc, true);
+    if (c.weight > 0.0) { c.dir = normalize(r.dir + r.ron * (2.0 * pdot)); push(c); }
+    if (hastrans) {
+        let tc = (0.5 * (1.0 - r1e) * (1.0 - r1e) * mc / (1.0 - r1e * r1e * mc * mc)
+            + 0.5 * (1.0 - r1m) * (1.0 - r1m) * mc / (1.0 - r1m * r1m * mc * mc)) * pc;
+        var t = rayorigin(r, TRANS, tc, true);
+        if (t.weight > 0.0) { t.dir = r.dir; push(t); }
+    }
+}
+
+fn mylog(x: f32) -> f32 { if (x < 1e-38) { return -100.0; } if (x >= 1.0) { return 0.0; } return log(x); }
+fn extinction(c: vec3f, pc: f32) -> vec3f { return -vec3f(mylog(c.x * pc), mylog(c.y * pc), mylog(c.z * pc)); }
+
+/// dielectric (`m_dielectric`): may change this ray's extinction, so it
+/// returns the node with `cp` updated by the caller afterwards.
+fn m_dielectric(rin: Node, mi: u32) {
+    var r = rin;
+    let c1 = mcol(mi);
+    let pc = mat_pcol(mi, r.dir);
+    var cos1 = r.rod;
+    var dnorm = r.ron;
+    var nratio = mp(mi, 0u);
+    var ctrans: vec3f;
+    if (cos1 < 0.0) {
+        cos1 = -cos1; dnorm = -dnorm;
+        r.cext = extinction(c1, pc);
+        ctrans = vec3f(0.0);
+    } else {
+        nratio = 1.0 / nratio;
+        ctrans = extinction(c1, pc);
+    }
+    // the ray's own extinction (rayparticipate) scales everything it returns
+    let e = r.cext * r.rot;
+    r.cp *= vec3f(ext1(e.x), ext1(e.y), ext1(e.z));
+    let d2 = 1.0 - nratio * nratio * (1.0 - cos1 * cos1);
+    var refl = 1.0;
+    var tchild: Item; var have_t = false;
+    if (d2 >= FTINY) {
+        let cos2 = sqrt(d2);
+        let a = (cos1 - nratio * cos2) / (cos1 + nratio * cos2);
+        let b = (1.0 / cos1 - nratio / cos2) / (1.0 / cos1 + nratio / cos2);
+        refl = 0.5 * (a * a + b * b);
+        let trans = (1.0 - refl) * nratio * nratio;
+        tchild = rayorigin(r, REFRACTED, vec3f(trans), true);
+        if (tchild.weight > 0.0) {
+            tchild.dir = normalize(r.dir * nratio + dnorm * (nratio * cos1 - cos2));
+            tchild.cext = ctrans;
+            have_t = true;
+        }
+    }
+    var c = rayorigin(r, REFLECTED, vec3f(refl), true);
+    if (c.weight > 0.0) { c.dir = normalize(r.dir + dnorm * (2.0 * cos1)); push(c); }
+    if (have_t) { push(tchild); }
+}
+
+fn distglow(mi: u32, d: f32) -> bool {
+    return mtype(mi) == M_GLOW && mp(mi, 0u) >= -FTINY && d > mp(mi, 0u);
+}
+
+/// Emitters (`m_light`) for rays that are not shadow rays.
+fn m_light(r: Node, mi: u32) {
+    let mt = mtype(mi);
+    if ((r.crtype & (AMBIENT | SPECULAR)) != 0u && !(r.rod < 0.0 || distglow(mi, r.rot))) { return; }
+    if (mt == M_ILLUM) { raytrans(r); return; }
+    if (!((P.flags & 1u) != 0u || distglow(mi, r.dist_before + r.rot))) { return; }
+    if (r.rod < 0.0) { if ((P.flags & 2u) == 0u) { raytrans(r); } return; }
+    acc += r.cp * mcol(mi) * mat_pcol(mi, r.dir);
+}
+
+/// Shade one node with the material of its modifier (`rayshade` / `raycont`).
+fn rayshade(r: Node, m: u32) {
+    let mi = mat_of(m);
+    let mt = mtype(mi);
+    switch mt {
+        case 0u: { raytrans(r); }
+//#if NORMAL
+        case 1u: { m_normal(r, mi); }
+//#endif
+//#if GLASS
+        case 2u: { m_glass(r, mi); }
+//#endif
+//#if DIELECTRIC
+        case 3u: { m_dielectric(r, mi); }
+//#endif
+        case 4u, 5u, 6u: { m_light(r, mi); }
+        default: { raytrans(r); }
+    }
+}
+
+fn node_from(c: Item) -> Node {
+    var r: Node;
+    r.org = c.org; r.dir = c.dir; r.weight = c.weight; r.rlvl = c.rlvl; r.crtype = c.crtype; r.rmax = c.rmax;
+    r.cext = c.cext; r.amb_depth = c.amb_depth; r.dist_before = c.dist_before; r.cp = c.cp;
+    r.rop = c.org; r.ron = -c.dir; r.rod = 1.0; r.rot = FHUGE; r.surf = NONE; r.inst = NONE; r.kind = 0u; r.flat = false;
+    return r;
+}
+
+/// Trace one ray (`raytrace`): nearest surface, or a distant source, or nothing.
+fn raytrace(c: Item, primary: bool, o: ptr<function, RayOut>) {
+    var r = node_from(c);
+    let tmax = select(FHUGE, r.rmax, r.rmax > FTINY);
+    let h = world_intersect(r.org, r.dir, tmax, c.skip, c.skip_inst);
+    if (h.surf != NONE) {
+        r.rot = h.t; r.rop = r.org + r.dir * h.t; r.ron = h.normal; r.rod = h.rod;
+        r.surf = h.surf; r.inst = h.inst; r.kind = h.kind;
+        r.flat = h.kind == K_POLY || h.kind == K_RING;
+        if (primary) {
+            (*o).dist = h.t; (*o).point = r.rop; (*o).normal = h.normal;
+            (*o).obj = D[OFF_SURF + 4u * h.surf + 2u]; (*o).modifier = h.modifier; (*o).surf = h.surf; (*o).inst = h.inst;
+        }
+        // rayparticipate: the ray's extinction over its length (dielectric handles its own)
+        if (mtype(mat_of(h.modifier)) != M_DIELECTRIC) {
+            let e = r.cext * r.rot;
+            r.cp *= vec3f(ext1(e.x), ext1(e.y), ext1(e.z));
+        }
+        rayshade(r, h.modifier);
+        return;
+    }
+    if (r.rmax > FTINY) { return; }
+    let sn = sourcehit(r.dir, r.crtype);
+    if (sn == NONE) { return; }
+    let sbase = sb(sn);
+    if (primary) { (*o).obj = D[sbase + 1u]; (*o).modifier = D[sbase + 24u]; }
+    m_light(r, D[sbase + 3u]);
+}
+
+@compute @workgroup_size(WG)
+fn render_main(@builtin(global_invocation_id) gid: vec3u) {
+    let i = gid.x;
+    if (i >= P.nrays) { return; }
+    fail = false;
+    let ri = RAYS[i];
+    rs = ri.rng;
+    acc = vec3f(0.0);
+    sp = 0u;
+    var o: RayOut;
+    o.obj = NONE; o.modifier = NONE; o.surf = NONE; o.inst = NONE; o.dist = FHUGE; o.point = ri.org;
+    if (ri.valid == 0u) { o.failed = 0u; o.value = vec3f(0.0); OUT[i] = o; return; }
+    var c: Item;
+    c.kind = IT_RAY; c.rtype = PRIMARY; c.crtype = PRIMARY; c.rlvl = 0; c.org = ri.org; c.weight = 1.0; c.dir = ri.dir;
+    c.rmax = ri.rmax; c.cp = vec3f(1.0); c.dist_before = 0.0; c.cext = vec3f(0.0); c.amb_depth = 0; c.roul = 0u;
+    c.skip = NONE; c.skip_inst = NONE;
+    if (P.mode == 1u) {
+        // -I: a Lambertian surface of reflectance pi at the origin, facing the ray
+        var r = node_from(c);
+        r.org = ri.org + ri.dir * 1.1e-4;
+        r.dir = -ri.dir;
+        r.rot = 1e-5;
+        r.rop = r.org + r.dir * r.rot;
+        r.ron = ri.dir;
+        r.rod = 1.0;
+        o.dist = r.rot; o.point = r.rop; o.normal = r.ron;
+        shade_normal(r, vec3f(PI), 0.0, 0.0, false, false, 0.0, 0.0);
+    } else {
+        push(c);
+    }
+    var first = P.mode != 1u;
+    var guard = 0u;
+    while (sp > 0u && guard < MAXITEMS) {
+        guard++;
+        sp--;
+        var it = st[sp];
+        if (it.kind == IT_HEMI) { hemi_step(it); continue; }
+        if (it.kind == IT_GAUSST) { gausst_step(it); continue; }
+        if (!roulette(&it)) { continue; }
+        raytrace(it, first, &o);
+        first = false;
+    }
+    if (sp > 0u) { fail = true; }
+    let v = acc;
+    if (fail || !(abs(v.x) < 1e30 && abs(v.y) < 1e30 && abs(v.z) < 1e30)) {
+        o.failed = 1u; o.value = vec3f(0.0);
+    } else {
+        o.failed = 0u; o.value = v;
+    }
+    OUT[i] = o;
+}
+//#endif

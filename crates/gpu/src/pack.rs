@@ -1,0 +1,436 @@
+//! The world, materials and sources packed into GPU buffers.
+//!
+//! Precision: the GPU has no f64, so every top-level position is stored in f32
+//! relative to the scene cube centre `C` (origin rebasing): a point `p` is
+//! stored as `p - C`, a plane offset `d = n·p` as `d - n·C`. Instanced
+//! geometries keep their own local frames; their instance transforms absorb
+//! `C`. Bounding boxes are rounded outward. See docs/gpu.md for the layout.
+//!
+//! Buffers: `nodes` (`array<vec4f>`, two per BVH node: `min.xyz, bits(index)`
+//! and `max.xyz, bits(count)`) and `data` (`array<u32>`, every other record,
+//! f32 stored as bits) with the section offsets of [`Offsets`].
+
+use candela_geom::{SurfKind, World, FLAG_MATERIAL, FLAG_TRANSPARENT, NONE};
+use candela_render::modifiers::{Alt, ModKind};
+use candela_render::source::{SCYL, SDISTANT, SSPOT, SVIRTUAL};
+use candela_render::Renderer;
+use candela_scene::{ObjType, Xform};
+use glam::DVec3;
+use std::collections::HashMap;
+
+use crate::GpuError;
+
+/// Word offsets of the sections of the data buffer.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Offsets {
+    pub surf: u32,
+    pub prim: u32,
+    pub poly: u32,
+    pub vert: u32,
+    pub sphere: u32,
+    pub cone: u32,
+    pub ring: u32,
+    pub mtri: u32,
+    pub mvert: u32,
+    pub inst: u32,
+    pub modmap: u32,
+    pub mat: u32,
+    pub pat: u32,
+    pub src: u32,
+}
+
+/// Which kernel features the scene needs.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Features {
+    pub poly: bool,
+    pub sphere: bool,
+    pub cone: bool,
+    pub ring: bool,
+    pub mesh: bool,
+    pub inst: bool,
+    pub normal: bool,
+    pub glass: bool,
+    pub dielectric: bool,
+    pub skybr: bool,
+    pub perez: bool,
+}
+
+/// Everything the kernels read.
+#[derive(Clone, Debug, Default)]
+pub struct Packed {
+    pub nodes: Vec<[f32; 4]>,
+    pub data: Vec<u32>,
+    pub off: Offsets,
+    pub feat: Features,
+    /// The rebasing origin (scene cube centre).
+    pub centre: DVec3,
+    /// Scene cube size.
+    pub size: f64,
+    /// Number of light sources.
+    pub nsrc: u32,
+    /// Global surface index of each geometry's first surface.
+    pub surf_base: Vec<u32>,
+}
+
+fn fb(x: f64) -> u32 { (x as f32).to_bits() }
+
+struct Buf {
+    d: Vec<u32>,
+}
+impl Buf {
+    fn f(&mut self, x: f64) { self.d.push(fb(x)); }
+    fn v(&mut self, v: DVec3) { self.f(v.x); self.f(v.y); self.f(v.z); }
+    fn u(&mut self, x: u32) { self.d.push(x); }
+}
+
+/// Round a box outward when going to f32.
+fn box_f32(min: [f64; 3], max: [f64; 3], shift: DVec3, ext: f64) -> ([f32; 3], [f32; 3]) {
+    let mut a = [0f32; 3];
+    let mut b = [0f32; 3];
+    for k in 0..3 {
+        let lo = min[k] - shift[k];
+        let hi = max[k] - shift[k];
+        let pad = (lo.abs().max(hi.abs()) + ext) * 2e-6;
+        a[k] = (lo - pad) as f32;
+        b[k] = (hi + pad) as f32;
+    }
+    (a, b)
+}
+
+/// Rows `(m[0][j], m[1][j], m[2][j], t_j)` of an affine map `p -> p·m + t`.
+fn xf_rows(x: &Xform, pre: DVec3, post: DVec3) -> [[f32; 4]; 3] {
+    // out = (p + pre)·m + m[3] - post
+    let m = &x.m;
+    let mut r = [[0f32; 4]; 3];
+    for j in 0..3 {
+        let t = m[3][j] + pre.x * m[0][j] + pre.y * m[1][j] + pre.z * m[2][j] - post[j];
+        r[j] = [m[0][j] as f32, m[1][j] as f32, m[2][j] as f32, t as f32];
+    }
+    r
+}
+
+/// Pack the geometry only (enough for the `cast` kernel).
+pub fn pack_geometry(world: &World) -> Result<Packed, GpuError> {
+    let c = DVec3::from_array(world.cube.org) + DVec3::splat(0.5 * world.cube.size);
+    let size = world.cube.size;
+    let mut feat = Features::default();
+    // per-geometry bases
+    let (mut surf_base, mut node_base, mut prim_base) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut poly_base, mut vert_base, mut sph_base, mut cone_base, mut ring_base, mut mtri_base, mut mvert_base, mut inst_base) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut n = [0u32; 10];
+    for (gi, g) in world.geoms.iter().enumerate() {
+        if gi > 0 && !g.instances.is_empty() {
+            return Err(GpuError::Unsupported("instances nested inside instanced octrees".into()));
+        }
+        if g.smooth {
+            // normals/uv only change shading; we use the flat normal (documented)
+        }
+        surf_base.push(n[0]); node_base.push(n[1]); prim_base.push(n[2]); poly_base.push(n[3]);
+        vert_base.push(n[4]); sph_base.push(n[5]); cone_base.push(n[6]); ring_base.push(n[7]);
+        mtri_base.push(n[8]); mvert_base.push(n[9]);
+        inst_base.push(0);
+        n[0] += g.surfaces.len() as u32; n[1] += g.bvh.nodes.len() as u32; n[2] += g.bvh.prims.len() as u32;
+        n[3] += g.polys.len() as u32; n[4] += g.verts.len() as u32; n[5] += g.spheres.len() as u32;
+        n[6] += g.cones.len() as u32; n[7] += g.rings.len() as u32; n[8] += g.mesh_tris.len() as u32;
+        n[9] += g.mesh_verts.len() as u32;
+    }
+    let ninst = world.geoms[0].instances.len() as u32;
+    let mut b = Buf { d: Vec::new() };
+    let mut off = Offsets::default();
+    // surfaces
+    off.surf = b.d.len() as u32;
+    for (gi, g) in world.geoms.iter().enumerate() {
+        for s in &g.surfaces {
+            let k = s.kind();
+            let idx = match k {
+                SurfKind::Polygon => { feat.poly = true; poly_base[gi] + s.index }
+                SurfKind::Sphere | SurfKind::Bubble => { feat.sphere = true; sph_base[gi] + s.index }
+                SurfKind::Cone | SurfKind::Cup | SurfKind::Cylinder | SurfKind::Tube => { feat.cone = true; cone_base[gi] + s.index }
+                SurfKind::Ring => { feat.ring = true; ring_base[gi] + s.index }
+                SurfKind::MeshTri => { feat.mesh = true; mtri_base[gi] + s.index }
+                SurfKind::Instance => { feat.inst = true; s.index }
+            };
+            b.u(s.kind); b.u(idx); b.u(s.obj); b.u(s.modifier);
+        }
+    }
+    off.prim = b.d.len() as u32;
+    for (gi, g) in world.geoms.iter().enumerate() {
+        for &p in &g.bvh.prims { b.u(surf_base[gi] + p); }
+    }
+    let shift = |gi: usize| if gi == 0 { c } else { DVec3::ZERO };
+    off.poly = b.d.len() as u32;
+    for (gi, g) in world.geoms.iter().enumerate() {
+        let sh = shift(gi);
+        for p in &g.polys {
+            let nrm = DVec3::from_array(p.normal);
+            b.v(nrm); b.f(p.offset - nrm.dot(sh)); b.u(vert_base[gi] + p.first); b.u(p.nv); b.u(p.axis); b.u(0);
+        }
+    }
+    off.vert = b.d.len() as u32;
+    for (gi, g) in world.geoms.iter().enumerate() {
+        let sh = shift(gi);
+        for v in &g.verts { b.v(DVec3::from_array(*v) - sh); }
+    }
+    off.sphere = b.d.len() as u32;
+    for (gi, g) in world.geoms.iter().enumerate() {
+        let sh = shift(gi);
+        for s in &g.spheres { b.v(DVec3::from_array(s.c) - sh); b.f(s.r); }
+    }
+    off.cone = b.d.len() as u32;
+    for (gi, g) in world.geoms.iter().enumerate() {
+        let sh = shift(gi);
+        for co in &g.cones {
+            b.v(DVec3::from_array(co.p0) - sh); b.v(DVec3::from_array(co.axis)); b.f(co.len); b.f(co.r0); b.f(co.r1); b.f(co.slant);
+        }
+    }
+    off.ring = b.d.len() as u32;
+    for (gi, g) in world.geoms.iter().enumerate() {
+        let sh = shift(gi);
+        for r in &g.rings { b.v(DVec3::from_array(r.c) - sh); b.v(DVec3::from_array(r.n)); b.f(r.r0); b.f(r.r1); }
+    }
+    off.mtri = b.d.len() as u32;
+    for (gi, g) in world.geoms.iter().enumerate() {
+        let sh = shift(gi);
+        for t in &g.mesh_tris {
+            let nrm = DVec3::from_array(t.normal);
+            for k in 0..3 { b.u(mvert_base[gi] + t.v[k]); }
+            b.u(0); b.v(nrm); b.f(t.offset - nrm.dot(sh));
+        }
+    }
+    off.mvert = b.d.len() as u32;
+    for (gi, g) in world.geoms.iter().enumerate() {
+        let sh = shift(gi);
+        for v in &g.mesh_verts { b.v(DVec3::from_array(v.p) - sh); }
+    }
+    off.inst = b.d.len() as u32;
+    for inst in &world.geoms[0].instances {
+        // world(rebased) -> local: (p + C)·inv ; local -> world(rebased): p·fwd - C
+        for row in xf_rows(&inst.inv, c, DVec3::ZERO) { for x in row { b.d.push(x.to_bits()); } }
+        for row in xf_rows(&inst.fwd, DVec3::ZERO, c) { for x in row { b.d.push(x.to_bits()); } }
+        b.u(node_base[inst.geom as usize]); b.u(inst.modifier); b.u(0); b.u(0);
+    }
+    let _ = (ninst, inst_base);
+    // nodes
+    let mut nodes = Vec::with_capacity(2 * n[1] as usize);
+    for (gi, g) in world.geoms.iter().enumerate() {
+        let sh = shift(gi);
+        let bb = g.bvh.bounds();
+        let ext = if bb.is_empty() { 0.0 } else { (bb.max - bb.min).max_element() };
+        if g.bvh.prims.is_empty() {
+            // an empty geometry: a leaf that nothing can hit
+            nodes.push([1.0, 1.0, 1.0, f32::from_bits(0)]);
+            nodes.push([-1.0, -1.0, -1.0, f32::from_bits(0)]);
+            for _ in 1..g.bvh.nodes.len() { nodes.push([1.0, 1.0, 1.0, f32::from_bits(0)]); nodes.push([-1.0, -1.0, -1.0, f32::from_bits(0)]); }
+            continue;
+        }
+        for nd in &g.bvh.nodes {
+            let (lo, hi) = box_f32(nd.min, nd.max, sh, ext);
+            let index = if nd.count == 0 { node_base[gi] + nd.index } else { prim_base[gi] + nd.index };
+            nodes.push([lo[0], lo[1], lo[2], f32::from_bits(index)]);
+            nodes.push([hi[0], hi[1], hi[2], f32::from_bits(nd.count)]);
+        }
+    }
+    if nodes.is_empty() { nodes.push([1.0; 4]); nodes.push([-1.0; 4]); }
+    // modifier map: rank only (materials filled by pack_render)
+    off.modmap = b.d.len() as u32;
+    for m in 0..world.objects.len() {
+        let f = world.flags.get(m).copied().unwrap_or(FLAG_MATERIAL);
+        let rank = if f & FLAG_MATERIAL == 0 { 0 } else if f & FLAG_TRANSPARENT != 0 { 1 } else { 2 };
+        b.u((rank << 24) | 0xffffff);
+    }
+    off.mat = b.d.len() as u32;
+    off.pat = off.mat;
+    off.src = off.mat;
+    if b.d.is_empty() { b.u(0); }
+    Ok(Packed { nodes, data: b.d, off, feat, centre: c, size, nsrc: 0, surf_base })
+}
+
+/// Key of a GPU material: the material modifier and its pattern.
+type MatKey = (u32, u32);
+
+struct MatBuilder<'a> {
+    rd: &'a Renderer,
+    mats: Vec<[u32; 16]>,
+    pats: Vec<[u32; 24]>,
+    mat_ix: HashMap<MatKey, u32>,
+    pat_ix: HashMap<u32, u32>,
+    feat: Features,
+}
+
+impl<'a> MatBuilder<'a> {
+    fn name(&self, m: u32) -> String {
+        self.rd.world.objects.get(m as usize).map(|o| format!("{} {}", o.otype.name(), o.name)).unwrap_or_else(|| format!("#{m}"))
+    }
+
+    /// A brightfunc we have a kernel for.
+    fn pattern(&mut self, p: u32) -> Result<u32, GpuError> {
+        if let Some(&i) = self.pat_ix.get(&p) { return Ok(i); }
+        let o = &self.rd.world.objects[p as usize];
+        let md = self.rd.mods.get(p).ok_or_else(|| GpuError::Unsupported(format!("modifier {}", self.name(p))))?;
+        let f = match &md.kind {
+            ModKind::Brightfunc(f) => f,
+            _ => return Err(GpuError::Unsupported(format!("{} (only brightfunc sky patterns)", self.name(p)))),
+        };
+        let file = o.sargs.get(1).map(|s| std::path::Path::new(s).file_name().map(|x| x.to_string_lossy().to_string()).unwrap_or_default()).unwrap_or_default();
+        let func = o.sargs.first().cloned().unwrap_or_default();
+        let kind = match (file.as_str(), func.as_str()) {
+            ("skybright.cal", "skybr") => { self.feat.skybr = true; 1 }
+            ("perezlum.cal", "skybright") => { self.feat.perez = true; 2 }
+            _ => return Err(GpuError::Unsupported(format!("{}: function {func} of {file} (GPU sky kernels: skybright.cal skybr, perezlum.cal skybright)", self.name(p)))),
+        };
+        let need = if kind == 1 { 7 } else { 10 };
+        if f.fargs.len() < need { return Err(GpuError::Unsupported(format!("{}: too few real arguments", self.name(p)))); }
+        let mut r = [0u32; 24];
+        r[0] = kind;
+        for k in 0..10 { r[2 + k] = fb(f.fargs.get(k).copied().unwrap_or(0.0)); }
+        if let Some(x) = &f.bxp {
+            if !x.is_identity() {
+                if x.m[3][0] != 0.0 || x.m[3][1] != 0.0 || x.m[3][2] != 0.0 {
+                    // translation does not change directions
+                }
+                r[1] = 1;
+                // function-space direction: d_j = sum_i D_i m[i][j] / sca
+                for j in 0..3 { for i in 0..3 { r[12 + 3 * j + i] = fb(x.m[i][j] / x.sca); } }
+            }
+        }
+        let i = self.pats.len() as u32;
+        self.pats.push(r);
+        self.pat_ix.insert(p, i);
+        Ok(i)
+    }
+
+    /// Resolve a surface modifier into a GPU material (NONE = void).
+    fn resolve(&mut self, m0: u32) -> Result<u32, GpuError> {
+        if m0 == NONE { return Ok(NONE); }
+        let mut pattern = NONE;
+        let mut m = m0;
+        let mut mat = NONE;
+        let mut guard = 0;
+        while m != NONE && guard < 100 {
+            guard += 1;
+            let md = self.rd.mods.get(m).ok_or_else(|| GpuError::Unsupported(format!("modifier {}", self.name(m))))?;
+            if md.is_material() {
+                if mat == NONE { mat = m; } else { break; }
+            } else {
+                if pattern != NONE { return Err(GpuError::Unsupported(format!("more than one pattern on {}", self.name(m0)))); }
+                pattern = self.pattern(m)?;
+            }
+            m = md.omod;
+        }
+        if mat == NONE { return Ok(NONE); }
+        let key = (mat, pattern);
+        if let Some(&i) = self.mat_ix.get(&key) { return Ok(i); }
+        let md = self.rd.mods.get(mat).expect("material");
+        let mut r = [0u32; 16];
+        r[1] = pattern;
+        let set_col = |r: &mut [u32; 16], c: DVec3| { r[4] = fb(c.x); r[5] = fb(c.y); r[6] = fb(c.z); };
+        match &md.kind {
+            ModKind::Normal(nm) => {
+                self.feat.normal = true;
+                r[0] = 1;
+                r[2] = (nm.metal as u32) | ((nm.trans.is_some() as u32) << 1);
+                set_col(&mut r, nm.color);
+                r[7] = fb(nm.spec); r[8] = fb(nm.rough);
+                if let Some((t, ts)) = nm.trans { r[9] = fb(t); r[10] = fb(ts); }
+            }
+            ModKind::Glass { color, rindex } => { self.feat.glass = true; r[0] = 2; set_col(&mut r, *color); r[7] = fb(*rindex); }
+            ModKind::Dielectric { color, rindex } => { self.feat.dielectric = true; r[0] = 3; set_col(&mut r, *color); r[7] = fb(*rindex); }
+            ModKind::Light { color } => { r[0] = 4; set_col(&mut r, *color); }
+            ModKind::Illum { color, alt } => {
+                if let Alt::Mod(_) = alt { return Err(GpuError::Unsupported(format!("{} with an alternate material", self.name(mat)))); }
+                r[0] = 5; set_col(&mut r, *color);
+            }
+            ModKind::Glow { color, maxrad } => { r[0] = 6; set_col(&mut r, *color); r[7] = fb(*maxrad); }
+            _ => return Err(GpuError::Unsupported(format!("material {}", self.name(mat)))),
+        }
+        let i = self.mats.len() as u32;
+        self.mats.push(r);
+        self.mat_ix.insert(key, i);
+        Ok(i)
+    }
+}
+
+/// Check the render settings the kernels implement.
+pub fn check_params(rd: &Renderer) -> Result<(), GpuError> {
+    let p = &rd.params;
+    if p.ab > 0 && p.aa > 1e-7 { return Err(GpuError::Unsupported(format!("-aa {} (the GPU does pure Monte Carlo ambient: use -aa 0)", p.aa))); }
+    if p.me.iter().any(|&x| x != 0.0) || p.ma.iter().any(|&x| x != 0.0) { return Err(GpuError::Unsupported("participating media (-me/-ma)".into())); }
+    if !p.amb_list.is_empty() { return Err(GpuError::Unsupported("-ae/-ai ambient lists".into())); }
+    if p.irradiance { return Err(GpuError::Unsupported("-i (irradiance at the first surface); -I is supported".into())); }
+    if p.ss > 1.5 { return Err(GpuError::Unsupported(format!("-ss {} (one specular sample per lobe on the GPU)", p.ss))); }
+    if p.ss < 1.0 { return Err(GpuError::Unsupported(format!("-ss {} below 1", p.ss))); }
+    if rd.has_antimatter { return Err(GpuError::Unsupported("antimatter".into())); }
+    if p.dr > 0 && rd.sources.list.iter().any(|s| s.flags & SVIRTUAL != 0) { return Err(GpuError::Unsupported("virtual sources (mirrors)".into())); }
+    Ok(())
+}
+
+/// Pack geometry, materials, patterns and sources for the path tracer.
+pub fn pack_render(rd: &Renderer) -> Result<Packed, GpuError> {
+    check_params(rd)?;
+    let world = &rd.world;
+    let mut pk = pack_geometry(world)?;
+    let mut mb = MatBuilder { rd, mats: Vec::new(), pats: Vec::new(), mat_ix: HashMap::new(), pat_ix: HashMap::new(), feat: pk.feat };
+    // used modifiers
+    let mut used: Vec<u32> = Vec::new();
+    for g in &world.geoms {
+        for s in &g.surfaces { if s.kind() != SurfKind::Instance { used.push(s.modifier); } }
+        for i in &g.instances { used.push(i.modifier); }
+    }
+    for s in &rd.sources.list {
+        if let Some(m) = world.objects[s.obj as usize].modifier { used.push(m as u32); }
+    }
+    for &d in &world.distant {
+        if let Some(m) = world.objects[d as usize].modifier { used.push(m as u32); }
+    }
+    used.sort_unstable();
+    used.dedup();
+    for &m in &used {
+        if m == NONE { continue; }
+        let gm = mb.resolve(m)?;
+        let w = &mut pk.data[(pk.off.modmap + m) as usize];
+        *w = (*w & 0xff00_0000) | (gm & 0xffffff);
+    }
+    // sources
+    let mut src = Vec::new();
+    for s in &rd.sources.list {
+        if s.flags & SSPOT != 0 || s.spot.is_some() { return Err(GpuError::Unsupported("spotlights".into())); }
+        if s.flags & SCYL != 0 { return Err(GpuError::Unsupported("cylinder light sources".into())); }
+        if s.flags & SVIRTUAL != 0 { return Err(GpuError::Unsupported("virtual sources".into())); }
+        let om = world.objects[s.obj as usize].modifier.map(|m| m as u32).unwrap_or(NONE);
+        let gm = mb.resolve(om)?;
+        let mut r = [0u32; 28];
+        let distant = s.flags & SDISTANT != 0;
+        let sh = if distant { DVec3::ZERO } else { pk.centre };
+        r[0] = s.flags;
+        r[1] = s.obj;
+        r[2] = if distant || s.surf == usize::MAX { NONE } else { pk.surf_base[0] + s.surf as u32 };
+        r[3] = gm;
+        let put = |r: &mut [u32; 28], at: usize, v: DVec3| { r[at] = fb(v.x); r[at + 1] = fb(v.y); r[at + 2] = fb(v.z); };
+        put(&mut r, 4, s.sloc - sh);
+        put(&mut r, 7, s.snorm);
+        put(&mut r, 10, s.ss[0]);
+        put(&mut r, 13, s.ss[1]);
+        put(&mut r, 16, s.ss[2]);
+        r[19] = fb(s.ss2);
+        r[20] = fb(s.srad);
+        r[21] = fb(s.prox);
+        let mk = rd.mods.get(s.mat).map(|m| &m.kind);
+        r[22] = match mk { Some(ModKind::Illum { alt, .. }) => !matches!(alt, Alt::Mod(_)) as u32, Some(_) => 0, None => 1 };
+        r[23] = matches!(rd.mods.get(s.mat).map(|m| m.otype), Some(ObjType::Illum) | Some(ObjType::Glow)) as u32;
+        r[24] = om;
+        src.push(r);
+    }
+    let mut d = std::mem::take(&mut pk.data);
+    pk.off.mat = d.len() as u32;
+    for m in &mb.mats { d.extend_from_slice(m); }
+    pk.off.pat = d.len() as u32;
+    for p in &mb.pats { d.extend_from_slice(p); }
+    pk.off.src = d.len() as u32;
+    for s in &src { d.extend_from_slice(s); }
+    d.push(0);
+    pk.data = d;
+    pk.nsrc = src.len() as u32;
+    pk.feat = mb.feat;
+    Ok(pk)
+}
