@@ -157,28 +157,30 @@ impl World {
         let g = &self.geoms[gi as usize];
         if g.bvh.prims.is_empty() { return; }
         let inv = DVec3::new(1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z);
-        let mut stack = [0u32; 64];
-        let mut sp = 1;
-        stack[0] = 0;
+        let mut stack = [(0u32, 0.0f64); 64];
+        let mut sp = 0;
+        match ray_box(&g.bvh.nodes[0], org, inv, best.t + FTINY) {
+            Some(t0) => { stack[0] = (0, t0); sp = 1; }
+            None => {}
+        }
         while sp > 0 {
             sp -= 1;
-            let node = &g.bvh.nodes[stack[sp] as usize];
-            if ray_box(node, org, inv, best.t + FTINY).is_none() { continue; }
+            let (ni, tnear) = stack[sp];
+            if tnear > best.t + FTINY { continue; }
+            let node = &g.bvh.nodes[ni as usize];
             if node.count == 0 {
                 let l = node.index;
                 let r = l + 1;
-                let ln = &g.bvh.nodes[l as usize];
-                let rn = &g.bvh.nodes[r as usize];
-                let dl = ray_box(ln, org, inv, best.t + FTINY);
-                let dr = ray_box(rn, org, inv, best.t + FTINY);
+                let dl = ray_box(&g.bvh.nodes[l as usize], org, inv, best.t + FTINY);
+                let dr = ray_box(&g.bvh.nodes[r as usize], org, inv, best.t + FTINY);
                 match (dl, dr) {
                     (Some(a), Some(b)) => {
                         if sp + 2 > stack.len() { continue; }
-                        if a <= b { stack[sp] = r; stack[sp + 1] = l; } else { stack[sp] = l; stack[sp + 1] = r; }
+                        if a <= b { stack[sp] = (r, b); stack[sp + 1] = (l, a); } else { stack[sp] = (l, a); stack[sp + 1] = (r, b); }
                         sp += 2;
                     }
-                    (Some(_), None) => { if sp < stack.len() { stack[sp] = l; sp += 1; } }
-                    (None, Some(_)) => { if sp < stack.len() { stack[sp] = r; sp += 1; } }
+                    (Some(a), None) => { if sp < stack.len() { stack[sp] = (l, a); sp += 1; } }
+                    (None, Some(b)) => { if sp < stack.len() { stack[sp] = (r, b); sp += 1; } }
                     (None, None) => {}
                 }
                 continue;
