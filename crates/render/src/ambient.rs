@@ -757,3 +757,49 @@ fn ambdirgrad(hp: &Hemi, rop: DVec3, uv: &[DVec3; 2]) -> [f64; 2] {
     let n2 = (hp.ns * hp.ns) as f64;
     [s[0] / n2, s[1] / n2]
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The stratified square→disk→hemisphere map is cosine-weighted: with
+    /// z = cos θ, z² is uniform on [0,1). Chi-square over 20 bins.
+    #[test]
+    fn hemisphere_samples_are_cosine_weighted() {
+        let mut rng = crate::rng::Rng::for_ray(7, 3);
+        let ns = 16;
+        let mut bins = [0u32; 20];
+        let mut n = 0;
+        for _ in 0..200 {
+            for i in 0..ns {
+                for j in 0..ns {
+                    let (x, y) = square2disk((j as f64 + rng.f64()) / ns as f64, (i as f64 + rng.f64()) / ns as f64);
+                    let z2 = 1.0 - x * x - y * y;
+                    bins[((z2 * 20.0) as usize).min(19)] += 1;
+                    n += 1;
+                }
+            }
+        }
+        let e = n as f64 / 20.0;
+        let chi: f64 = bins.iter().map(|&b| (b as f64 - e).powi(2) / e).sum();
+        // 19 degrees of freedom: 99.9% quantile 43.8
+        assert!(chi < 43.8, "chi2 = {chi}, bins {bins:?}");
+    }
+
+    /// Azimuth is uniform too.
+    #[test]
+    fn hemisphere_azimuth_uniform() {
+        let mut rng = crate::rng::Rng::for_ray(9, 1);
+        let mut bins = [0u32; 16];
+        let n = 64_000;
+        for _ in 0..n {
+            let (x, y) = square2disk(rng.f64(), rng.f64());
+            let a = y.atan2(x) + PI;
+            bins[((a / (2.0 * PI) * 16.0) as usize).min(15)] += 1;
+        }
+        let e = n as f64 / 16.0;
+        let chi: f64 = bins.iter().map(|&b| (b as f64 - e).powi(2) / e).sum();
+        // 15 dof: 99.9% quantile 37.7
+        assert!(chi < 37.7, "chi2 = {chi}");
+    }
+}
