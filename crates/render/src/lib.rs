@@ -117,9 +117,10 @@ pub struct Renderer {
 /// Load the function library: rayinit.cal along RAYPATH, then `-f`/`-e` definitions.
 pub fn load_cal(params: &RenderParams, raypath: &RayPath) -> Result<CalLibrary, SceneError> {
     let mut cal = CalLibrary::new();
-    match raypath.find("rayinit.cal") {
-        Some(p) => cal.load_file(&p).map_err(|e| SceneError::Other(format!("rayinit.cal: {e}")))?,
-        None => return Err(SceneError::Other("cannot find rayinit.cal along RAYPATH (set RAYPATH to include Radiance's library)".into())),
+    // rayinit.cal is only needed by scenes with function files; without it those
+    // fail when their expressions are compiled (undefined A1, PI, ...).
+    if let Some(p) = raypath.find("rayinit.cal") {
+        cal.load_file(&p).map_err(|e| SceneError::Other(format!("rayinit.cal: {e}")))?;
     }
     for (is_file, text) in &params.cal_defs {
         if *is_file {
