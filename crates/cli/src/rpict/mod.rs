@@ -49,6 +49,10 @@ const MAXDIV: i32 = 16;
 /// Pixels per sampling band (about): bigger bands give bigger batches.
 const BAND_PIXELS: usize = 1 << 16;
 
+/// Smallest batch per worker thread: when fewer pixels are certainly needed,
+/// likely ones are traced as well.
+const BATCH_PER_THREAD: usize = 64;
+
 /// A fatal error: message (full text, no newline) and exit code.
 struct Fail {
     msg: String,
@@ -467,7 +471,8 @@ impl Run {
         let p = Params { maxdiff: fr.pt, use_z: fr.use_z };
         let mut st = WalkState::new(hres, (vres - 1 - done) as i32, self.psample, self.nc);
         let nbars = (BAND_PIXELS / hres / st.ystep.max(1) as usize).max(1);
-        let (mut rounds_total, mut traced_total, mut chunks) = (0usize, 0usize, 0usize);
+        let batch_min = std::env::var("CANDELA_RPICT_BATCH").ok().and_then(|v| v.parse().ok()).unwrap_or((BATCH_PER_THREAD * rd.threads.max(1)).max(256));
+        let (mut rounds_total, mut traced_total, mut chunks, mut used_total) = (0usize, 0usize, 0usize, 0usize);
         let mut zbuf: Vec<u8> = Vec::with_capacity(hres * 4);
         let mut scan: Vec<[f32; 3]> = vec![[0.0; 3]; hres];
         let mut failed: std::collections::HashSet<(i32, i32)> = Default::default();
@@ -482,12 +487,24 @@ impl Run {
                 if memo.requests.is_empty() {
                     break o;
                 }
-                let req = std::mem::take(&mut memo.requests);
+                // what is needed, topped up with likely needs (guesses) to
+                // keep a batch big enough for all threads
+                let mut req = std::mem::take(&mut memo.requests);
+                let nreq = req.len();
+                if req.len() < batch_min {
+                    let want = batch_min - req.len();
+                    req.extend(memo.guesses.iter().filter(|&&(x, y)| !memo.is_known(x, y)).take(want));
+                    req.sort_unstable();
+                    req.dedup();
+                }
                 traced_total += req.len();
                 self.trace_pixels(backend, fr, &req, &mut memo, conv);
+                req.truncate(0);
+                let _ = nreq;
                 memo.requests = req;
             };
             chunks += 1;
+            used_total += memo.uses;
             // failed pixels used by the walk (a band's last base line is
             // output with the next band, so marks carry over)
             failed.extend(memo.failed_used.iter().copied());
@@ -527,7 +544,7 @@ impl Run {
             self.report();
         }
         if self.stats {
-            eprintln!("rpict: stats: {hres}x{vres}, {chunks} bands, {rounds_total} rounds, {traced_total} pixels traced ({:.1}%)",
+            eprintln!("rpict: stats: {hres}x{vres}, {chunks} bands, {rounds_total} rounds, {traced_total} pixels traced ({:.1}%), {used_total} used",
                 100.0 * traced_total as f64 / (hres * vres) as f64);
         }
         Ok(())
@@ -551,7 +568,7 @@ impl Run {
         self.nrays += rays.len() as u64;
         for (t, &k) in res.iter().zip(&which) {
             let (x, y) = req[k];
-            let s = if t.failed { Samp { c: [0.0; 3], z: t.dist_eff as f32 } } else { Samp { c: conv.apply(t.value), z: t.dist_eff as f32 } };
+            let s = Samp { c: if t.failed { [0.0; 3] } else { conv.apply(t.value) }, z: t.dist_eff as f32, ph: false, tent: false };
             memo.set(x, y, s, t.failed);
         }
     }

@@ -31,7 +31,15 @@ pub struct Samp {
     pub c: [f32; 3],
     /// Depth (`float` z value).
     pub z: f32,
+    /// Placeholder: a pixel not traced yet, or interpolated from one.
+    pub ph: bool,
+    /// Tentative: the walk's decisions leading to this value may still change
+    /// (they rest on sample counts not final yet).
+    pub tent: bool,
 }
+
+/// Placeholder for a base sample not traced yet.
+const UNKNOWN: Samp = Samp { c: [0.0; 3], z: 0.0, ph: true, tent: false };
 
 /// Radiance's `bigdiff(c1, c2, md)` on single-precision colours.
 #[inline]
@@ -48,20 +56,25 @@ pub struct Memo {
     /// Highest row held.
     pub yhi: i32,
     vals: Vec<Option<Samp>>,
-    requested: Vec<bool>,
-    /// Pixels requested in the current round, in walk order.
+    /// Per pixel: 0 = not asked for this round, 1 = guessed, 2 = requested.
+    requested: Vec<u8>,
+    /// Pixels the current round needs (decisions on final data), in walk order.
     pub requests: Vec<(i32, i32)>,
+    /// Pixels the current round would need if its tentative decisions hold.
+    pub guesses: Vec<(i32, i32)>,
     /// Pixels whose computation failed (marked in the output).
     pub failed: Vec<bool>,
     /// Failed pixels whose traced value the current round used, as `(x, y)`.
     pub failed_used: Vec<(i32, i32)>,
+    /// Traced values the current round used (pixel computations of the walk).
+    pub uses: usize,
 }
 
 impl Memo {
     /// An empty memo for rows `ylo..=yhi`.
     pub fn new(xres: usize, ylo: i32, yhi: i32) -> Memo {
         let n = xres * (yhi - ylo + 1).max(0) as usize;
-        Memo { xres, ylo, yhi, vals: vec![None; n], requested: vec![false; n], requests: Vec::new(), failed: vec![false; n], failed_used: Vec::new() }
+        Memo { xres, ylo, yhi, vals: vec![None; n], requested: vec![0; n], requests: Vec::new(), guesses: Vec::new(), failed: vec![false; n], failed_used: Vec::new(), uses: 0 }
     }
 
     #[inline]
@@ -80,32 +93,51 @@ impl Memo {
         }
     }
 
+    /// Has this pixel been traced?
+    pub fn is_known(&self, x: i32, y: i32) -> bool {
+        self.idx(x, y).map(|i| self.vals[i].is_some()).unwrap_or(false)
+    }
+
     /// Start a new round: forget the requests of the last one.
     pub fn new_round(&mut self) {
-        for &(x, y) in &self.requests {
+        for &(x, y) in self.requests.iter().chain(self.guesses.iter()) {
             if let Some(i) = self.idx(x, y) {
-                self.requested[i] = false;
+                self.requested[i] = 0;
             }
         }
         self.requests.clear();
+        self.guesses.clear();
         self.failed_used.clear();
+        self.uses = 0;
     }
 
-    /// `pixvalue`: the traced value, or record a request and return `ph`.
+    /// `pixvalue`: the traced value, or record a request (a guess if not
+    /// `sure`) and return the placeholder `ph`.
     #[inline]
-    fn pix(&mut self, x: i32, y: i32, ph: Samp) -> Samp {
+    fn pix(&mut self, x: i32, y: i32, ph: Samp, sure: bool) -> Samp {
         match self.idx(x, y) {
             Some(i) => match self.vals[i] {
-                Some(s) => {
-                    if self.failed[i] {
-                        self.failed_used.push((x, y));
+                Some(mut s) => {
+                    if sure {
+                        self.uses += 1;
+                        if self.failed[i] {
+                            self.failed_used.push((x, y));
+                        }
                     }
+                    s.tent = !sure;
                     s
                 }
                 None => {
-                    if !self.requested[i] {
-                        self.requested[i] = true;
-                        self.requests.push((x, y));
+                    let want = if sure { 2 } else { 1 };
+                    if self.requested[i] < want {
+                        // (a pixel guessed earlier this round may be needed now:
+                        // it is then in both lists)
+                        self.requested[i] = want;
+                        if sure {
+                            self.requests.push((x, y));
+                        } else {
+                            self.guesses.push((x, y));
+                        }
                     }
                     ph
                 }
@@ -136,7 +168,7 @@ pub struct WalkState {
     /// Horizontal step `hstep`.
     pub hstep: i32,
     /// Sample densities of the last base line (`sampdens`), if `hstep > 2`.
-    pub sd: Option<Vec<i32>>,
+    pub sd: Option<Vec<(i32, bool)>>,
     /// `fillscanline`'s call counter (static in Radiance: it runs on across frames).
     pub nc: u64,
     /// True once the first base line has been computed.
@@ -150,7 +182,7 @@ impl WalkState {
     pub fn new(xres: usize, ypos: i32, psample: i32, nc: u64) -> WalkState {
         let hstep = (psample * 140 + 49) / 99;
         let ystep = (psample * 99 + 70) / 140;
-        let sd = if hstep > 2 { Some(vec![hstep; xres / hstep as usize + 3]) } else { None };
+        let sd = if hstep > 2 { Some(vec![(hstep, true); xres / hstep as usize + 3]) } else { None };
         WalkState { top: vec![Samp::default(); xres], ypos, ystep, hstep, sd, nc, started: false, done: false }
     }
 
@@ -247,15 +279,16 @@ struct Walker<'a> {
 
 impl Walker<'_> {
     /// `fillscanline`: base samples of row `y` and the refinement between them.
-    fn fillscanline(&mut self, line: &mut [Samp], sd: &mut Option<Vec<i32>>, y: i32, xstep0: i32, nc: &mut u64) {
+    /// Counts travel with a flag saying whether they are final (`sure`).
+    fn fillscanline(&mut self, line: &mut [Samp], sd: &mut Option<Vec<(i32, bool)>>, y: i32, xstep0: i32, nc: &mut u64) {
         let xres = line.len() as i32;
         if xres == 0 {
             return;
         }
         let mut xstep = xstep0;
-        let mut bl = xstep;
-        let mut b = xstep;
-        line[0] = self.m.pix(0, y, Samp::default());
+        let mut bl = (xstep, true);
+        let mut b = (xstep, true);
+        line[0] = self.m.pix(0, y, UNKNOWN, true);
         *nc += 1;
         let odd = *nc & 1 == 1;
         let mut i = if odd { xstep } else { xstep / 2 };
@@ -265,17 +298,17 @@ impl Walker<'_> {
                 xstep += xres - 1 - i;
                 i = xres - 1;
             }
-            line[i as usize] = self.m.pix(i, y, Samp::default());
+            line[i as usize] = self.m.pix(i, y, UNKNOWN, true);
             if let Some(sd) = sd.as_ref() {
-                let a = sd.get(k).copied().unwrap_or(0);
-                let c = sd.get(k + 1).copied().unwrap_or(0);
-                b = a.max(c);
+                let a = sd.get(k).copied().unwrap_or((0, true));
+                let c = sd.get(k + 1).copied().unwrap_or((0, true));
+                b = (a.0.max(c.0), a.1 && c.1);
             }
             if i <= xstep {
-                b = self.fillsample(&mut line[0..=i as usize], 0, y, i, 0, b / 2);
+                b = self.fillsample(&mut line[0..=i as usize], 0, y, i, 0, b.0 / 2, b.1);
             } else {
                 let s = (i - xstep) as usize;
-                b = self.fillsample(&mut line[s..=i as usize], i - xstep, y, xstep, 0, b / 2);
+                b = self.fillsample(&mut line[s..=i as usize], i - xstep, y, xstep, 0, b.0 / 2, b.1);
             }
             if let Some(sd) = sd.as_mut() {
                 if let Some(e) = sd.get_mut(k) {
@@ -297,11 +330,11 @@ impl Walker<'_> {
     fn fillscanbar(&mut self, bar: &mut [Vec<Samp>], y: i32, ysize: usize) {
         let xres = bar[0].len();
         let mut vline = vec![Samp::default(); ysize + 1];
-        let mut b = ysize as i32;
+        let mut b = (ysize as i32, true);
         for i in 0..xres {
             vline[0] = bar[0][i];
             vline[ysize] = bar[ysize][i];
-            b = self.fillsample(&mut vline, i as i32, y, 0, ysize as i32, b / 2);
+            b = self.fillsample(&mut vline, i as i32, y, 0, ysize as i32, b.0 / 2, b.1);
             for j in 1..ysize {
                 bar[j][i] = vline[j];
             }
@@ -309,17 +342,19 @@ impl Walker<'_> {
     }
 
     /// `fillsample`: compute or interpolate the midpoint of `col[0]..col[len]`
-    /// and recurse; returns the number of pixels computed.
-    fn fillsample(&mut self, col: &mut [Samp], x: i32, y: i32, xlen: i32, ylen: i32, b: i32) -> i32 {
+    /// and recurse; returns the number of pixels computed, and whether that
+    /// number is final. `bsure` says whether the carry-over `b` is final.
+    #[allow(clippy::too_many_arguments)]
+    fn fillsample(&mut self, col: &mut [Samp], x: i32, y: i32, xlen: i32, ylen: i32, b: i32, bsure: bool) -> (i32, bool) {
         let len = if xlen > 0 { xlen } else { ylen };
         if len <= 1 {
-            return 0;
+            return (0, true);
         }
         let l = len as usize;
         let h = l >> 1;
         let (a, e) = (col[0], col[l]);
         let zdiff = self.p.use_z && 2.0 * ((a.z - e.z).abs() as f64) > self.p.maxdiff * ((a.z + e.z) as f64);
-        // interpolated value (also the placeholder for a pixel not yet traced)
+        // interpolated value (also the placeholder for a pixel not traced yet)
         let ratio = h as f64 / l as f64;
         let mut m = e;
         for c in 0..3 {
@@ -332,16 +367,30 @@ impl Walker<'_> {
             m.c[c] += t;
         }
         m.z = (m.z as f64 + a.z as f64 * r2) as f32;
-        let mut ncut = 0;
-        if b > 0 || zdiff || bigdiff(&a.c, &e.c, self.p.maxdiff) {
-            col[h] = self.m.pix(x + (xlen >> 1), y + (ylen >> 1), m);
-            ncut = 1;
+        m.ph = a.ph || e.ph;
+        m.tent = a.tent || e.tent;
+        let diff = zdiff || bigdiff(&a.c, &e.c, self.p.maxdiff);
+        let compute = b > 0 || diff;
+        // the decision is final if b is final and (forced or) both values
+        // are known and final
+        let sure = bsure && (b > 0 || (!m.ph && !m.tent));
+        let ncut = if compute && (sure || !m.ph) {
+            // computed; when not final, on real (if tentative) values: a guess
+            let mut ph = m;
+            ph.ph = true;
+            ph.tent = !sure;
+            col[h] = self.m.pix(x + (xlen >> 1), y + (ylen >> 1), ph, sure);
+            1
         } else {
+            // interpolated, or (on placeholders) a guess without a request:
+            // those placeholders come from pending requests
             col[h] = m;
-        }
-        ncut += self.fillsample(&mut col[0..=h], x, y, xlen >> 1, ylen >> 1, (b - 1) / 2);
-        ncut += self.fillsample(&mut col[h..=l], x + (xlen >> 1), y + (ylen >> 1), xlen - (xlen >> 1), ylen - (ylen >> 1), b / 2);
-        ncut
+            col[h].tent |= !sure;
+            compute as i32
+        };
+        let (n1, s1) = self.fillsample(&mut col[0..=h], x, y, xlen >> 1, ylen >> 1, (b - 1) / 2, bsure);
+        let (n2, s2) = self.fillsample(&mut col[h..=l], x + (xlen >> 1), y + (ylen >> 1), xlen - (xlen >> 1), ylen - (ylen >> 1), b / 2, bsure);
+        (ncut + n1 + n2, sure && s1 && s2)
     }
 }
 
@@ -383,7 +432,7 @@ mod tests {
 
     fn field(x: i32, y: i32) -> Samp {
         let v = if (x - 20).pow(2) + (y - 15).pow(2) < 64 { 5.0 } else { 1.0 + 0.01 * x as f32 };
-        Samp { c: [v, v * 0.5, v * 0.25], z: 1.0 }
+        Samp { c: [v, v * 0.5, v * 0.25], z: 1.0, ph: false, tent: false }
     }
 
     #[test]
