@@ -263,8 +263,9 @@ fn radcheck(shared: &Path, rad: Option<&Path>, case: &str, set: &str, kind: &str
     let mut note = String::new();
     if r.timed_out {
         note = format!("timed out after {:.0} s", limit.as_secs_f64());
-    } else if r.code != Some(0) {
-        // the first fatal/error line of the candidate, else radcheck's own verdict
+    } else if r.code != Some(0) && !last.contains("bias=") {
+        // not a statistical verdict (those are in the columns): the candidate's first
+        // fatal/error line, else radcheck's own words
         note = err.lines().find(|l| l.contains("fatal") || l.contains("rror")).map(|l| l.trim().to_string())
             .unwrap_or_else(|| last.split(": FAIL: ").nth(1).unwrap_or(&last).to_string());
         if note.len() > 160 {
@@ -297,7 +298,7 @@ fn corpus_rtrace() {
     let mut skipped = 0;
     let mut passed = 0;
     let t_all = Instant::now();
-    let header = format!("{:<15} {:<8} {:<4} {:>8} {:>16} {:>15} {:<6} {:>8}  {}\n", "case", "set", "kind", "bias", "scatter (rad.)", "limits b / s", "result", "wall s", "expected / note");
+    let header = format!("{:<15} {:<8} {:<4} {:>8} {:>16} {:>16} {:<6} {:>8}  {}\n", "case", "set", "kind", "bias", "scatter (rad.)", "limits b / s", "result", "wall s", "expected / note");
     table.push_str(&header);
     say(&format!("\ncorpus rtrace: candela {} vs Radiance 6.0a references in {}{}\n{header}", candela(), corpus.display(), if full { " (full corpus)" } else { "" }));
     let mut seen = std::collections::BTreeSet::new();
@@ -324,7 +325,7 @@ fn corpus_rtrace() {
             let in_ci = e.get("ci").map(|v| v != "false").unwrap_or(true);
             if !in_ci && !full {
                 skipped += 1;
-                let line = format!("{case:<15} {set:<8} {kind:<4} {:>8} {:>16} {:>15} {:<6} {:>8}  skipped: ci = false (CANDELA_FULL_CORPUS=1 runs it){}\n", "", "", "", "SKIP", "",
+                let line = format!("{case:<15} {set:<8} {kind:<4} {:>8} {:>16} {:>16} {:<6} {:>8}  skipped: ci = false (CANDELA_FULL_CORPUS=1 runs it){}\n", "", "", "", "SKIP", "",
                     if want_pass { String::new() } else { format!("; expected fail: {reason}") });
                 table.push_str(&line);
                 say(&line);
@@ -360,7 +361,7 @@ fn corpus_rtrace() {
             if c.pass {
                 passed += 1;
             }
-            let line = format!("{case:<15} {set:<8} {kind:<4} {:>8} {:>16} {:>15} {result:<6} {:>8.1}  {verdict}\n", c.bias, c.scatter, c.limit, c.wall);
+            let line = format!("{case:<15} {set:<8} {kind:<4} {:>8} {:>16} {:>16} {result:<6} {:>8.1}  {verdict}\n", c.bias, c.scatter, c.limit, c.wall);
             table.push_str(&line);
             say(&line);
         }
