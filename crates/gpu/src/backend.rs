@@ -75,6 +75,8 @@ struct Engine {
     render: Option<wgpu::ComputePipeline>,
     workgroup: u32,
     batch: usize,
+    /// Per-thread ray-tree stack storage (render kernel).
+    stack: wgpu::Buffer,
     /// Serialises dispatches (the Backend trait is `Sync`).
     lock: Mutex<()>,
 }
@@ -109,7 +111,7 @@ impl Engine {
                     ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
                     count: None,
                 },
-                storage(1, true), storage(2, true), storage(3, true), storage(4, false),
+                storage(1, true), storage(2, true), storage(3, true), storage(4, false), storage(5, false),
             ],
         });
         let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("candela"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
@@ -124,8 +126,13 @@ impl Engine {
         }
         let nodes = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("nodes"), contents: bytemuck::cast_slice(&pk.nodes), usage: wgpu::BufferUsages::STORAGE });
         let data = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("data"), contents: bytemuck::cast_slice(&pk.data), usage: wgpu::BufferUsages::STORAGE });
-        let batch = std::env::var("CANDELA_GPU_BATCH").ok().and_then(|s| s.parse().ok()).unwrap_or(1 << 16);
-        Ok(Engine { ctx, pk, nodes, data, layout, cast, render, workgroup: opts.workgroup, batch, lock: Mutex::new(()) })
+        let item = 160u64; // size of `Item` in storage layout
+        let mut batch: usize = std::env::var("CANDELA_GPU_BATCH").ok().and_then(|s| s.parse().ok()).unwrap_or(1 << 14);
+        let maxb = (lim.max_storage_buffer_binding_size as u64).min(lim.max_buffer_size) / (item * opts.stack as u64);
+        batch = batch.min(maxb as usize).max(1);
+        let ssize = if opts.render { item * opts.stack as u64 * batch as u64 } else { 16 };
+        let stack = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("stack"), size: ssize, usage: wgpu::BufferUsages::STORAGE, mapped_at_creation: false });
+        Ok(Engine { ctx, pk, nodes, data, layout, cast, render, workgroup: opts.workgroup, batch, stack, lock: Mutex::new(()) })
     }
 
     /// Run `entry` over `rays`, in batches.
@@ -151,6 +158,7 @@ impl Engine {
                     wgpu::BindGroupEntry { binding: 2, resource: self.data.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 3, resource: rb.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 4, resource: ob.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 5, resource: self.stack.as_entire_binding() },
                 ],
             });
             let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("candela") });

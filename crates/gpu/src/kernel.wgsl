@@ -631,13 +631,16 @@ struct Item {
 }
 
 const NSTACK: u32 = MAXSTACK;
-var<private> st: array<Item, NSTACK>;
+// the ray-tree stack lives in a storage buffer (NSTACK entries per thread):
+// huge private arrays make lavapipe's LLVM compile for many minutes
+@group(0) @binding(5) var<storage, read_write> STK: array<Item>;
+var<private> sbase: u32;
 var<private> sp: u32;
 var<private> acc: vec3f;
 
 fn push(it: Item) {
     if (sp >= NSTACK) { fail = true; return; }
-    st[sp] = it;
+    STK[sbase + sp] = it;
     sp++;
 }
 
@@ -1409,6 +1412,7 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
     rs = ri.rng;
     acc = vec3f(0.0);
     sp = 0u;
+    sbase = i * NSTACK;
     var o: RayOut;
     o.obj = NONE; o.modifier = NONE; o.surf = NONE; o.inst = NONE; o.dist = FHUGE; o.point = ri.org;
     if (ri.valid == 0u) { o.failed = 0u; o.value = vec3f(0.0); OUT[i] = o; return; }
@@ -1435,7 +1439,7 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
     while (sp > 0u && guard < MAXITEMS) {
         guard++;
         sp--;
-        var it = st[sp];
+        var it = STK[sbase + sp];
         if (it.kind == IT_HEMI) { hemi_step(it); continue; }
         if (it.kind == IT_GAUSST) { gausst_step(it); continue; }
         if (!roulette(&it)) { continue; }
