@@ -43,6 +43,20 @@ struct Key {
 struct Node {
     kids: Option<usize>,
     list: Vec<Key>,
+    /// Records in this node and below (empty subtrees are skipped by lookups).
+    nrec: u32,
+}
+
+/// Per-lookup constants of `sumambient`.
+struct Look<'a> {
+    r: &'a Ray,
+    rn: DVec3,
+    al: i32,
+    sgn: f64,
+    ron: glam::Vec3,
+    wlim: f32,
+    aa: f64,
+    minarad: f64,
 }
 
 /// The irradiance cache: records in an octree over the scene cube.
@@ -179,6 +193,7 @@ impl Renderer {
         let mut s = self.world.cube.size;
         let mut at = 0usize;
         while s * (OCTSCALE / 2.0) > rec.rad[1] * aa {
+            tr.nodes[at].nrec += 1;
             if tr.nodes[at].kids.is_none() {
                 let k = tr.nodes.len();
                 for _ in 0..8 { tr.nodes.push(Node::default()); }
@@ -200,49 +215,52 @@ impl Renderer {
         let key = Key { ndir: rec.ndir.as_vec3().to_array(), weight: rec.weight as f32, lvl: rec.lvl, idx: ri as u32 };
         tr.recs.push(rec);
         tr.nodes[at].list.insert(pos, key);
+        tr.nodes[at].nrec += 1;
     }
 
     fn sumambient(&self, r: &Ray, rn: DVec3, al: i32, t: &mut Tls) -> (Color, f64) {
         let tr = self.ambcache.inner.read();
         if tr.recs.is_empty() { return (BLACK, 0.0); }
         let mut acol = BLACK;
-        let w = self.sumamb_node(&tr, 0, r, rn, al, DVec3::from_array(self.world.cube.org), self.world.cube.size, &mut acol, t);
+        let sgn = if r.ron.dot(rn) < 0.0 { -1.0 } else { 1.0 };
+        let lk = Look { r, rn, al, sgn, ron: r.ron.as_vec3() * sgn as f32, wlim: (0.9 * r.weight) as f32,
+            aa: self.params.aa, minarad: self.minarad };
+        let w = self.sumamb_node(&tr, 0, &lk, DVec3::from_array(self.world.cube.org), self.world.cube.size, &mut acol, t);
         (acol, w)
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn sumamb_node(&self, tr: &Tree, node: usize, r: &Ray, rn: DVec3, al: i32, c0: DVec3, s: f64, acol: &mut Color, t: &mut Tls) -> f64 {
-        let aa = self.params.aa;
-        let minangle = 10.0 * PI / 180.0;
-        let sgn = if r.ron.dot(rn) < 0.0 { -1.0 } else { 1.0 };
-        let mut maxangle = minangle + aa;
+    fn sumamb_node(&self, tr: &Tree, node: usize, lk: &Look, c0: DVec3, s: f64, acol: &mut Color, t: &mut Tls) -> f64 {
+        let r = lk.r;
+        let aa = lk.aa;
         let mut wsum = 0.0;
         let nd = &tr.nodes[node];
         if let Some(k) = nd.kids {
             let s2 = s * 0.5;
             for i in 0..8 {
+                if tr.nodes[k + i].nrec == 0 { continue; }
                 let mut ck0 = c0;
                 let mut ok = true;
                 for j in 0..3 {
                     if i & (1 << j) != 0 { ck0[j] += s2; }
                     if r.rop[j] < ck0[j] - OCTSCALE * s2 || r.rop[j] > ck0[j] + (1.0 + OCTSCALE) * s2 { ok = false; break; }
                 }
-                if ok { wsum += self.sumamb_node(tr, k + i, r, rn, al, ck0, s2, acol, t); }
+                if ok { wsum += self.sumamb_node(tr, k + i, lk, ck0, s2, acol, t); }
             }
-            if wsum >= 0.05 && s2 * aa > self.minarad { return wsum; }
+            if wsum >= 0.05 && s2 * aa > lk.minarad { return wsum; }
         }
-        if let Some(first) = nd.list.first() {
-            if first.lvl <= al && r.weight < 0.6 {
-                maxangle = (maxangle - PI / 2.0) * wpow(r.weight) + PI / 2.0;
-            }
+        let Some(first) = nd.list.first() else { return wsum };
+        let mut maxangle = 10.0 * PI / 180.0 + aa;
+        if first.lvl <= lk.al && r.weight < 0.6 {
+            maxangle = (maxangle - PI / 2.0) * wpow(r.weight) + PI / 2.0;
         }
-        let ron = r.ron.as_vec3() * sgn as f32;
+        let ron = lk.ron;
+        let sgn = lk.sgn;
         let maxa2 = maxangle * maxangle;
-        let wlim = (0.9 * r.weight) as f32;
+        let pre = (maxa2 * 1.0001) as f32;
         for k in &nd.list {
-            if k.lvl > al || (k.lvl == al && k.weight < wlim) { break; }
+            if k.lvl > lk.al || (k.lvl == lk.al && k.weight < lk.wlim) { break; }
             let dk = k.ndir[0] * ron.x + k.ndir[1] * ron.y + k.ndir[2] * ron.z;
-            if dk <= 0.0 || (2.0 - 2.0 * dk as f64) >= maxa2 * 1.0001 { continue; }
+            if dk <= 0.0 || (2.0 - 2.0 * dk) >= pre { continue; }
             let av = &tr.recs[k.idx as usize];
             let d = sgn * av.ndir.dot(r.ron);
             if d <= 0.0 { continue; }
@@ -250,7 +268,7 @@ impl Renderer {
             if delta_r2 >= maxa2 { continue; }
             let ck0 = r.rop - av.pos;
             let d = ck0.dot(av.ndir);
-            if d < -self.minarad * aa { continue; }
+            if d < -lk.minarad * aa { continue; }
             let d = d / av.rad[0];
             let mut delta_t2 = d * d;
             if delta_t2 >= aa * aa { continue; }
@@ -260,7 +278,7 @@ impl Renderer {
             delta_t2 += (u / av.rad[0]).powi(2) + (v / av.rad[1]).powi(2);
             if delta_t2 >= aa * aa { continue; }
             if av.corral != 0 && self.plugaleak(r, av, v.atan2(u), t) { continue; }
-            let Some(sct) = extambient(av, r.rop, rn) else { continue };
+            let Some(sct) = extambient(av, r.rop, lk.rn) else { continue };
             let w = (1.0 - delta_r2.sqrt() / maxangle) * (1.0 - delta_t2.sqrt() / aa);
             *acol += sct * w;
             wsum += w;
