@@ -30,3 +30,43 @@ pub fn seed(uncorrelated: bool) -> u64 {
 pub fn threads(argv: &[String], nproc: usize) -> usize {
     if argv.iter().any(|a| a == "-n") { nproc.max(1) } else { std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1) }
 }
+
+/// GPU rendering of ambient bounces (-ab > 0) is validated; until then the
+/// automatic choice uses the GPU only for direct-only runs.
+const GPU_DEFAULT_WITH_AMBIENT: bool = false;
+
+/// Choose the backend: `-g-` CPU, `-g+` a GPU (software adapters such as
+/// lavapipe allowed; an error naming the reason if none), default a hardware
+/// GPU when one is present and the scene and options are supported, else the
+/// CPU. With `CANDELA_VERBOSE` set, the choice is reported on stderr.
+pub fn backend<'a>(prog: &str, rd: &'a Renderer, gpu: Option<bool>) -> Result<Box<dyn candela_render::Backend + 'a>, String> {
+    use candela_gpu::{AdapterPolicy, GpuBackend};
+    let verbose = std::env::var_os("CANDELA_VERBOSE").is_some();
+    if gpu != Some(false) && std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        // Mesa's Vulkan drivers complain on stderr without it; nothing is written there
+        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
+    }
+    let cpu = || -> Box<dyn candela_render::Backend + 'a> { Box::new(candela_render::CpuBackend::new(rd)) };
+    let chosen: Box<dyn candela_render::Backend + 'a> = match gpu {
+        Some(false) => cpu(),
+        Some(true) => match GpuBackend::new(rd, AdapterPolicy::AllowSoftware) {
+            Ok(g) => Box::new(g),
+            Err(e) => return Err(format!("{prog}: fatal - -g+: {e}")),
+        },
+        None => {
+            if rd.params.ab > 0 && !GPU_DEFAULT_WITH_AMBIENT {
+                cpu()
+            } else {
+                match GpuBackend::new(rd, AdapterPolicy::HardwareOnly) {
+                    Ok(g) => Box::new(g),
+                    Err(e) => {
+                        if verbose { eprintln!("{prog}: GPU not used: {e}"); }
+                        cpu()
+                    }
+                }
+            }
+        }
+    };
+    if verbose { eprintln!("{prog}: rendering on {}", chosen.describe()); }
+    Ok(chosen)
+}

@@ -5,7 +5,7 @@
 use crate::load;
 use crate::options::{self, Parsed, RtraceArgs};
 use candela_io::rayio::{self, Format, RayReader, RayRecord, ValueWriter};
-use candela_render::{Backend, CpuBackend, PrimaryRay, Renderer, TraceMode, Traced};
+use candela_render::{PrimaryRay, Renderer, TraceMode, Traced};
 use glam::DVec3;
 use std::io::Write;
 
@@ -36,13 +36,10 @@ fn run(mut a: RtraceArgs, argv: &[String]) -> Result<(), String> {
     if a.output.trace_mode() {
         return Err("rtrace: fatal - trace output (-o...t/T) is not supported by candela yet".into());
     }
-    if a.params.gpu == Some(true) {
-        return Err("rtrace: fatal - -g+: no GPU backend is available in this build".into());
-    }
     a.params.seed = load::seed(a.params.uncorrelated);
     a.params.nproc = load::threads(argv, a.params.nproc);
     let rd = load::renderer("rtrace", &a.scene, a.params.clone())?;
-    let backend = CpuBackend::new(&rd);
+    let backend = load::backend("rtrace", &rd, a.params.gpu)?;
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
     if a.header {
