@@ -78,8 +78,11 @@
 //! * `sin`/`cos`/`tan` lose accuracy for |x| > ~8000 (argument reduction);
 //! * `x^y` for non-integer `y` has relative error ~1.2e-7 * (1 + |y ln x|);
 //! * `rand(x)` is evaluated in double-f32 arithmetic (~48 bits) and matches the CPU
-//!   for the same f32 input, but it is chaotic: an argument computed in f32 that
-//!   differs from the f64 one by one ULP gives an unrelated value;
+//!   (~1e-5) for the same f32 input, but it is chaotic: an argument computed in f32
+//!   that differs from the f64 one by one ULP gives an unrelated value. Its
+//!   error-free transformations are protected from drivers that re-associate float
+//!   operations (Mesa's NIR does) by an opaque identity fed with `env.nargs >> 31`;
+//!   a shader that makes `nargs` a compile-time constant lets the driver undo that;
 //! * `fnoise3` is a step function on a 1/2000 grid (exact integer arithmetic here);
 //!   an argument computed in f32 that lands within rounding of a grid line may pick the
 //!   neighbouring step (differences up to ~1e-3, rare);
@@ -87,7 +90,15 @@
 //!   difference (exact polynomial differences), matching the CPU to ~1e-6;
 //! * `noise3`, `fnoise3`: coordinates beyond |x| ~ 1e6 wrap differently;
 //! * values of any expression near 0 have absolute errors of ~1e-7 times the size
-//!   of the terms that cancelled.
+//!   of the terms that cancelled; fractional parts (`mod`, `tri`, `frac`) or noise
+//!   of computed coordinates, and trig of computed arguments, inherit the f32
+//!   rounding of the argument (e.g. woodpat.cal's rings: ~4e-5 relative).
+//!
+//! Measured on lavapipe against the CPU evaluator (tests/wgsl_gpu.rs, 1000 random
+//! rays per function, relative difference with an absolute floor of 0.1 x the
+//! function's largest value): skybright.cal, perezlum.cal, source.cal, brick, rev,
+//! weave, picture, winxmit, illum, aniso.cal and the library probes <= 1e-5 (most
+//! ~2e-7); noise-based patterns <= 1e-4; error flags identical in every sample.
 //!
 //! # What is refused
 //!

@@ -150,7 +150,8 @@ pub fn items() -> Vec<Item> {
     ];
     let probes: &[(&str, &'static str)] = &[
         ("e_sin", "sin(Px)"),
-        ("e_cos", "cos(3*Px)"),
+        ("e_cos", "cos(Px)"),
+        ("e_cos3", "cos(3*Px)"),
         ("e_tan", "tan(Py)"),
         ("e_asin", "asin(Nx)"),
         ("e_acos", "acos(Ny)"),
