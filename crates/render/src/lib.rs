@@ -213,8 +213,10 @@ impl Renderer {
         out.dist_mirrored = r.rmt;
         out.dist_unmirrored = r.rxt;
         out.point = r.rop;
-        out.normal = r.ron;
-        out.normal_pert = if r.pert == DVec3::ZERO { r.ron } else { r.normal().0 };
+        // materials may have flipped the surface toward the ray; -oN wants it as defined
+        let flip = if r.rflips & 1 == 1 { -1.0 } else { 1.0 };
+        out.normal = r.ron * flip;
+        out.normal_pert = (if r.pert == DVec3::ZERO { r.ron } else { r.normal().0 }) * flip;
         out.uv = r.uv;
         out.obj = r.robj;
         out.modifier = r.rmod;

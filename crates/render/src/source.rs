@@ -130,7 +130,10 @@ impl Sources {
                     let d = DVec3::new(a[0], a[1], a[2]);
                     if d.length() == 0.0 { return Err(oerr("zero direction")); }
                     s.sloc = d.normalize();
-                    let theta = PI / 180.0 / 2.0 * a[3];
+                    // Radiance 6.0a computes this angle in single precision: a 180°
+                    // source then reaches 4e-8 below its horizon (the escaping rays of
+                    // horizontal surfaces depend on it)
+                    let theta = (PI / 180.0 / 2.0 * a[3]) as f32 as f64;
                     if theta <= FTINY { return Err(oerr("zero size")); }
                     s.ss2 = 2.0 * PI * (1.0 - theta.cos());
                     s.srad = (s.ss2 / PI).sqrt();
