@@ -52,4 +52,4 @@ echo "== cargo build --release"
 cargo build --release
 echo "== done: target/release/candela"
 echo "   next: scripts/example.sh      (render examples/room)"
-echo "         cargo test --release --workspace"
+echo "         cargo test --release --workspace --no-fail-fast"
