@@ -22,10 +22,21 @@ pub fn main(argv: &[String]) -> i32 {
             print!("{stdout}");
             match error { Some(e) => { eprint!("{e}"); 1 } None => 0 }
         }
-        Parsed::Run(a) => match run(a, argv) {
-            Ok(()) => 0,
-            Err(e) => { eprintln!("{e}"); 1 }
-        },
+        Parsed::Run(a) => {
+            let efile = a.error_file.clone();
+            let banner = a.error_banner(std::process::id());
+            match run(a, argv) {
+                Ok(()) => 0,
+                Err(e) => {
+                    // -e file: messages are appended there (with Radiance's banner)
+                    match efile.as_deref().and_then(|f| std::fs::OpenOptions::new().create(true).append(true).open(f).ok()) {
+                        Some(mut f) => { let _ = write!(f, "{banner}{e}\n"); }
+                        None => eprintln!("{e}"),
+                    }
+                    1
+                }
+            }
+        }
     }
 }
 
