@@ -33,8 +33,10 @@ pub struct Params {
     pub eps: f32,
     pub cube_size: f32,
     pub nsrc: u32,
-    pub pad0: u32,
-    pub pad1: u32,
+    /// Render: 0 for the first dispatch of a batch, else resumed.
+    pub pass: u32,
+    /// Render: loop iterations per thread and dispatch (see [`KernelOpts::budget`]).
+    pub budget: u32,
 }
 
 /// One input ray (matches `RayIn`).
@@ -64,6 +66,15 @@ pub struct RayOut {
     pub pad: u32,
 }
 
+/// Loop iterations per thread and dispatch on software adapters. llvmpipe
+/// (lavapipe) ends *every* loop of a shader invocation once 65535 loop
+/// iterations have run in it (gallivm's `LP_MAX_TGSI_LOOP_ITERATIONS`, shared by
+/// all loops, per SIMD group of 8 threads), silently; a megakernel path tree is
+/// far longer than that, so the render kernel stops after this many iterations
+/// (every loop in the kernel counts), saves its state and is dispatched again.
+/// 8 lanes x 6000 stays below 65535 even if the lanes never overlapped.
+pub const SOFTWARE_BUDGET: u32 = 6000;
+
 /// Device buffers and pipelines for one scene.
 struct Engine {
     ctx: GpuContext,
@@ -77,6 +88,15 @@ struct Engine {
     batch: usize,
     /// Per-thread ray-tree stack storage (render kernel).
     stack: wgpu::Buffer,
+    /// Per-thread state between resumed dispatches (render kernel).
+    tstate: wgpu::Buffer,
+    /// Count of threads not finished after a dispatch, and its read-back copy.
+    pending: wgpu::Buffer,
+    pending_rb: wgpu::Buffer,
+    /// Loop iterations per thread and dispatch.
+    budget: u32,
+    /// Dispatches of the last render batch (diagnostics).
+    pub last_passes: std::sync::atomic::AtomicU32,
     /// Serialises dispatches (the Backend trait is `Sync`).
     lock: Mutex<()>,
 }
@@ -112,6 +132,7 @@ impl Engine {
                     count: None,
                 },
                 storage(1, true), storage(2, true), storage(3, true), storage(4, false), storage(5, false),
+                storage(6, false), storage(7, false),
             ],
         });
         let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("candela"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
@@ -132,7 +153,13 @@ impl Engine {
         batch = batch.min(maxb as usize).max(1);
         let ssize = if opts.render { item * opts.stack as u64 * batch as u64 } else { 16 };
         let stack = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("stack"), size: ssize, usage: wgpu::BufferUsages::STORAGE, mapped_at_creation: false });
-        Ok(Engine { ctx, pk, nodes, data, layout, cast, render, workgroup: opts.workgroup, batch, stack, lock: Mutex::new(()) })
+        let tsize = if opts.render { 32 * batch as u64 } else { 32 };
+        let tstate = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("tstate"), size: tsize, usage: wgpu::BufferUsages::STORAGE, mapped_at_creation: false });
+        let pending = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pending"), size: 16, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+        let pending_rb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pending_rb"), size: 16, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+        let budget = opts.budget.unwrap_or(if crate::device::is_software(&ctx.info) { SOFTWARE_BUDGET } else { u32::MAX });
+        Ok(Engine { ctx, pk, nodes, data, layout, cast, render, workgroup: opts.workgroup, batch, stack, tstate, pending, pending_rb, budget,
+            last_passes: Default::default(), lock: Mutex::new(()) })
     }
 
     /// Run `entry` over `rays`, in batches.
@@ -144,32 +171,55 @@ impl Engine {
         for chunk in rays.chunks(self.batch.max(1)) {
             let mut p = params;
             p.nrays = chunk.len() as u32;
-            let ub = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("params"), contents: bytemuck::bytes_of(&p), usage: wgpu::BufferUsages::UNIFORM });
             let rb = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("rays"), contents: bytemuck::cast_slice(chunk), usage: wgpu::BufferUsages::STORAGE });
             let osize = (chunk.len() * std::mem::size_of::<RayOut>()) as u64;
             let ob = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("out"), size: osize, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
             let sb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("staging"), size: osize, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
-            let bg = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("candela"),
-                layout: &self.layout,
-                entries: &[
-                    wgpu::BindGroupEntry { binding: 0, resource: ub.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 1, resource: self.nodes.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 2, resource: self.data.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 3, resource: rb.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 4, resource: ob.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 5, resource: self.stack.as_entire_binding() },
-                ],
-            });
-            let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("candela") });
-            {
-                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("candela"), timestamp_writes: None });
-                pass.set_pipeline(pipe);
-                pass.set_bind_group(0, &bg, &[]);
-                let groups = (chunk.len() as u32).div_ceil(self.workgroup);
-                let maxg = dev.limits().max_compute_workgroups_per_dimension.max(1);
-                pass.dispatch_workgroups(groups.min(maxg), groups.div_ceil(maxg).max(1), 1);
+            let groups = (chunk.len() as u32).div_ceil(self.workgroup);
+            let maxg = dev.limits().max_compute_workgroups_per_dimension.max(1);
+            let (gx, gy) = (groups.min(maxg), groups.div_ceil(maxg).max(1));
+            let mut pass_no = 0u32;
+            loop {
+                // render: dispatch until no thread is pending (each dispatch spends at most `budget` per thread)
+                let mut pp = p;
+                pp.pass = pass_no;
+                pp.budget = self.budget;
+                let ub = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("params"), contents: bytemuck::bytes_of(&pp), usage: wgpu::BufferUsages::UNIFORM });
+                let bg = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("candela"),
+                    layout: &self.layout,
+                    entries: &[
+                        wgpu::BindGroupEntry { binding: 0, resource: ub.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 1, resource: self.nodes.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 2, resource: self.data.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 3, resource: rb.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 4, resource: ob.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 5, resource: self.stack.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 6, resource: self.tstate.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 7, resource: self.pending.as_entire_binding() },
+                    ],
+                });
+                let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("candela") });
+                enc.clear_buffer(&self.pending, 0, None);
+                {
+                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("candela"), timestamp_writes: None });
+                    pass.set_pipeline(pipe);
+                    pass.set_bind_group(0, &bg, &[]);
+                    pass.dispatch_workgroups(gx, gy, 1);
+                }
+                if !render {
+                    self.ctx.queue.submit([enc.finish()]);
+                    break;
+                }
+                enc.copy_buffer_to_buffer(&self.pending, 0, &self.pending_rb, 0, 16);
+                self.ctx.queue.submit([enc.finish()]);
+                let left = self.read_u32(&self.pending_rb)?;
+                pass_no += 1;
+                if left == 0 { break; }
+                if pass_no > 1 << 20 { return Err(GpuError::Runtime(format!("{left} rays still pending after {pass_no} dispatches"))); }
             }
+            if render { self.last_passes.store(pass_no, std::sync::atomic::Ordering::Relaxed); }
+            let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("candela") });
             enc.copy_buffer_to_buffer(&ob, 0, &sb, 0, osize);
             self.ctx.queue.submit([enc.finish()]);
             let (tx, rx) = std::sync::mpsc::channel();
@@ -187,6 +237,21 @@ impl Engine {
             sb.unmap();
         }
         Ok(out)
+    }
+
+    /// Map a 16-byte read-back buffer and return its first word.
+    fn read_u32(&self, b: &wgpu::Buffer) -> Result<u32, GpuError> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        b.slice(..).map_async(wgpu::MapMode::Read, move |r| { let _ = tx.send(r); });
+        self.ctx.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Runtime(e.to_string()))?;
+        match rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(GpuError::Runtime(e.to_string())),
+            Err(e) => return Err(GpuError::Runtime(e.to_string())),
+        }
+        let v = { let view = b.slice(..).get_mapped_range().map_err(|e| GpuError::Runtime(e.to_string()))?; bytemuck::cast_slice::<u8, u32>(&view[..])[0] };
+        b.unmap();
+        Ok(v)
     }
 
     fn ray_in(&self, r: &PrimaryRay, seed: u64) -> RayIn {
@@ -249,7 +314,13 @@ pub struct GpuBackend {
     seed: u64,
     /// Rays marked failed so far.
     pub failures: std::sync::atomic::AtomicU64,
+    /// Failed rays by reason (index = the kernel's `FAIL_*` code, see [`FAIL_REASONS`]).
+    pub fail_reasons: [std::sync::atomic::AtomicU64; 8],
 }
+
+/// Names of the kernel's failure codes (`RayOut.failed`), index = code.
+pub const FAIL_REASONS: [&str; 8] = ["ok", "instance BVH stack overflow", "BVH stack overflow", "ray-tree stack overflow",
+    "shadow chain > 32 surfaces", "item limit", "non-finite value", "other"];
 
 impl GpuBackend {
     /// Set up for `rd`'s scene and settings; `Err` says why the GPU cannot do it.
@@ -267,9 +338,17 @@ impl GpuBackend {
             nrays: 0, mode: 0, ab: p.ab, ad: p.ad, lr: p.lr, lw: p.lw as f32, dt: p.dt as f32, ds: p.ds as f32,
             dj: p.dj as f32, st: p.st as f32, ss: p.ss as f32, flags: (p.dv as u32) | ((p.backvis as u32) << 1),
             av: [p.av[0] as f32, p.av[1] as f32, p.av[2] as f32], eps: eng.eps(), cube_size: eng.pk.size as f32,
-            nsrc: eng.pk.nsrc, pad0: 0, pad1: 0,
+            nsrc: eng.pk.nsrc, pass: 0, budget: 0,
         };
-        Ok(GpuBackend { eng, params, seed: p.seed, failures: Default::default() })
+        Ok(GpuBackend { eng, params, seed: p.seed, failures: Default::default(), fail_reasons: Default::default() })
+    }
+
+    /// The kernel's raw results (diagnostics: `failed` = reason code, `pad` = items | stack left << 24).
+    pub fn trace_raw(&self, rays: &[PrimaryRay], mode: TraceMode) -> Result<Vec<RayOut>, GpuError> {
+        let ins: Vec<RayIn> = rays.iter().map(|r| self.eng.ray_in(r, self.seed)).collect();
+        let mut p = self.params;
+        p.mode = match mode { TraceMode::Value => 0, TraceMode::IrradianceAtOrigin => 1, TraceMode::CastOnly => 2 };
+        self.eng.dispatch(mode != TraceMode::CastOnly, p, &ins)
     }
 
     /// Trace a batch, returning an error instead of failing rays on a device error.
@@ -285,7 +364,10 @@ impl GpuBackend {
             if r.dir != DVec3::ZERO {
                 let v = glam::Vec3::from_array(g.value).as_dvec3();
                 t.failed = g.failed != 0;
-                if t.failed { self.failures.fetch_add(1, std::sync::atomic::Ordering::Relaxed); } else { t.value = v; }
+                if t.failed {
+                    self.failures.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    self.fail_reasons[(g.failed as usize).min(7)].fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                } else { t.value = v; }
                 t.dist_first = g.dist as f64;
                 t.dist_eff = g.dist as f64;
                 t.dist_unmirrored = g.dist as f64;
@@ -305,6 +387,14 @@ impl GpuBackend {
 
     /// Device description.
     pub fn device(&self) -> String { self.eng.ctx.describe() }
+
+    /// "n reason, ..." for the failed rays so far (empty if none).
+    pub fn fail_summary(&self) -> String {
+        let v: Vec<String> = self.fail_reasons.iter().enumerate()
+            .map(|(i, c)| (i, c.load(std::sync::atomic::Ordering::Relaxed)))
+            .filter(|&(_, c)| c > 0).map(|(i, c)| format!("{c} {}", FAIL_REASONS[i])).collect();
+        v.join(", ")
+    }
 }
 
 impl Backend for GpuBackend {

@@ -89,8 +89,8 @@ struct Params {
     eps: f32,       // intersection epsilon (scene-scale dependent)
     cube_size: f32,
     nsrc: u32,
-    pad0: u32,
-    pad1: u32,
+    npass: u32,     // render: 0 first dispatch of a batch, else a resumed one
+    budget: u32,    // render: loop iterations per thread and dispatch before it saves its state
 }
 
 struct RayIn {
@@ -125,7 +125,17 @@ fn dv3(i: u32) -> vec3f { return vec3f(df(i), df(i + 1u), df(i + 2u)); }
 
 // ---------------------------------------------------------------- rng.rs
 var<private> rs: vec4u;   // PCG32 state (lo, hi) and increment (lo, hi)
-var<private> fail: bool;
+var<private> fail: u32;   // 0 ok, else the first reason (FAIL_*)
+const FAIL_BVH_INST: u32 = 1u;   // instance BVH stack overflow
+const FAIL_BVH: u32 = 2u;        // top-level BVH stack overflow
+const FAIL_STACK: u32 = 3u;      // ray-tree stack overflow
+const FAIL_SHADOW: u32 = 4u;     // shadow chain longer than 32 surfaces
+const FAIL_ITEMS: u32 = 5u;      // more than MAXITEMS items
+const FAIL_NONFINITE: u32 = 6u;  // non-finite value
+const FAIL_LIMIT: u32 = 7u;      // the driver's loop limiter stopped the dispatch
+// loop iterations of this thread in this dispatch (every loop counts, see P.budget)
+var<private> work: u32;
+fn set_fail(why: u32) { if (fail == 0u) { fail = why; } }
 
 fn mul32(a: u32, b: u32) -> vec2u {
     let a0 = a & 0xffffu; let a1 = a >> 16u;
@@ -210,6 +220,7 @@ fn inface(p: vec3f, first: u32, nv: u32, axis: u32) -> bool {
     var ncross = 0u;
     var p0 = dv3(OFF_VERT + 3u * (first + nv - 1u));
     for (var k = 0u; k < nv; k++) {
+        work++;
         let p1 = dv3(OFF_VERT + 3u * (first + k));
         if ((p0[yi] > y) != (p1[yi] > y)) {
             let tst = select(0u, 1u, p0[xi] > x) + select(0u, 1u, p1[xi] > x);
@@ -278,6 +289,7 @@ fn hit_cone(i: u32, kind: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> L
     let q = quadratic(dot(dp, dp) - k * k * dh * dh, 2.0 * (dot(wp, dp) - k * dh * rr), dot(wp, wp) - rr * rr);
     let inward = kind == K_CUP || kind == K_TUBE;
     for (var m = 0u; m < u32(q.z); m++) {
+        work++;
         let t = select(q.x, q.y, m == 1u);
         if (t <= eps) { continue; }
         if (t > tmax + eps) { break; }
@@ -373,7 +385,7 @@ fn box_hit(ni: u32, org: vec3f, inv: vec3f, tmax: f32) -> f32 {
 
 fn safe_inv(d: vec3f) -> vec3f {
     var r: vec3f;
-    for (var k = 0; k < 3; k++) { r[k] = select(1.0 / d[k], select(-1e30, 1e30, d[k] >= 0.0), abs(d[k]) < 1e-30); }
+    for (var k = 0; k < 3; k++) { work++; r[k] = select(1.0 / d[k], select(-1e30, 1e30, d[k] >= 0.0), abs(d[k]) < 1e-30); }
     return r;
 }
 
@@ -387,6 +399,7 @@ fn traverse_inst(root: u32, org: vec3f, dir: vec3f, ovr: u32, inst: u32, skip: u
     stack[0] = root;
     let inv = safe_inv(dir);
     while (sp > 0u) {
+        work++;
         sp--;
         let ni = stack[sp];
         if (box_hit(ni, org, inv, (*b).t + eps) < 0.0) { continue; }
@@ -395,7 +408,7 @@ fn traverse_inst(root: u32, org: vec3f, dir: vec3f, ovr: u32, inst: u32, skip: u
             let l = nm.x; let r = l + 1u;
             let dl = box_hit(l, org, inv, (*b).t + eps);
             let dr = box_hit(r, org, inv, (*b).t + eps);
-            if (sp + 2u > STACK) { fail = true; continue; }
+            if (sp + 2u > STACK) { set_fail(FAIL_BVH_INST); continue; }
             if (dl >= 0.0 && dr >= 0.0) {
                 if (dl <= dr) { stack[sp] = r; stack[sp + 1u] = l; } else { stack[sp] = l; stack[sp + 1u] = r; }
                 sp += 2u;
@@ -403,6 +416,7 @@ fn traverse_inst(root: u32, org: vec3f, dir: vec3f, ovr: u32, inst: u32, skip: u
             continue;
         }
         for (var k = 0u; k < nm.y; k++) {
+            work++;
             let si = D[OFF_PRIM + nm.x + k];
             if (si == skip && inst == skip_inst) { continue; }
             let h = hit_prim(si, org, dir, (*b).t, eps);
@@ -432,6 +446,7 @@ fn world_intersect(org: vec3f, dir: vec3f, tmax: f32, skip: u32, skip_inst: u32)
     stack[0] = 0u;
     let inv = safe_inv(dir);
     while (sp > 0u) {
+        work++;
         sp--;
         let ni = stack[sp];
         if (box_hit(ni, org, inv, b.t + P.eps) < 0.0) { continue; }
@@ -440,7 +455,7 @@ fn world_intersect(org: vec3f, dir: vec3f, tmax: f32, skip: u32, skip_inst: u32)
             let l = nm.x; let r = l + 1u;
             let dl = box_hit(l, org, inv, b.t + P.eps);
             let dr = box_hit(r, org, inv, b.t + P.eps);
-            if (sp + 2u > STACK) { fail = true; continue; }
+            if (sp + 2u > STACK) { set_fail(FAIL_BVH); continue; }
             if (dl >= 0.0 && dr >= 0.0) {
                 if (dl <= dr) { stack[sp] = r; stack[sp + 1u] = l; } else { stack[sp] = l; stack[sp + 1u] = r; }
                 sp += 2u;
@@ -448,6 +463,7 @@ fn world_intersect(org: vec3f, dir: vec3f, tmax: f32, skip: u32, skip_inst: u32)
             continue;
         }
         for (var k = 0u; k < nm.y; k++) {
+            work++;
             let si = D[OFF_PRIM + nm.x + k];
             let kind = D[OFF_SURF + 4u * si];
 //#if INST
@@ -489,7 +505,7 @@ fn world_intersect(org: vec3f, dir: vec3f, tmax: f32, skip: u32, skip_inst: u32)
 fn cast_main(@builtin(global_invocation_id) gid: vec3u) {
     let i = gid.x;
     if (i >= P.nrays) { return; }
-    fail = false;
+    fail = 0u;
     let ri = RAYS[i];
     var o: RayOut;
     o.obj = NONE; o.modifier = NONE; o.surf = NONE; o.inst = NONE; o.dist = FHUGE;
@@ -501,7 +517,7 @@ fn cast_main(@builtin(global_invocation_id) gid: vec3u) {
             o.obj = D[OFF_SURF + 4u * b.surf + 2u]; o.modifier = b.modifier; o.surf = b.surf; o.inst = b.inst;
         }
     }
-    o.failed = select(0u, 1u, fail);
+    o.failed = fail;
     OUT[i] = o;
 }
 
@@ -585,6 +601,7 @@ fn sourcehit(dir: vec3f, crtype: u32) -> u32 {
     var glowsrc = NONE;
     var transrc = NONE;
     for (var i = 0u; i < P.nsrc; i++) {
+        work++;
         let b = sb(i);
         let f = D[b];
         if ((f & SDISTANT) == 0u) { continue; }
@@ -639,7 +656,7 @@ var<private> sp: u32;
 var<private> acc: vec3f;
 
 fn push(it: Item) {
-    if (sp >= NSTACK) { fail = true; return; }
+    if (sp >= NSTACK) { set_fail(FAIL_STACK); return; }
     STK[sbase + sp] = it;
     sp++;
 }
@@ -734,6 +751,7 @@ fn perpendicular(v: vec3f) -> vec3f {
     switch o { case 0u: { ord = vec3u(0u, 1u, 2u); } case 1u: { ord = vec3u(0u, 2u, 1u); } case 2u: { ord = vec3u(1u, 0u, 2u); }
         case 3u: { ord = vec3u(1u, 2u, 0u); } case 4u: { ord = vec3u(2u, 0u, 1u); } default: { ord = vec3u(2u, 1u, 0u); } }
     for (var i = 2; i >= 0; i--) {
+        work++;
         let a = ord[i];
         if (v[a] > -0.6 && v[a] < 0.6) {
             v1[a] = 1.0;
@@ -828,6 +846,7 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32) 
     var bent = false;
     var cext = vec3f(0.0);
     for (var it = 0; it < 32; it++) {
+        work++;
         let h = world_intersect(org, dir, FHUGE, skip, skip_inst);
         if (h.surf == NONE) {
             if (!distant) { return vec3f(0.0); }
@@ -900,7 +919,7 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32) 
         skip = select(NONE, h.surf, planar);
         skip_inst = h.inst;
     }
-    fail = true;
+    set_fail(FAIL_SHADOW);
     return vec3f(0.0);
 }
 
@@ -914,7 +933,7 @@ fn sample_dir(sn: u32, ct: vec3i, sz: vec3i, org: vec3f, nparts: u32, dist: ptr<
     var vpos = vec3f(0.0);
     if (P.dj > FTINY) {
         let nn = select(3, 2, (f & SFLAT) != 0u);
-        for (var i = 0; i < nn; i++) { vpos[i] = P.dj * (1.0 - 2.0 * rand()) * f32(sz[i]) / f32(MAXSPART); }
+        for (var i = 0; i < nn; i++) { work++; vpos[i] = P.dj * (1.0 - 2.0 * rand()) * f32(sz[i]) / f32(MAXSPART); }
     }
     vpos += vec3f(ct) / f32(MAXSPART);
     if ((f & SCIR) != 0u && (nparts > 1u || P.dj > 0.7)) {
@@ -976,6 +995,7 @@ fn direct_sample(r: Node, np: NormDat, sn: u32, ct: vec3i, sz: vec3i, nparts: u3
 /// none are skipped by the -dt/-dc heuristic).
 fn direct(r: Node, np: NormDat) {
     for (var sn = 0u; sn < P.nsrc; sn++) {
+        work++;
         let b = sb(sn);
         let f = D[b];
         // srcskip
@@ -998,6 +1018,7 @@ fn direct(r: Node, np: NormDat) {
         let dv2_0 = dv2 * dot(ss1, ss1);
         var nparts = 0u;
         for (var ipass = 0; ipass < 2; ipass++) {
+            work++;
             // stack of (cent, u, v, du2, dv2, mp, ct, sz)
             var s_cent: array<vec3f, 8>; var s_u: array<vec3f, 8>; var s_v: array<vec3f, 8>;
             var s_d: array<vec3f, 8>;  // du2, dv2, mp
@@ -1006,6 +1027,7 @@ fn direct(r: Node, np: NormDat) {
             s_cent[0] = dv3(b + 4u); s_u[0] = ss0; s_v[0] = ss1; s_d[0] = vec3f(du2_0, dv2_0, f32(MAXSPART));
             s_ct[0] = whole_ct; s_sz[0] = whole_sz;
             while (top > 0) {
+                work++;
                 top--;
                 let cent = s_cent[top]; let u = s_u[top]; let v = s_v[top]; let dd = s_d[top];
                 let ct = s_ct[top]; let sz = s_sz[top];
@@ -1129,6 +1151,7 @@ fn gausst_step(g: Item) {
     if (c.weight <= 0.0) { return; }
     if (!roulette(&c)) { return; }
     for (var tr = 0; tr < 10; tr++) {
+        work++;
         let phi = 2.0 * PI * rand();
         let rv1 = rand();
         let d = select(sqrt(g.alpha2 * -log(rv1)), 1.0, rv1 <= FTINY);
@@ -1244,6 +1267,7 @@ fn gaussamp(r: Node, np: NormDat) {
         var c = rayorigin(r, RSPECULAR, np.scolor, true);
         if (c.weight > 0.0 && roulette(&c)) {
             for (var tr = 0; tr < 10; tr++) {
+                work++;
                 let phi = 2.0 * PI * rand();
                 var rv1 = rand();
                 let d = select(sqrt(np.alpha2 * -log(rv1)), 1.0, rv1 <= FTINY);
@@ -1403,40 +1427,72 @@ fn raytrace(c: Item, primary: bool, o: ptr<function, RayOut>) {
     m_light(r, D[sbase + 3u]);
 }
 
+// Per-thread state between dispatches (the kernel is resumable: each dispatch
+// processes items until the thread's loop-iteration budget `P.budget` is spent).
+struct ThreadState {
+    rng: vec2u,     // PCG32 state (the increment is constant: RAYS[i].rng.zw)
+    sp: u32,
+    guard: u32,
+    acc: vec3f,
+    flags: u32,     // bit0 first (next ray is the primary), bit1 done, bits 8.. fail code
+}
+@group(0) @binding(6) var<storage, read_write> TS: array<ThreadState>;
+@group(0) @binding(7) var<storage, read_write> PENDING: array<atomic<u32>>;
+
 @compute @workgroup_size(WG)
 fn render_main(@builtin(global_invocation_id) gid: vec3u) {
     let i = gid.x;
     if (i >= P.nrays) { return; }
-    fail = false;
     let ri = RAYS[i];
-    rs = ri.rng;
-    acc = vec3f(0.0);
-    sp = 0u;
     sbase = i * NSTACK;
+    work = 0u;
     var o: RayOut;
-    o.obj = NONE; o.modifier = NONE; o.surf = NONE; o.inst = NONE; o.dist = FHUGE; o.point = ri.org;
-    if (ri.valid == 0u) { o.failed = 0u; o.value = vec3f(0.0); OUT[i] = o; return; }
-    var c: Item;
-    c.kind = IT_RAY; c.rtype = PRIMARY; c.crtype = PRIMARY; c.rlvl = 0; c.org = ri.org; c.weight = 1.0; c.dir = ri.dir;
-    c.rmax = ri.rmax; c.cp = vec3f(1.0); c.dist_before = 0.0; c.cext = vec3f(0.0); c.amb_depth = 0; c.roul = 0u;
-    c.skip = NONE; c.skip_inst = NONE;
-    if (P.mode == 1u) {
-        // -I: a Lambertian surface of reflectance pi at the origin, facing the ray
-        var r = node_from(c);
-        r.org = ri.org + ri.dir * 1.1e-4;
-        r.dir = -ri.dir;
-        r.rot = 1e-5;
-        r.rop = r.org + r.dir * r.rot;
-        r.ron = ri.dir;
-        r.rod = 1.0;
-        o.dist = r.rot; o.point = r.rop; o.normal = r.ron;
-        shade_normal(r, vec3f(PI), 0.0, 0.0, false, false, 0.0, 0.0);
+    var first: bool;
+    var guard: u32;
+    if (P.npass == 0u) {
+        fail = 0u;
+        rs = ri.rng;
+        acc = vec3f(0.0);
+        sp = 0u;
+        o.obj = NONE; o.modifier = NONE; o.surf = NONE; o.inst = NONE; o.dist = FHUGE; o.point = ri.org;
+        if (ri.valid == 0u) {
+            o.failed = 0u; o.value = vec3f(0.0); OUT[i] = o;
+            TS[i].flags = 2u;
+            return;
+        }
+        var c: Item;
+        c.kind = IT_RAY; c.rtype = PRIMARY; c.crtype = PRIMARY; c.rlvl = 0; c.org = ri.org; c.weight = 1.0; c.dir = ri.dir;
+        c.rmax = ri.rmax; c.cp = vec3f(1.0); c.dist_before = 0.0; c.cext = vec3f(0.0); c.amb_depth = 0; c.roul = 0u;
+        c.skip = NONE; c.skip_inst = NONE;
+        if (P.mode == 1u) {
+            // -I: a Lambertian surface of reflectance pi at the origin, facing the ray
+            var r = node_from(c);
+            r.org = ri.org + ri.dir * 1.1e-4;
+            r.dir = -ri.dir;
+            r.rot = 1e-5;
+            r.rop = r.org + r.dir * r.rot;
+            r.ron = ri.dir;
+            r.rod = 1.0;
+            o.dist = r.rot; o.point = r.rop; o.normal = r.ron;
+            shade_normal(r, vec3f(PI), 0.0, 0.0, false, false, 0.0, 0.0);
+        } else {
+            push(c);
+        }
+        first = P.mode != 1u;
+        guard = 0u;
     } else {
-        push(c);
+        let st = TS[i];
+        if ((st.flags & 2u) != 0u) { return; }
+        rs = vec4u(st.rng, ri.rng.zw);
+        sp = st.sp;
+        guard = st.guard;
+        acc = st.acc;
+        first = (st.flags & 1u) != 0u;
+        fail = st.flags >> 8u;
+        o = OUT[i];
     }
-    var first = P.mode != 1u;
-    var guard = 0u;
-    while (sp > 0u && guard < MAXITEMS) {
+    while (sp > 0u && guard < MAXITEMS && work < P.budget && fail == 0u) {
+        work++;
         guard++;
         sp--;
         var it = STK[sbase + sp];
@@ -1446,13 +1502,30 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
         raytrace(it, first, &o);
         first = false;
     }
-    if (sp > 0u) { fail = true; }
+    if (sp > 0u && fail == 0u) {
+        if (guard >= MAXITEMS) {
+            set_fail(FAIL_ITEMS);
+        } else if (work < P.budget) {
+            // every loop ended early: the driver's loop limiter (llvmpipe: 65535
+            // iterations per invocation) cut this dispatch short
+            set_fail(FAIL_LIMIT);
+        } else {
+            // budget spent: save the state, continue in the next dispatch
+            TS[i] = ThreadState(rs.xy, sp, guard, acc, select(0u, 1u, first));
+            OUT[i] = o;
+            atomicAdd(&PENDING[0], 1u);
+            return;
+        }
+    }
+    o.pad = min(guard, 0xffffffu) | (min(sp, 255u) << 24u);   // diagnostics: items processed, stack left
     let v = acc;
-    if (fail || !(abs(v.x) < 1e30 && abs(v.y) < 1e30 && abs(v.z) < 1e30)) {
-        o.failed = 1u; o.value = vec3f(0.0);
+    if (!(abs(v.x) < 1e30 && abs(v.y) < 1e30 && abs(v.z) < 1e30)) { set_fail(FAIL_NONFINITE); }
+    if (fail != 0u) {
+        o.failed = fail; o.value = vec3f(0.0);
     } else {
         o.failed = 0u; o.value = v;
     }
     OUT[i] = o;
+    TS[i].flags = 2u;
 }
 //#endif

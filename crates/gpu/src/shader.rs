@@ -20,10 +20,13 @@ pub struct KernelOpts {
     pub max_items: u32,
     /// Include the path tracer (`render` entry point), not only `cast`.
     pub render: bool,
+    /// Loop iterations per thread and dispatch of the render kernel (None: by
+    /// adapter, see [`crate::backend::SOFTWARE_BUDGET`]; unlimited on hardware).
+    pub budget: Option<u32>,
 }
 
 impl Default for KernelOpts {
-    fn default() -> Self { KernelOpts { workgroup: 64, stack: 48, max_items: 1 << 22, render: true } }
+    fn default() -> Self { KernelOpts { workgroup: 64, stack: 48, max_items: 1 << 22, render: true, budget: None } }
 }
 
 /// Keep or drop `//#if` blocks (they nest).

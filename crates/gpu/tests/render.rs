@@ -62,6 +62,9 @@ fn monte_carlo(case: &str) {
     let reps = 8usize;
     let mut rays = Vec::new();
     for k in 0..reps { for (i, &(o, d)) in sens.iter().enumerate() { rays.push(PrimaryRay { org: o, dir: d, rmax: 0.0, index: (k * 100_000 + i) as u64 }); } }
+    if let Ok(raw) = gpu.trace_raw(&rays[..4], TraceMode::IrradianceAtOrigin) {
+        for o in &raw { eprintln!("raw: failed {} items {} sp {} value {:?}", o.failed, o.pad & 0xffffff, o.pad >> 24, o.value); }
+    }
     let t0 = std::time::Instant::now();
     let g = run(&gpu, &rays, TraceMode::IrradianceAtOrigin);
     let tg = t0.elapsed().as_secs_f64();
@@ -84,8 +87,8 @@ fn monte_carlo(case: &str) {
         mg += m(&a); mc += m(&b);
     }
     let failed = g.iter().filter(|t| t.failed).count();
-    eprintln!("{case} mc: {n} sensors x {reps}: mean lux GPU {:.3} CPU {:.3} ({:+.2}%), mean z {:.2}, |z|>4: {bad}, failed {failed}; GPU {tg:.2}s CPU {tc:.2}s",
-        mg / n as f64, mc / n as f64, 100.0 * (mg - mc) / mc, zsum / n as f64);
+    eprintln!("{case} mc: {n} sensors x {reps}: mean lux GPU {:.3} CPU {:.3} ({:+.2}%), mean z {:.2}, |z|>4: {bad}, failed {failed} ({}); GPU {tg:.2}s CPU {tc:.2}s",
+        mg / n as f64, mc / n as f64, 100.0 * (mg - mc) / mc, zsum / n as f64, gpu.fail_summary());
     assert!(((mg - mc) / mc).abs() < 0.05, "{case}: mean differs by {:.2}%", 100.0 * (mg - mc) / mc);
     assert!(bad as f64 <= 0.05 * n as f64 + 1.0, "{case}: {bad} sensors off by more than 4 sigma");
     assert!(failed * 100 <= rays.len(), "{case}: {failed} failed rays");
