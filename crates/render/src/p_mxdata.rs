@@ -38,9 +38,9 @@ impl Renderer {
         let mut disp = [0.0; 3];
         {
             let env = RayEnv::new(&p.f, r);
-            for i in 0..3 {
-                match self.cal.eval_fn(&p.funcs[i], &env, &dv) {
-                    Ok(x) if x.is_finite() => disp[i] = x,
+            for (d, f) in disp.iter_mut().zip(&p.funcs) {
+                match self.cal.eval_fn(f, &env, &dv) {
+                    Ok(x) if x.is_finite() => *d = x,
                     _ => { t.errors += 1; return false; }
                 }
             }

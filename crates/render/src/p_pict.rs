@@ -21,7 +21,7 @@ impl PictData {
         let ps = path.display().to_string();
         let pic = candela_io::picture::read_picture_file(&ps).map_err(|_| format!("bad picture file \"{ps}\""))?;
         let aspect = pic.header.pixaspect();
-        if !(aspect > 1e-7) || pic.width == 0 || pic.height == 0 {
+        if aspect.is_nan() || aspect <= 1e-7 || pic.width == 0 || pic.height == 0 {
             return Err(format!("bad picture file \"{ps}\""));
         }
         let (xr, yr) = (pic.width, pic.height);

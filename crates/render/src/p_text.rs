@@ -107,7 +107,8 @@ impl Font {
             }
             glyphs[gi] = Some(g);
         }
-        let (mwidth, mheight) = if ngly > 0 { ((wsum / ngly) as i32, (hsum / ngly) as i32) } else { (0, 0) };
+        let mwidth = wsum.checked_div(ngly).unwrap_or(0) as i32;
+        let mheight = hsum.checked_div(ngly).unwrap_or(0) as i32;
         Ok(Font { glyphs, mwidth, mheight })
     }
 

@@ -33,10 +33,8 @@ fn radiance_lib(rtrace: &Path) -> Option<PathBuf> {
 /// The corpus' Radiance library copy (fonts, pictures), if present.
 pub fn corpus_radlib() -> Option<PathBuf> {
     let here = Path::new(env!("CARGO_MANIFEST_DIR"));
-    for up in [here.join("../../../shared/corpus/radlib"), here.join("../../shared/corpus/radlib"), PathBuf::from("/work/shared/corpus/radlib")] {
-        if up.join("helvet.fnt").is_file() { return Some(up); }
-    }
-    None
+    [here.join("../../../shared/corpus/radlib"), here.join("../../shared/corpus/radlib"), PathBuf::from("/work/shared/corpus/radlib")]
+        .into_iter().find(|up| up.join("helvet.fnt").is_file())
 }
 
 /// A test directory with its scene and the tools to render it.
