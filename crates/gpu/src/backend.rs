@@ -96,7 +96,7 @@ struct Engine {
     /// Loop iterations per thread and dispatch.
     budget: u32,
     /// Dispatches of the last render batch (diagnostics).
-    pub last_passes: std::sync::atomic::AtomicU32,
+    last_passes: std::sync::atomic::AtomicU32,
     /// Serialises dispatches (the Backend trait is `Sync`).
     lock: Mutex<()>,
 }
@@ -271,7 +271,7 @@ impl Engine {
 
 /// Nearest-hit queries on the GPU (the `cast` kernel).
 pub struct GpuIntersector {
-    eng: Engine,
+    eng: std::sync::Arc<Engine>,
 }
 
 /// One GPU hit, in world coordinates.
@@ -290,15 +290,19 @@ impl GpuIntersector {
         let ctx = GpuContext::open(policy)?;
         let pk = pack_geometry(world)?;
         let eng = Engine::new(ctx, pk, KernelOpts { render: false, ..Default::default() })?;
-        Ok(GpuIntersector { eng })
+        Ok(GpuIntersector { eng: std::sync::Arc::new(eng) })
     }
     /// Device description.
     pub fn describe(&self) -> String { self.eng.ctx.describe() }
     /// Nearest hit of each ray (`None` = no hit).
-    pub fn intersect(&self, rays: &[PrimaryRay]) -> Result<Vec<Option<GpuHit>>, GpuError> {
-        let ins: Vec<RayIn> = rays.iter().map(|r| self.eng.ray_in(r, 0)).collect();
-        let p = Params { eps: self.eng.eps(), cube_size: self.eng.pk.size as f32, ..Default::default() };
-        let outs = self.eng.dispatch(false, p, &ins)?;
+    pub fn intersect(&self, rays: &[PrimaryRay]) -> Result<Vec<Option<GpuHit>>, GpuError> { self.eng.intersect(rays) }
+}
+
+impl Engine {
+    fn intersect(&self, rays: &[PrimaryRay]) -> Result<Vec<Option<GpuHit>>, GpuError> {
+        let ins: Vec<RayIn> = rays.iter().map(|r| self.ray_in(r, 0)).collect();
+        let p = Params { eps: self.eps(), cube_size: self.pk.size as f32, ..Default::default() };
+        let outs = self.dispatch(false, p, &ins)?;
         Ok(outs.iter().map(|o| {
             if o.surf == u32::MAX && o.failed == 0 { None } else {
                 Some(GpuHit { t: o.dist as f64, obj: o.obj, modifier: o.modifier, normal: glam::Vec3::from_array(o.normal).as_dvec3(), failed: o.failed != 0 })
@@ -309,7 +313,7 @@ impl GpuIntersector {
 
 /// The GPU path tracer as a [`Backend`].
 pub struct GpuBackend {
-    eng: Engine,
+    eng: std::sync::Arc<Engine>,
     params: Params,
     seed: u64,
     /// Rays marked failed so far.
@@ -332,15 +336,30 @@ impl GpuBackend {
 
     /// Like [`GpuBackend::new`] with an opened device and kernel options.
     pub fn with_context(rd: &Renderer, ctx: GpuContext, pk: Packed, opts: KernelOpts) -> Result<GpuBackend, GpuError> {
+        let eng = std::sync::Arc::new(Engine::new(ctx, pk, opts)?);
+        Ok(Self::from_engine(rd, eng))
+    }
+
+    /// A backend for the same scene with `rd`'s settings (`-ab`, `-ad`, seed, ...),
+    /// sharing this one's device, buffers and compiled kernels. `rd` must hold
+    /// the scene this backend was built for (only its parameters are read).
+    pub fn with_params(&self, rd: &Renderer) -> GpuBackend { Self::from_engine(rd, self.eng.clone()) }
+
+    /// Nearest hits with the `cast` kernel of this backend (`None` = no hit).
+    pub fn intersect(&self, rays: &[PrimaryRay]) -> Result<Vec<Option<GpuHit>>, GpuError> { self.eng.intersect(rays) }
+
+    /// Render dispatches used by the last batch (more than 1: resumed, see [`SOFTWARE_BUDGET`]).
+    pub fn last_passes(&self) -> u32 { self.eng.last_passes.load(std::sync::atomic::Ordering::Relaxed) }
+
+    fn from_engine(rd: &Renderer, eng: std::sync::Arc<Engine>) -> GpuBackend {
         let p = &rd.params;
-        let eng = Engine::new(ctx, pk, opts)?;
         let params = Params {
             nrays: 0, mode: 0, ab: p.ab, ad: p.ad, lr: p.lr, lw: p.lw as f32, dt: p.dt as f32, ds: p.ds as f32,
             dj: p.dj as f32, st: p.st as f32, ss: p.ss as f32, flags: (p.dv as u32) | ((p.backvis as u32) << 1),
             av: [p.av[0] as f32, p.av[1] as f32, p.av[2] as f32], eps: eng.eps(), cube_size: eng.pk.size as f32,
             nsrc: eng.pk.nsrc, pass: 0, budget: 0,
         };
-        Ok(GpuBackend { eng, params, seed: p.seed, failures: Default::default(), fail_reasons: Default::default() })
+        GpuBackend { eng, params, seed: p.seed, failures: Default::default(), fail_reasons: Default::default() }
     }
 
     /// The kernel's raw results (diagnostics: `failed` = reason code, `pad` = items | stack left << 24).

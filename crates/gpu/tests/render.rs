@@ -1,11 +1,23 @@
 //! GPU path tracer vs the CPU renderer on corpus cases (lavapipe-sized runs).
-//! * direct only (-ab 0), same seed: values agree to 1e-4 relative;
-//! * Monte Carlo (-ab 3 -ad 64 -as 0 -aa 0 -lw 1e-4): sensor means agree statistically.
+//!
+//! One fixture per scene and process (`fixture`, a `OnceLock`): the scene is
+//! loaded and the render kernel compiled once (about a minute on lavapipe) and
+//! shared by the hit-distance, direct-only and Monte Carlo checks of that scene.
+//! The default set (CI) is cornell_box; tutorial_room, room_jugs and manhattan
+//! (kernel compiles of minutes, 712 s for manhattan) run only with
+//! `CANDELA_FULL_GPU=1` and otherwise print "not run in CI".
+//!
+//! * hit distances: GPU `cast` kernel vs `World::intersect` (see common::hit_check);
+//! * direct only (-ab 0), same seed, same random streams: values agree to 1e-4 relative
+//!   on at least 95% of the rays;
+//! * Monte Carlo (-ab 3 -ad 64 -as 0 -aa 0 -lw 1e-4): see [`monte_carlo`] for the criterion.
 
 mod common;
 use candela_gpu::{AdapterPolicy, GpuBackend};
-use candela_render::{Backend, CpuBackend, PrimaryRay, RenderParams, TraceMode, Traced};
+use candela_render::{Backend, CpuBackend, PrimaryRay, RenderParams, Renderer, TraceMode, Traced};
 use common::*;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
 
 fn lum(v: glam::DVec3) -> f64 { 179.0 * (0.265 * v.x + 0.670 * v.y + 0.065 * v.z) }
 
@@ -21,18 +33,50 @@ fn params(ab: i32, ad: i32, seed: u64) -> RenderParams {
     p
 }
 
-fn direct_only(case: &str) {
-    if !gpu_ok() { return; }
-    let Some(rd) = load(case, params(0, 64, 7)) else { return };
-    let gpu = match GpuBackend::new(&rd, AdapterPolicy::AllowSoftware) {
-        Ok(g) => g,
-        Err(e) => panic!("{case}: GPU backend refused: {e}"),
+/// One scene on the GPU and the CPU, with direct-only and Monte Carlo settings.
+struct Fixture {
+    direct: Renderer,
+    mc: Renderer,
+    gpu_direct: GpuBackend,
+    gpu_mc: GpuBackend,
+}
+
+type Cell = Arc<OnceLock<Option<Fixture>>>;
+
+/// The fixture of `case`, built on first use (other tests of the same case
+/// wait for it; different cases build in parallel). None: no GPU or no case.
+fn fixture(case: &'static str) -> Option<&'static Fixture> {
+    static ALL: OnceLock<Mutex<HashMap<&'static str, &'static Cell>>> = OnceLock::new();
+    let cell: &'static Cell = {
+        let mut m = ALL.get_or_init(Default::default).lock().unwrap_or_else(|e| e.into_inner());
+        *m.entry(case).or_insert_with(|| Box::leak(Box::new(Cell::default())))
     };
-    let cpu = CpuBackend::new(&rd);
+    cell.get_or_init(|| {
+        if !gpu_ok() { return None; }
+        let direct = load(case, params(0, 64, 7))?;
+        let mc = load(case, params(3, 64, 11))?;
+        let t0 = std::time::Instant::now();
+        let gpu_direct = GpuBackend::new(&direct, AdapterPolicy::AllowSoftware).unwrap_or_else(|e| panic!("{case}: GPU backend refused: {e}"));
+        eprintln!("{case}: render kernel ready in {:.1}s", t0.elapsed().as_secs_f64());
+        let gpu_mc = gpu_direct.with_params(&mc);
+        Some(Fixture { direct, mc, gpu_direct, gpu_mc })
+    }).as_ref()
+}
+
+fn hits(case: &'static str, expensive: bool) {
+    if !gate(&format!("hits {case}"), expensive) { return; }
+    let Some(f) = fixture(case) else { return };
+    hit_check(case, &f.direct.world, &|r| f.gpu_direct.intersect(r), &f.gpu_direct.device(), 20000);
+}
+
+fn direct_only(case: &'static str, expensive: bool) {
+    if !gate(&format!("direct {case}"), expensive) { return; }
+    let Some(f) = fixture(case) else { return };
+    let cpu = CpuBackend::new(&f.direct);
     for (file, mode) in [("sensors_irr.pts", TraceMode::IrradianceAtOrigin), ("rays_view.txt", TraceMode::Value)] {
         let rays = primaries(&read_rays(case, file));
         let t0 = std::time::Instant::now();
-        let g = run(&gpu, &rays, mode);
+        let g = run(&f.gpu_direct, &rays, mode);
         let tg = t0.elapsed().as_secs_f64();
         let t0 = std::time::Instant::now();
         let c = run(&cpu, &rays, mode);
@@ -52,29 +96,39 @@ fn direct_only(case: &str) {
     }
 }
 
-fn monte_carlo(case: &str) {
-    if !gpu_ok() { return; }
-    let Some(rd) = load(case, params(3, 64, 11)) else { return };
-    let gpu = GpuBackend::new(&rd, AdapterPolicy::AllowSoftware).unwrap_or_else(|e| panic!("{case}: {e}"));
-    let cpu = CpuBackend::new(&rd);
+/// Monte Carlo agreement, `-ab 3 -ad 64 -as 0 -aa 0 -lw 1e-4` on the irradiance sensors.
+///
+/// Each of the N sensors is traced R = 8 times by each backend, every repeat
+/// with its own random stream (distinct ray indices; the GPU and CPU streams
+/// are disjoint, so the two samples are independent). Per sensor i, with
+/// means m and sample variances s² over the repeats, the Welch statistic
+/// `z_i = (m_gpu - m_cpu) / sqrt((s²_gpu + s²_cpu) / R)` is ~ Student t (about
+/// 14 degrees of freedom) if both estimate the same expectation. Criterion
+/// (radcheck-like: a bias test and a scatter test):
+/// * no GPU ray failed;
+/// * bias: `|mean z| * sqrt(N) < 4` (the mean of N independent z's has sd ~1/sqrt(N))
+///   and the overall means differ by less than 2%;
+/// * scatter: at most 5% + 1 of the sensors have `|z_i| > 4` (expected ~0.1%).
+fn monte_carlo(case: &'static str, expensive: bool) {
+    if !gate(&format!("mc {case}"), expensive) { return; }
+    let Some(f) = fixture(case) else { return };
+    let gpu = &f.gpu_mc;
+    let cpu = CpuBackend::new(&f.mc);
     let sens = read_rays(case, "sensors_irr.pts");
-    // 8 repeats of each sensor with different ray indices (independent streams)
     let reps = 8usize;
     let mut rays = Vec::new();
     for k in 0..reps { for (i, &(o, d)) in sens.iter().enumerate() { rays.push(PrimaryRay { org: o, dir: d, rmax: 0.0, index: (k * 100_000 + i) as u64 }); } }
-    if let Ok(raw) = gpu.trace_raw(&rays[..4], TraceMode::IrradianceAtOrigin) {
-        for o in &raw { eprintln!("raw: failed {} items {} sp {} value {:?}", o.failed, o.pad & 0xffffff, o.pad >> 24, o.value); }
-    }
     let t0 = std::time::Instant::now();
-    let g = run(&gpu, &rays, TraceMode::IrradianceAtOrigin);
+    let g = run(gpu, &rays, TraceMode::IrradianceAtOrigin);
     let tg = t0.elapsed().as_secs_f64();
-    // the CPU with other streams
+    let passes = gpu.last_passes();
     let rays_c: Vec<PrimaryRay> = rays.iter().map(|r| PrimaryRay { index: r.index + 50_000, ..*r }).collect();
     let t0 = std::time::Instant::now();
     let c = run(&cpu, &rays_c, TraceMode::IrradianceAtOrigin);
     let tc = t0.elapsed().as_secs_f64();
     let n = sens.len();
     let (mut zsum, mut bad, mut mg, mut mc) = (0.0, 0, 0.0, 0.0);
+    let mut zmax = (0.0f64, 0usize);
     for i in 0..n {
         let a: Vec<f64> = (0..reps).map(|k| lum(g[k * n + i].value)).collect();
         let b: Vec<f64> = (0..reps).map(|k| lum(c[k * n + i].value)).collect();
@@ -84,33 +138,39 @@ fn monte_carlo(case: &str) {
         let z = (m(&a) - m(&b)) / se;
         zsum += z;
         if z.abs() > 4.0 { bad += 1; }
+        if z.abs() > zmax.0.abs() { zmax = (z, i); }
         mg += m(&a); mc += m(&b);
     }
     let failed = g.iter().filter(|t| t.failed).count();
-    eprintln!("{case} mc: {n} sensors x {reps}: mean lux GPU {:.3} CPU {:.3} ({:+.2}%), mean z {:.2}, |z|>4: {bad}, failed {failed} ({}); GPU {tg:.2}s CPU {tc:.2}s",
-        mg / n as f64, mc / n as f64, 100.0 * (mg - mc) / mc, zsum / n as f64, gpu.fail_summary());
-    assert!(((mg - mc) / mc).abs() < 0.05, "{case}: mean differs by {:.2}%", 100.0 * (mg - mc) / mc);
+    let zbar = zsum / n as f64;
+    let rel = (mg - mc) / mc;
+    eprintln!("{case} mc: {n} sensors x {reps}: mean lux GPU {:.3} CPU {:.3} ({:+.2}%), mean z {zbar:.3} (x sqrt(N) = {:.2}), \
+        max |z| {:.2} at sensor {}, |z|>4: {bad}, failed {failed} ({}); GPU {tg:.2}s in {passes} dispatches, CPU {tc:.2}s",
+        mg / n as f64, mc / n as f64, 100.0 * rel, zbar * (n as f64).sqrt(), zmax.0, zmax.1, gpu.fail_summary());
+    assert_eq!(failed, 0, "{case}: {failed} GPU rays failed ({})", gpu.fail_summary());
+    assert!(rel.abs() < 0.02, "{case}: mean differs by {:.2}%", 100.0 * rel);
+    assert!(zbar.abs() * (n as f64).sqrt() < 4.0, "{case}: bias: mean z {zbar:.3} over {n} sensors");
     assert!(bad as f64 <= 0.05 * n as f64 + 1.0, "{case}: {bad} sensors off by more than 4 sigma");
-    assert!(failed * 100 <= rays.len(), "{case}: {failed} failed rays");
 }
 
+// default set (CI): one scene, one kernel compile
 #[test]
-fn direct_cornell_box() { direct_only("cornell_box"); }
+fn hits_cornell_box() { hits("cornell_box", false); }
 #[test]
-fn direct_tutorial_room() { direct_only("tutorial_room"); }
+fn direct_cornell_box() { direct_only("cornell_box", false); }
 #[test]
-fn direct_room_jugs() { direct_only("room_jugs"); }
+fn mc_cornell_box() { monte_carlo("cornell_box", false); }
+
+// CANDELA_FULL_GPU=1
 #[test]
-fn direct_manhattan() { direct_only("manhattan"); }
+fn direct_tutorial_room() { direct_only("tutorial_room", true); }
 #[test]
-#[ignore = "known bug: with -ab > 0 GPU rays come back failed (docs/gpu.md)"]
-fn mc_cornell_box() { monte_carlo("cornell_box"); }
+fn direct_room_jugs() { direct_only("room_jugs", true); }
 #[test]
-#[ignore = "known bug: with -ab > 0 GPU rays come back failed (docs/gpu.md)"]
-fn mc_tutorial_room() { monte_carlo("tutorial_room"); }
+fn direct_manhattan() { direct_only("manhattan", true); }
 #[test]
-#[ignore = "known bug: with -ab > 0 GPU rays come back failed (docs/gpu.md)"]
-fn mc_room_jugs() { monte_carlo("room_jugs"); }
+fn mc_tutorial_room() { monte_carlo("tutorial_room", true); }
 #[test]
-#[ignore = "known bug: with -ab > 0 GPU rays come back failed (docs/gpu.md)"]
-fn mc_manhattan() { monte_carlo("manhattan"); }
+fn mc_room_jugs() { monte_carlo("room_jugs", true); }
+#[test]
+fn mc_manhattan() { monte_carlo("manhattan", true); }

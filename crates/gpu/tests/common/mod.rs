@@ -85,10 +85,60 @@ pub fn rand_dir(r: &mut candela_render::rng::Rng) -> DVec3 {
     }
 }
 
-/// Open the GPU allowing lavapipe; None (test skipped) if there is none.
+/// Is there a GPU (lavapipe allowed)? Checked once per process; if not, the
+/// tests print why and pass (CI machines without Vulkan).
 pub fn gpu_ok() -> bool {
-    match candela_gpu::GpuContext::open(candela_gpu::AdapterPolicy::AllowSoftware) {
-        Ok(c) => { eprintln!("GPU: {}", c.describe()); true }
-        Err(e) => { eprintln!("skipped: {e}"); false }
+    static OK: std::sync::OnceLock<Result<String, String>> = std::sync::OnceLock::new();
+    match OK.get_or_init(|| candela_gpu::GpuContext::open(candela_gpu::AdapterPolicy::AllowSoftware).map(|c| c.describe()).map_err(|e| e.to_string())) {
+        Ok(d) => { eprintln!("GPU: {d}"); true }
+        Err(e) => { eprintln!("skipped (no GPU): {e}"); println!("skipped (no GPU): {e}"); false }
     }
+}
+
+/// `CANDELA_FULL_GPU=1`: also run the expensive GPU cases (kernel compiles of
+/// 1 to 12 minutes each on lavapipe). Without it they print why they did not run.
+pub fn full() -> bool { std::env::var("CANDELA_FULL_GPU").map_or(false, |v| v == "1") }
+
+/// True if `test` may run; otherwise prints the "not run in CI" line.
+pub fn gate(test: &str, expensive: bool) -> bool {
+    if !expensive || full() { return true; }
+    eprintln!("{test}: not run in CI: set CANDELA_FULL_GPU=1 (expensive lavapipe kernel compile)");
+    println!("{test}: not run in CI: set CANDELA_FULL_GPU=1");
+    false
+}
+
+/// Nearest hits from the GPU, for [`hit_check`].
+pub type HitFn<'a> = &'a dyn Fn(&[PrimaryRay]) -> Result<Vec<Option<candela_gpu::backend::GpuHit>>, candela_gpu::GpuError>;
+
+/// GPU nearest hits vs `World::intersect` on the view rays, the sensors and
+/// `nrand` random directions from their origins: distances within 1e-4
+/// relative on at least 99.9% of the rays.
+pub fn hit_check(case: &str, world: &candela_geom::World, gpu: HitFn, describe: &str, nrand: usize) {
+    let mut rays = read_rays(case, "rays_view.txt");
+    let sensors = read_rays(case, "sensors_irr.pts");
+    rays.extend(sensors.iter().copied());
+    let mut rng = candela_render::rng::Rng::for_ray(99, 1);
+    let origins: Vec<_> = rays.iter().map(|r| r.0).collect();
+    for k in 0..nrand {
+        let o = origins[k % origins.len()];
+        rays.push((o, rand_dir(&mut rng)));
+    }
+    let prim = primaries(&rays);
+    let t0 = std::time::Instant::now();
+    let hits = gpu(&prim).expect("gpu intersect");
+    let dt = t0.elapsed();
+    let (mut agree, mut failed) = (0usize, 0usize);
+    let mut worst = Vec::new();
+    for (r, g) in rays.iter().zip(hits.iter()) {
+        let c = world.intersect(r.0, r.1, 1e10);
+        let ok = match (c, g) {
+            (None, None) => true,
+            (Some(c), Some(g)) => { if g.failed { failed += 1; } (g.t - c.t).abs() <= 1e-4 * c.t.max(1e-3) }
+            _ => false,
+        };
+        if ok { agree += 1; } else if worst.len() < 5 { worst.push((r, c.map(|h| (h.t, h.obj)), g.map(|h| (h.t, h.obj)))); }
+    }
+    let frac = agree as f64 / rays.len() as f64;
+    eprintln!("{case}: {} rays, {:.4}% agree, {failed} failed, GPU {:.3}s ({describe}), mismatches: {:?}", rays.len(), 100.0 * frac, dt.as_secs_f64(), worst);
+    assert!(frac >= 0.999, "{case}: only {:.4}% of hit distances agree", 100.0 * frac);
 }
