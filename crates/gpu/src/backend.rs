@@ -157,7 +157,7 @@ impl Engine {
         let tstate = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("tstate"), size: tsize, usage: wgpu::BufferUsages::STORAGE, mapped_at_creation: false });
         let pending = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pending"), size: 16, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
         let pending_rb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pending_rb"), size: 16, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
-        let budget = opts.budget.unwrap_or(if crate::device::is_software(&ctx.info) { SOFTWARE_BUDGET } else { u32::MAX });
+        let budget = opts.budget.or_else(|| std::env::var("CANDELA_GPU_BUDGET").ok().and_then(|v| v.parse().ok())).unwrap_or(if crate::device::is_software(&ctx.info) { SOFTWARE_BUDGET } else { u32::MAX });
         Ok(Engine { ctx, pk, nodes, data, layout, cast, render, workgroup: opts.workgroup, batch, stack, tstate, pending, pending_rb, budget,
             last_passes: Default::default(), lock: Mutex::new(()) })
     }
