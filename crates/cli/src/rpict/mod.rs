@@ -33,7 +33,7 @@ use candela_io::header::{HeaderBuilder, FMT_RGBE, FMT_XYZE, MAGIC, STD_PRIMARIES
 use candela_io::picture::{PictureReader, PictureWriter};
 use candela_io::rayio::OutputColor;
 use candela_io::view::{self, View, FTINY};
-use candela_render::{Backend, ColorSpace, CpuBackend, PrimaryRay, Renderer, TraceMode, Traced};
+use candela_render::{Backend, ColorSpace, PrimaryRay, Renderer, TraceMode, Traced};
 use glam::DVec3;
 use sampler::{Memo, Params, Samp, WalkState};
 use std::io::{BufRead, IsTerminal, Seek, SeekFrom, Write};
@@ -207,9 +207,6 @@ impl Run {
                 emsg(w);
             }
         }
-        if a.params.gpu == Some(true) {
-            return Err(fatal("-g+: no GPU backend is available in this build"));
-        }
         // the command-line view must be good before anything else happens
         a.view.setup().map_err(fatal)?;
         if let Some(ef) = &a.error_file {
@@ -239,7 +236,8 @@ impl Run {
         a.params.seed = load::seed(a.params.uncorrelated);
         a.params.nproc = load::threads(argv, a.params.nproc);
         let rd = load::renderer("rpict", &a.scene, a.params.clone()).map_err(|e| Fail { msg: e, code: 1 })?;
-        let backend = CpuBackend::new(&rd);
+        let backend_box = load::backend("rpict", &rd, a.params.gpu).map_err(|e| Fail { msg: e, code: 1 })?;
+        let backend: &dyn Backend = backend_box.as_ref();
         // the header common to all frames
         let mut hb = HeaderBuilder::new(None);
         hb.copy_lines(&rd.world.header).command(&a.command_line).software(options::VERSION_ID);
@@ -314,7 +312,7 @@ impl Run {
                     }
                 }
             }
-            let res = self.frame(&a, &rd, &backend, &mut view, if last_ok { lastview.as_ref() } else { None }, seq, &common,
+            let res = self.frame(&a, &rd, backend, &mut view, if last_ok { lastview.as_ref() } else { None }, seq, &common,
                 prims, xyz, &mut so, file_out.as_mut().map(|(f, _)| f), zout.as_deref(), prvr.as_deref());
             if let Err(e) = res {
                 if let Some((f, name)) = file_out {
@@ -345,7 +343,7 @@ impl Run {
     /// Set up and render one frame. The error's flag says whether the output
     /// file should be removed (nothing useful written yet).
     #[allow(clippy::too_many_arguments)]
-    fn frame(&mut self, a: &RpictArgs, rd: &Renderer, backend: &CpuBackend, view: &mut View, last: Option<&View>, seq: i64,
+    fn frame(&mut self, a: &RpictArgs, rd: &Renderer, backend: &dyn Backend, view: &mut View, last: Option<&View>, seq: i64,
         common: &str, prims: Option<[f64; 8]>, xyz: bool, so: &mut dyn Write, file: Option<&mut std::fs::File>,
         zout: Option<&str>, prvr: Option<&str>) -> Result<(), (Fail, bool)> {
         let mut hres = a.xres.max(0) as usize;
@@ -413,7 +411,7 @@ impl Run {
     /// `render`: write the resolution line, salvage a recover file, sample
     /// and write the picture (and depth file).
     #[allow(clippy::too_many_arguments)]
-    fn render(&mut self, rd: &Renderer, backend: &CpuBackend, fr: &Frame, header: &str, out: &mut dyn Write, zfile: Option<&str>, prvr: Option<&str>) -> Result<(), Fail> {
+    fn render(&mut self, rd: &Renderer, backend: &dyn Backend, fr: &Frame, header: &str, out: &mut dyn Write, zfile: Option<&str>, prvr: Option<&str>) -> Result<(), Fail> {
         let werr = |e: String| system(format!("write error in render: {e}"));
         let (hres, vres) = (fr.hres, fr.vres);
         if hres == 0 || vres == 0 {
@@ -551,7 +549,7 @@ impl Run {
     }
 
     /// Trace the requested pixels in one batch and store them in `memo`.
-    fn trace_pixels(&mut self, backend: &CpuBackend, fr: &Frame, req: &[(i32, i32)], memo: &mut Memo, conv: Conv) {
+    fn trace_pixels(&mut self, backend: &dyn Backend, fr: &Frame, req: &[(i32, i32)], memo: &mut Memo, conv: Conv) {
         let mut rays: Vec<PrimaryRay> = Vec::with_capacity(req.len());
         let mut which: Vec<usize> = Vec::with_capacity(req.len());
         for (k, &(x, y)) in req.iter().enumerate() {
