@@ -132,6 +132,16 @@ impl World {
         best.hit
     }
 
+    /// Like [`World::intersect`], writing the hit into `out` (avoids copying a
+    /// large `Hit` around); returns true on a hit.
+    pub fn intersect_into(&self, org: DVec3, dir: DVec3, tmax: f64, out: &mut Option<Hit>) -> bool {
+        *out = None;
+        let mut best = Best { t: tmax, hit: out.take() };
+        self.intersect_geom(0, org, dir, None, NONE, &mut best);
+        *out = best.hit;
+        out.is_some()
+    }
+
     fn rank(&self, modifier: u32) -> u8 {
         if modifier == NONE { 0 } else {
             let f = self.flags.get(modifier as usize).copied().unwrap_or(FLAG_MATERIAL);
@@ -245,8 +255,20 @@ impl World {
                     for k in 0..2 { uv[k] = mv(0).uv[k] * b0 + mv(1).uv[k] * b1 + mv(2).uv[k] * b2; }
                 }
                 best.t = lh.t;
-                best.hit = Some(Hit { t: lh.t, point: org + dir * lh.t, normal: lh.normal, rod, obj: s.obj,
-                    modifier, kind, uv, smooth_normal: smooth, xf: xf.map(|(x, _)| *x) });
+                let point = org + dir * lh.t;
+                match &mut best.hit {
+                    // update in place: a Hit is large, and candidates are frequent
+                    Some(h) => {
+                        h.t = lh.t; h.point = point; h.normal = lh.normal; h.rod = rod; h.obj = s.obj;
+                        h.modifier = modifier; h.kind = kind; h.uv = uv; h.smooth_normal = smooth;
+                        match (xf, &mut h.xf) {
+                            (None, hx) => { if hx.is_some() { *hx = None; } }
+                            (Some((x, _)), hx) => *hx = Some(*x),
+                        }
+                    }
+                    None => best.hit = Some(Hit { t: lh.t, point, normal: lh.normal, rod, obj: s.obj,
+                        modifier, kind, uv, smooth_normal: smooth, xf: xf.map(|(x, _)| *x) }),
+                }
             }
         }
     }

@@ -12,6 +12,7 @@ use parking_lot::RwLock;
 use std::f64::consts::PI;
 
 const AVGREFL: f64 = 0.5;
+
 const MINADIV: usize = 7;
 const OCTSCALE: f64 = 1.0;
 
@@ -108,6 +109,8 @@ struct Hemi {
     uy: DVec3,
     atyp: u32,
     samp_ok: i64,
+    /// Reused sample ray (filled in place for each sample).
+    ar: Option<Box<Ray>>,
 }
 
 fn square2disk(sx: f64, sy: f64) -> (f64, f64) {
@@ -395,7 +398,7 @@ impl Renderer {
         let (atyp, onrm) = if backside { (TAMBIENT, -r.ron) } else { (RAMBIENT, r.ron) };
         let ux = crate::m_normal::perpendicular(onrm, t);
         let uy = onrm.cross(ux);
-        let mut hp = Hemi { ns: n, sa: vec![Samp::default(); n * n], acoef: rcol / (n * n) as f64, acol: BLACK, onrm, ux, uy, atyp, samp_ok: 0 };
+        let mut hp = Hemi { ns: n, sa: vec![Samp::default(); n * n], acoef: rcol / (n * n) as f64, acol: BLACK, onrm, ux, uy, atyp, samp_ok: 0, ar: Some(Box::new(Ray::blank())) };
         for i in (0..n).rev() {
             for j in (0..n).rev() {
                 if self.ambsample(&mut hp, r, i, j, 0, t) { hp.samp_ok += 1; }
@@ -412,14 +415,23 @@ impl Renderer {
     fn ambsample(&self, hp: &mut Hemi, r: &mut Ray, i: usize, j: usize, n: usize, t: &mut Tls) -> bool {
         let aa = self.params.aa;
         let rc = if aa > FTINY { DVec3::splat(AVGREFL) } else { hp.acoef };
-        let Some(mut ar) = self.child(r, hp.atyp, Some(rc), t) else { return false };
+        let mut arb = hp.ar.take().unwrap_or_else(|| Box::new(Ray::blank()));
+        let ok = self.child_into(r, &mut arb, hp.atyp, Some(rc), t);
+        let res = if ok { self.ambsample_ray(hp, r, &mut arb, i, j, n, t) } else { false };
+        hp.ar = Some(arb);
+        res
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn ambsample_ray(&self, hp: &mut Hemi, _r: &mut Ray, ar: &mut Ray, i: usize, j: usize, n: usize, t: &mut Tls) -> bool {
+        let aa = self.params.aa;
         if aa > FTINY { ar.coef = ar.coef * hp.acoef / AVGREFL; }
         let ns = hp.ns as f64;
         let (s0, s1) = (t.rand(), t.rand());
         let (x, y) = square2disk((j as f64 + s1) / ns, (i as f64 + s0) / ns);
         let zd = (1.0 - x * x - y * y).max(0.0).sqrt();
         ar.dir = (hp.ux * x + hp.uy * y + hp.onrm * zd).normalize();
-        self.rayvalue(&mut ar, t);
+        self.rayvalue(ar, t);
         let mut zd = ar.distance();
         if zd <= FTINY { return false; }
         let val = ar.rcol * ar.coef;

@@ -89,34 +89,22 @@ impl Renderer {
     /// Intersect the scene, filling hit fields; false if nothing was hit.
     pub fn localhit(&self, r: &mut Ray) -> bool {
         let tmax = if r.rmax > FTINY { r.rmax } else { FHUGE };
-        let mut org = r.org;
-        let mut traveled = 0.0;
-        // skip clipped surfaces is done by raycont (transmit); plain nearest hit here
-        loop {
-            match self.world.intersect(org, r.dir, tmax - traveled) {
-                None => return false,
-                Some(h) => {
-                    let _ = &mut org;
-                    let _ = &mut traveled;
-                    r.rot = h.t;
-                    r.rop = h.point;
-                    r.ron = h.normal;
-                    r.rod = h.rod;
-                    r.pert = DVec3::ZERO;
-                    r.uv = h.uv;
-                    r.robj = h.obj;
-                    r.rmod = h.modifier;
-                    if let Some(sn) = h.smooth_normal {
-                        // Phong smoothing as a perturbation of the geometric normal
-                        let mut sn = sn;
-                        if sn.dot(h.normal) < 0.0 { sn = -sn; }
-                        r.pert = sn - h.normal;
-                    }
-                    r.hit = Some(h);
-                    return true;
-                }
-            }
+        if !self.world.intersect_into(r.org, r.dir, tmax, &mut r.hit) { return false; }
+        let h = r.hit.as_ref().unwrap();
+        r.rot = h.t;
+        r.rop = h.point;
+        r.ron = h.normal;
+        r.rod = h.rod;
+        r.pert = DVec3::ZERO;
+        r.uv = h.uv;
+        r.robj = h.obj;
+        r.rmod = h.modifier;
+        if let Some(sn) = h.smooth_normal {
+            // Phong smoothing as a perturbation of the geometric normal
+            let sn = if sn.dot(h.normal) < 0.0 { -sn } else { sn };
+            r.pert = sn - h.normal;
         }
+        true
     }
 
     /// `raytrace`: hit a local surface and shade, or a distant source, or nothing.
