@@ -68,10 +68,13 @@ pub struct AmbCache {
 struct Tree {
     nodes: Vec<Node>,
     recs: Vec<AmbRecord>,
+    /// Sum of log brightness of stored values, and their count (for `-aw`).
+    avsum: f64,
+    navsum: u32,
 }
 
 impl Default for AmbCache {
-    fn default() -> Self { AmbCache { inner: RwLock::new(Tree { nodes: vec![Node::default()], recs: Vec::new() }) } }
+    fn default() -> Self { AmbCache { inner: RwLock::new(Tree { nodes: vec![Node::default()], recs: Vec::new(), avsum: 0.0, navsum: 0 }) } }
 }
 
 impl AmbCache {
@@ -132,13 +135,31 @@ fn square2disk(sx: f64, sy: f64) -> (f64, f64) {
 impl Renderer {
     /// Multiply `aval` by the ambient (indirect) irradiance/π at `r`'s hit point
     /// with shading normal `nrm` (`multambient`).
-    pub fn multambient(&self, aval: Color, r: &mut Ray, nrm: DVec3, t: &mut Tls) -> Color {
+    /// The constant ambient value (`-av`), averaged with the computed values
+    /// when `-aw` > 0 (Radiance's log average, each value counted with the
+    /// assumed absorption AVGREFL).
+    fn dumbamb(&self, aval: Color) -> Color {
         let p = &self.params;
         let av = DVec3::from_array(p.av);
-        if p.ad <= 0 || t.amb_depth >= p.ab { return aval * av; }
+        if p.aw <= 0 { return aval * av; }
+        let (avsum, navsum) = { let tr = self.ambcache.inner.read(); (tr.avsum, tr.navsum) };
+        if navsum == 0 { return aval * av; }
+        let log_absorp = (1.0 - AVGREFL).ln();
+        let l = bright(av);
+        if l > FTINY {
+            let d = (l.ln() * p.aw as f64 + avsum + log_absorp * navsum as f64) / (p.aw as f64 + navsum as f64);
+            aval * (d.exp() / l) * av
+        } else {
+            aval * (avsum / navsum as f64 + log_absorp).exp()
+        }
+    }
+
+    pub fn multambient(&self, aval: Color, r: &mut Ray, nrm: DVec3, t: &mut Tls) -> Color {
+        let p = &self.params;
+        if p.ad <= 0 || t.amb_depth >= p.ab { return self.dumbamb(aval); }
         if let Some(set) = &self.amb_set {
             let inset = set.contains(&r.rmod);
-            if inset != p.amb_include { return aval * av; }
+            if inset != p.amb_include { return self.dumbamb(aval); }
         }
         if p.aa <= FTINY {
             let rdot = nrm.dot(r.ron);
@@ -147,7 +168,7 @@ impl Renderer {
             t.amb_depth += 1;
             let res = self.doambient(aval, r, r.weight * sgn, want_dg, false, t);
             t.amb_depth -= 1;
-            let Some(res) = res else { return aval * av };
+            let Some(res) = res else { return self.dumbamb(aval) };
             let mut acol = res.col;
             if res.full && want_dg {
                 let v1 = r.ron.cross(nrm);
@@ -166,7 +187,7 @@ impl Renderer {
         t.amb_depth -= 1;
         match ok {
             Some(c) => aval * c,
-            None => aval * av,
+            None => self.dumbamb(aval),
         }
     }
 
@@ -215,6 +236,8 @@ impl Renderer {
             let w = rec.weight as f32;
             list.iter().position(|o| o.lvl > rec.lvl || (o.lvl == rec.lvl && o.weight <= w)).unwrap_or(list.len())
         };
+        let b = bright(rec.val);
+        if b > FTINY { tr.avsum += b.ln(); tr.navsum += 1; }
         let key = Key { ndir: rec.ndir.as_vec3().to_array(), weight: rec.weight as f32, lvl: rec.lvl, idx: ri as u32 };
         tr.recs.push(rec);
         tr.nodes[at].list.insert(pos, key);
