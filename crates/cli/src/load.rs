@@ -13,6 +13,9 @@ pub fn renderer(prog: &str, scene: &[String], params: RenderParams) -> Result<Re
     let s = candela_scene::load_scene(scene).map_err(|e| format!("{prog}: fatal - {e}"))?;
     let world = World::build(s, &raypath).map_err(|e| format!("{prog}: fatal - {e}"))?;
     let warn = params.warnings;
+    if warn && params.af.is_some() {
+        eprintln!("{prog}: warning - ambient files (-af) are not supported yet; the irradiance cache is kept in memory only");
+    }
     let r = Renderer::new(world, params, &raypath).map_err(|e| format!("{prog}: fatal - {e}"))?;
     if warn {
         for w in &r.warnings { eprintln!("{prog}: warning - {w}"); }
