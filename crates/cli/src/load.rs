@@ -34,14 +34,16 @@ pub fn threads(argv: &[String], nproc: usize) -> usize {
     if argv.iter().any(|a| a == "-n") { nproc.max(1) } else { std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1) }
 }
 
-/// GPU rendering of ambient bounces (-ab > 0) is validated; until then the
-/// automatic choice uses the GPU only for direct-only runs.
-const GPU_DEFAULT_WITH_AMBIENT: bool = false;
+/// The automatic choice (no `-g`) uses a hardware GPU only when this is set:
+/// the GPU path is correct but not yet faster than the CPU (docs/performance.md),
+/// and probing adapters and compiling kernels costs 0.1-1 s per run.
+const GPU_BY_DEFAULT: bool = false;
 
 /// Choose the backend: `-g-` CPU, `-g+` a GPU (software adapters such as
-/// lavapipe allowed; an error naming the reason if none), default a hardware
-/// GPU when one is present and the scene and options are supported, else the
-/// CPU. With `CANDELA_VERBOSE` set, the choice is reported on stderr.
+/// lavapipe allowed; an error naming the reason if none), default the CPU for
+/// now (see [`GPU_BY_DEFAULT`]; when enabled: a hardware GPU when one is present
+/// and the scene and options are supported, else the CPU). With
+/// `CANDELA_VERBOSE` set, the choice is reported on stderr.
 pub fn backend<'a>(prog: &str, rd: &'a Renderer, gpu: Option<bool>) -> Result<Box<dyn candela_render::Backend + 'a>, String> {
     use candela_gpu::{AdapterPolicy, GpuBackend};
     let verbose = std::env::var_os("CANDELA_VERBOSE").is_some();
@@ -57,7 +59,7 @@ pub fn backend<'a>(prog: &str, rd: &'a Renderer, gpu: Option<bool>) -> Result<Bo
             Err(e) => return Err(format!("{prog}: fatal - -g+: {e}")),
         },
         None => {
-            if rd.params.ab > 0 && !GPU_DEFAULT_WITH_AMBIENT {
+            if !GPU_BY_DEFAULT {
                 cpu()
             } else {
                 match GpuBackend::new(rd, AdapterPolicy::HardwareOnly) {
