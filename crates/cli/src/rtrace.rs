@@ -4,7 +4,7 @@
 
 use crate::load;
 use crate::options::{self, Parsed, RtraceArgs};
-use candela_io::rayio::{self, Format, RayReader, RayRecord, ValueWriter};
+use candela_io::rayio::{self, Field, Format, RayReader, RayRecord, ValueWriter};
 use candela_render::{PrimaryRay, Renderer, TraceMode, Traced};
 use glam::DVec3;
 use std::io::Write;
@@ -44,12 +44,16 @@ const BATCH: usize = 4096;
 
 fn run(mut a: RtraceArgs, argv: &[String]) -> Result<(), String> {
     if a.params.warnings { for w in &a.warnings { eprint!("{w}"); } }
-    if a.output.trace_mode() {
-        return Err("rtrace: fatal - trace output (-o...t/T) is not supported by candela yet".into());
+    let tracing = a.output.trace_mode();
+    if tracing && a.output.trace_fields.iter().any(|f| matches!(f, Field::Contribution | Field::Coefficient)) {
+        return Err("rtrace: fatal - trace output of V and W (-o...tV, tW) is not supported by candela yet".into());
     }
     a.params.seed = load::seed(a.params.uncorrelated);
     a.params.nproc = load::threads(argv, a.params.nproc);
-    let rd = load::renderer("rtrace", &a.scene, a.params.clone())?;
+    if tracing { a.params.nproc = 1; }
+    let mut rd = load::renderer("rtrace", &a.scene, a.params.clone())?;
+    rd.follow_sources = tracing && a.output.trace_sources;
+    let rd = rd;
     let backend = load::backend("rtrace", &rd, a.params.gpu)?;
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
@@ -80,9 +84,24 @@ fn run(mut a: RtraceArgs, argv: &[String]) -> Result<(), String> {
         if batch.is_empty() { return; }
         results.clear();
         results.resize(batch.len(), Traced::default());
-        backend.trace_batch(batch, mode, results);
-        for (t, (o, d)) in results.iter().zip(inputs.iter()) {
-            write_traced(&rd, &writer, &a, buf, *o, *d, t);
+        if tracing {
+            // trace mode: one ray at a time on this thread, every ray of its tree printed
+            // (children first, one TAB per depth), then the ray's own record
+            let mut t = candela_render::trace::Tls::new(rd.sources.list.len());
+            for (k, (pr, (o, d))) in batch.iter().zip(inputs.iter()).enumerate() {
+                t.trace_out = Some(Vec::new());
+                let tr = rd.trace_primary(pr, mode, &mut t);
+                for (depth, rec, od, w) in t.trace_out.take().unwrap_or_default() {
+                    write_trace_rec(&rd, &writer, &a, buf, depth as usize, &rec, od, w);
+                }
+                write_traced(&rd, &writer, &a, buf, *o, *d, &tr);
+                results[k] = tr;
+            }
+        } else {
+            backend.trace_batch(batch, mode, results);
+            for (t, (o, d)) in results.iter().zip(inputs.iter()) {
+                write_traced(&rd, &writer, &a, buf, *o, *d, t);
+            }
         }
         batch.clear();
         inputs.clear();
@@ -165,12 +184,35 @@ fn write_traced(rd: &Renderer, w: &ValueWriter, a: &RtraceArgs, buf: &mut Vec<u8
         length_first: t.dist_first,
         uv: t.uv,
         point: t.point.to_array(),
-        normal_pert: t.normal_pert.to_array(),
-        normal: t.normal.to_array(),
+        // no object: Radiance prints zero normals
+        normal_pert: if surface.is_some() { t.normal_pert.to_array() } else { [0.0; 3] },
+        normal: if surface.is_some() { t.normal.to_array() } else { [0.0; 3] },
         surface, modifier, material,
         mirrored: t.mirrored.to_array(),
         mirrored_len: t.dist_mirrored,
         unmirrored_len: t.dist_unmirrored,
     };
     w.write_record(buf, &a.output.fields, &rec, 0);
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_trace_rec(rd: &Renderer, w: &ValueWriter, a: &RtraceArgs, buf: &mut Vec<u8>, depth: usize, t: &Traced, od: [f64; 6], weight: f64) {
+    let objs = &rd.world.objects;
+    let name = |i: u32| objs.get(i as usize).map(|o| o.name.as_str());
+    let surface = if t.obj == u32::MAX { None } else { name(t.obj) };
+    let (modifier, material) = if surface.is_none() { (None, None) } else if t.modifier == u32::MAX { (Some("void"), Some("void")) } else {
+        let mat = rd.mods.find_material(t.modifier).and_then(name).unwrap_or("void");
+        (name(t.modifier), Some(mat))
+    };
+    let rec = RayRecord {
+        org: [od[0], od[1], od[2]], dir: [od[3], od[4], od[5]],
+        value: t.value.to_array(), weight, coef: [1.0; 3],
+        length_eff: t.dist_eff, length_first: t.dist_first, uv: t.uv,
+        point: t.point.to_array(),
+        normal_pert: if surface.is_some() { t.normal_pert.to_array() } else { [0.0; 3] },
+        normal: if surface.is_some() { t.normal.to_array() } else { [0.0; 3] },
+        surface, modifier, material,
+        mirrored: t.mirrored.to_array(), mirrored_len: t.dist_mirrored, unmirrored_len: t.dist_unmirrored,
+    };
+    w.write_record(buf, &a.output.trace_fields, &rec, depth);
 }

@@ -103,3 +103,39 @@ fn shadows_and_glass() {
     let scene = format!("void light lamp 0 0 3 10 9 8\nlamp polygon panel 0 0 12 -1 -0.5 3  -1 0.5 3  1 0.5 3  1 -0.5 3\nvoid glass clear 0 0 3 .9 .9 .9\nclear polygon pane 0 0 12 -3 -3 1.5 3 -3 1.5 3 0 1.5 -3 0 1.5\nvoid plastic black 0 0 5 0 0 0 0 0\nblack sphere blocker 0 0 4 0.5 1 1 0.3\n{FLOOR}");
     compare("shadows", &scene, &sensor_rays(), OPTS);
 }
+
+/// Trace output (`-o...t` and `-o...T`): every ray of the tree, indented by depth, as rtrace prints it.
+#[test]
+fn trace_output_matches_rtrace() {
+    if !have("rtrace") || !have("oconv") {
+        eprintln!("SKIPPED trace: Radiance rtrace/oconv not on PATH");
+        return;
+    }
+    let scene = format!("void light lamp 0 0 3 10 9 8\nlamp polygon panel 0 0 12 -1 -0.5 3  -1 0.5 3  1 0.5 3  1 -0.5 3\nvoid glass clear 0 0 3 .9 .9 .9\nclear polygon pane 0 0 12 -3 -3 1.5 3 -3 1.5 3 0 1.5 -3 0 1.5\nvoid light sun 0 0 3 1e5 1e5 9e4\nsun source s 0 0 4 0.3 0.2 1 0.5\n{FLOOR}");
+    let d = std::env::temp_dir().join(format!("candela-trace-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    std::fs::write(d.join("s.rad"), &scene).unwrap();
+    let oct = Command::new("oconv").arg("s.rad").current_dir(&d).output().unwrap();
+    std::fs::write(d.join("s.oct"), &oct.stdout).unwrap();
+    let rays = "0 -1 2.5 0 0 -1\n0.5 -2 2.5 0.1 0.2 -1\n1 1 0.5 0 0 1\n";
+    // (no N: Radiance prints a stale normal for shadow rays that reach a distant source)
+    for spec in ["-ovtLsmv", "-ovTLsm", "-otodLw"] {
+        let opts = ["-h", "-ab", "0", "-dj", "0", spec];
+        let rad = run(Command::new("rtrace").args(opts).arg("s.oct").current_dir(&d), rays);
+        let ours = run(Command::new(env!("CARGO_BIN_EXE_candela")).arg("rtrace").args(opts).arg("s.rad").current_dir(&d), rays);
+        assert_eq!(rad.lines().count(), ours.lines().count(), "{spec}: line counts\n{rad}\n---\n{ours}");
+        for (a, b) in rad.lines().zip(ours.lines()) {
+            let (ta, tb) = (a.len() - a.trim_start_matches('\t').len(), b.len() - b.trim_start_matches('\t').len());
+            assert_eq!(ta, tb, "{spec}: depth differs:\n{a}\n{b}");
+            let (wa, wb): (Vec<&str>, Vec<&str>) = (a.split_whitespace().collect(), b.split_whitespace().collect());
+            assert_eq!(wa.len(), wb.len());
+            for (x, y) in wa.iter().zip(&wb) {
+                match (x.parse::<f64>(), y.parse::<f64>()) {
+                    (Ok(p), Ok(q)) => assert!((p - q).abs() <= 1e-4 * p.abs().max(1e-6), "{spec}: {p} vs {q}\n{a}\n{b}"),
+                    _ => assert_eq!(x, y, "{spec}"),
+                }
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -112,6 +112,9 @@ pub struct Renderer {
     pub failures: AtomicU64,
     /// Worker threads.
     pub threads: usize,
+    /// Follow every shadow ray through the scene, even when it reaches its
+    /// source directly (rtrace `-o...T`, Radiance's SFOLLOW on all sources).
+    pub follow_sources: bool,
 }
 
 /// Load the function library: rayinit.cal along RAYPATH, then `-f`/`-e` definitions.
@@ -165,7 +168,7 @@ impl Renderer {
         let has_antimatter = mods.mods.iter().flatten().any(|m| m.otype == candela_scene::ObjType::Antimatter);
         let threads = if params.nproc == 0 { rayon::current_num_threads() } else { params.nproc };
         Ok(Renderer { world, mods, sources, params, cal, ambcache: Default::default(), minarad, maxarad,
-            amb_set, has_antimatter, warnings, failures: AtomicU64::new(0), threads })
+            amb_set, has_antimatter, warnings, failures: AtomicU64::new(0), threads, follow_sources: false })
     }
 
     /// Trace one primary ray with per-thread state `t`.

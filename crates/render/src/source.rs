@@ -703,14 +703,26 @@ impl Renderer {
                 sr.eval = Eval::Trace;
                 sr.ron = -sr.dir;
                 let src = &self.sources.list[c.sno];
-                if self.localhit(&mut sr) && (sr.robj != src.obj || src.flags & SFOLLOW != 0) {
+                let hit = self.localhit(&mut sr);
+                if hit && (sr.robj != src.obj || src.flags & SFOLLOW != 0 || self.follow_sources) {
+                    t.depth += 1;
                     self.raycont(&mut sr, t);
+                    t.depth -= 1;
+                    if t.trace_out.is_some() { self.trace_record(&sr, t.depth, t); }
                     if mean(sr.rcol) <= FTINY {
                         blocked = true;
                     } else {
                         self.rayparticipate(&mut sr, t);
                         val = sr.rcol * sr.coef;
                     }
+                } else if !hit && self.follow_sources && src.is_distant() && t.trace_out.is_some()
+                    && self.sources.sourcehit(self, &mut sr) {
+                    // -o...T: show the unobstructed shadow ray reaching its distant source
+                    let m = sr.rmod;
+                    t.depth += 1;
+                    let shaded = self.rayshade(&mut sr, m, t);
+                    t.depth -= 1;
+                    if shaded { self.trace_record(&sr, t.depth, t); }
                 }
             }
             let sno = c.sno;

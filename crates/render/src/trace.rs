@@ -24,12 +24,15 @@ pub struct Tls {
     pub depth: u32,
     /// Count of rays traced.
     pub nrays: u64,
+    /// Trace mode (`-o...t`): every evaluated ray of the tree, in the order
+    /// Radiance prints them (children before their parent), with its depth.
+    pub trace_out: Option<Vec<(u32, crate::Traced, [f64; 6], f64)>>,
 }
 
 impl Tls {
     /// Fresh state for one worker.
     pub fn new(nsources: usize) -> Tls {
-        Tls { rng: crate::rng::Rng::for_ray(0, 0), amb_depth: 0, src_stats: vec![(1, 2); nsources], errors: 0, depth: 0, nrays: 0 }
+        Tls { rng: crate::rng::Rng::for_ray(0, 0), amb_depth: 0, src_stats: vec![(1, 2); nsources], errors: 0, depth: 0, nrays: 0, trace_out: None }
     }
     /// Uniform random number.
     #[inline]
@@ -80,10 +83,26 @@ impl Renderer {
         }
         t.depth += 1;
         match r.eval {
-            Eval::Trace => self.raytrace(r, t),
+            Eval::Trace => {
+                self.raytrace(r, t);
+                if t.trace_out.is_some() { self.trace_record(r, t.depth - 1, t); }
+            }
             Eval::SrcValue => self.srcvalue(r, t),
         }
         t.depth -= 1;
+    }
+
+    /// Record ray `r` for trace output at tree depth `depth`.
+    pub fn trace_record(&self, r: &Ray, depth: u32, t: &mut Tls) {
+        let flip = if r.rflips & 1 == 1 { -1.0 } else { 1.0 };
+        let tr = crate::Traced {
+            value: r.rcol, mirrored: r.mcol, dist_first: r.rot, dist_eff: r.distance(), dist_mirrored: r.rmt,
+            dist_unmirrored: r.rxt, point: r.rop, normal: r.ron * flip,
+            normal_pert: (if r.pert == DVec3::ZERO { r.ron } else { r.normal().0 }) * flip,
+            uv: r.uv, obj: r.robj, modifier: r.rmod, failed: false,
+        };
+        let od = [r.org.x, r.org.y, r.org.z, r.dir.x, r.dir.y, r.dir.z];
+        if let Some(v) = &mut t.trace_out { v.push((depth, tr, od, r.weight)); }
     }
 
     /// Intersect the scene, filling hit fields; false if nothing was hit.
