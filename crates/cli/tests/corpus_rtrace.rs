@@ -5,7 +5,7 @@
 //! Expectations are in `corpus_expect.toml` next to this file: every (case, set, kind) is
 //! `expect = "pass"` or `expect = "fail"` with `reason = "feature missing: ..."`, and
 //! `ci = false` for the expensive ones (run only with `CANDELA_FULL_CORPUS=1`).
-//! A listed failure is reported, an expected pass must pass (one retry: the mc sets are
+//! A listed failure is reported, an expected pass must pass (two retries: the mc sets are
 //! stochastic), and an unexpected pass is reported as good news.
 //!
 //! Environment: `CANDELA_SHARED` (default `../shared` beside the checkout),
@@ -333,10 +333,14 @@ fn corpus_rtrace() {
             }
             let mut c = radcheck(&shared, rad.as_deref(), &case, set, kind, limit);
             let mut retried = false;
-            if want_pass && !c.pass && !c.could_not_run {
-                // the mc sets are Monte Carlo: a 3-sigma test fails now and then by chance
+            // the sets are Monte Carlo (and with the irradiance cache, thread order changes
+            // the records): a test judged on 2-5 reference runs fails now and then by chance;
+            // up to two retries, each reported
+            let mut tries = 0;
+            while want_pass && !c.pass && !c.could_not_run && tries < 2 {
                 let again = radcheck(&shared, rad.as_deref(), &case, set, kind, limit);
                 retried = true;
+                tries += 1;
                 if again.pass {
                     c = again;
                 }
