@@ -350,7 +350,7 @@ fn corpus_rtrace() {
                 (true, true) if retried => "expected pass (passed on retry: flaky?)".to_string(),
                 (true, true) => "expected pass".to_string(),
                 (true, false) => {
-                    problems.push(format!("{key}: expected to pass, failed{}: {}", if retried { " twice" } else { "" }, if c.note.is_empty() { format!("bias {} scatter {} limits {}", c.bias, c.scatter, c.limit) } else { c.note.clone() }));
+                    problems.push(format!("{key}: expected to pass, failed{}: {}", if retried { " on every retry" } else { "" }, if c.note.is_empty() { format!("bias {} scatter {} limits {}", c.bias, c.scatter, c.limit) } else { c.note.clone() }));
                     format!("EXPECTED PASS: {}", c.note)
                 }
                 (false, false) => {
