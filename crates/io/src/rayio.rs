@@ -1213,164 +1213,11 @@ impl ValueWriter {
 // ---------------------------------------------------------------------------
 // Header
 
-/// Quote a command word as Radiance's `fputword` does: in double quotes if it
-/// is empty or has white space; in single quotes if it has a `"` after its
-/// first character (and before its last), in double quotes if it has a `'` so.
-pub fn quote_word(s: &str) -> String {
-    let b = s.as_bytes();
-    let mut hasspace = false;
-    let mut quote: Option<char> = None;
-    for i in 0..b.len() {
-        let c = b[i];
-        let has_next = i + 1 < b.len();
-        if is_c_space(c) {
-            hasspace = true;
-        } else if i > 0 && c == b'"' && has_next {
-            quote = Some('\'');
-        } else if i > 0 && c == b'\'' && has_next {
-            quote = Some('"');
-        }
-    }
-    if b.is_empty() || hasspace || quote.is_some() {
-        let q = quote.unwrap_or('"');
-        format!("{q}{s}{q}")
-    } else {
-        s.to_string()
-    }
-}
+pub use crate::header::{format_line, now_secs, quote_word, DateTime};
 
-/// The command line as Radiance's `printargs` writes it: the program name
-/// (basename of `argv[0]`) and the words, quoted as needed, space-separated,
-/// without the newline.
+/// The command line as Radiance's `printargs` writes it (see [`crate::header::command_line`]).
 pub fn command_line_text(argv: &[String]) -> String {
-    let mut words = Vec::with_capacity(argv.len());
-    for (i, a) in argv.iter().enumerate() {
-        if i == 0 {
-            let base = a.rsplit('/').next().unwrap_or(a);
-            words.push(quote_word(base));
-        } else {
-            words.push(quote_word(a));
-        }
-    }
-    words.join(" ")
-}
-
-/// Broken-down time for `CAPDATE=`/`GMT=`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct DateTime {
-    /// Year (e.g. 2026).
-    pub year: i32,
-    /// Month 1..=12.
-    pub month: u32,
-    /// Day 1..=31.
-    pub day: u32,
-    /// Hour 0..=23.
-    pub hour: u32,
-    /// Minute 0..=59.
-    pub min: u32,
-    /// Second 0..=60.
-    pub sec: u32,
-}
-
-impl DateTime {
-    /// Radiance's `%04d:%02d:%02d %02d:%02d:%02d`.
-    pub fn radiance_text(&self) -> String {
-        format!(
-            "{:04}:{:02}:{:02} {:02}:{:02}:{:02}",
-            self.year, self.month, self.day, self.hour, self.min, self.sec
-        )
-    }
-
-    /// UTC broken-down time for seconds since the Unix epoch.
-    pub fn utc(secs: i64) -> DateTime {
-        let days = secs.div_euclid(86400);
-        let rem = secs.rem_euclid(86400);
-        // Civil-from-days (Howard Hinnant's algorithm).
-        let z = days + 719468;
-        let era = z.div_euclid(146097);
-        let doe = z.rem_euclid(146097);
-        let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146096) / 365;
-        let y = yoe + era * 400;
-        let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-        let mp = (5 * doy + 2) / 153;
-        let d = doy - (153 * mp + 2) / 5 + 1;
-        let m = if mp < 10 { mp + 3 } else { mp - 9 };
-        let y = if m <= 2 { y + 1 } else { y };
-        DateTime {
-            year: y as i32,
-            month: m as u32,
-            day: d as u32,
-            hour: (rem / 3600) as u32,
-            min: ((rem % 3600) / 60) as u32,
-            sec: (rem % 60) as u32,
-        }
-    }
-
-    /// Local broken-down time (C `localtime_r`) for seconds since the epoch;
-    /// falls back to UTC if the C library cannot convert it.
-    pub fn local(secs: i64) -> DateTime {
-        #[cfg(unix)]
-        {
-            let t: libc::time_t = secs as libc::time_t;
-            // SAFETY: `tm` is plain data, fully written by localtime_r on success.
-            let mut tm: libc::tm = unsafe { std::mem::zeroed() };
-            let r = unsafe { libc::localtime_r(&t, &mut tm) };
-            if !r.is_null() {
-                return DateTime {
-                    year: tm.tm_year + 1900,
-                    month: (tm.tm_mon + 1) as u32,
-                    day: tm.tm_mday as u32,
-                    hour: tm.tm_hour as u32,
-                    min: tm.tm_min as u32,
-                    sec: tm.tm_sec as u32,
-                };
-            }
-        }
-        DateTime::utc(secs)
-    }
-}
-
-/// Seconds since the Unix epoch now.
-pub fn now_secs() -> i64 {
-    match std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH) {
-        Ok(d) => d.as_secs() as i64,
-        Err(_) => 0,
-    }
-}
-
-/// Write `FORMAT=<fmt>` and its newline, padded with spaces as Radiance's
-/// `fputformat` pads binary formats so that data after the header's blank line
-/// starts aligned to the element size. `pos` is the output offset where the
-/// `FORMAT=` line starts, `None` for an unseekable stream (no padding).
-pub fn format_line(fmt: &str, pos: Option<u64>) -> String {
-    let mut s = format!("FORMAT={fmt}");
-    let align: u64 = if fmt.starts_with("32-bit_rle_") && fmt.len() == 15 && fmt.ends_with('e') {
-        0
-    } else if fmt.starts_with("float") {
-        4
-    } else if fmt.starts_with("double") {
-        8
-    } else if fmt.starts_with("16-bit") {
-        2
-    } else if fmt.starts_with("32-bit") {
-        4
-    } else if fmt.starts_with("64-bit") {
-        8
-    } else {
-        0
-    };
-    if align > 0 {
-        if let Some(p) = pos {
-            let r = (p + s.len() as u64 + 2) % align;
-            if r != 0 {
-                for _ in 0..(align - r) {
-                    s.push(' ');
-                }
-            }
-        }
-    }
-    s.push('\n');
-    s
+    crate::header::command_line(argv)
 }
 
 /// Everything in rtrace's information header (`rtmain.c`, rtrace.md §6).
@@ -1408,8 +1255,10 @@ impl RtraceHeader {
         s.push_str(&command_line_text(&self.command_line));
         s.push('\n');
         s.push_str(&format!("SOFTWARE= {}\n", self.software));
-        s.push_str(&format!("CAPDATE= {}\n", DateTime::local(self.time).radiance_text()));
-        s.push_str(&format!("GMT= {}\n", DateTime::utc(self.time).radiance_text()));
+        let gmt = crate::header::gmt_time(self.time).map(|d| d.radiance_text()).unwrap_or_default();
+        let local = crate::header::local_time(self.time).map(|d| d.radiance_text()).unwrap_or_else(|| gmt.clone());
+        s.push_str(&format!("CAPDATE= {local}\n"));
+        s.push_str(&format!("GMT= {gmt}\n"));
         if self.ncomp > 0 {
             s.push_str(&format!("NCOMP={}\n", self.ncomp));
         }

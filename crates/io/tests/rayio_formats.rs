@@ -260,6 +260,6 @@ fn header_layout() {
     assert_eq!(resolution_line(3, 2), "-Y        2 +X        3\n");
     assert_eq!(quote_word("say \"hi\""), "'say \"hi\"'");
     assert_eq!(quote_word("ab\""), "ab\"");
-    assert_eq!(DateTime::utc(0).radiance_text(), "1970:01:01 00:00:00");
-    assert_eq!(DateTime::utc(951_782_400).radiance_text(), "2000:02:29 00:00:00");
+    assert_eq!(candela_io::header::gmt_time(0).unwrap().radiance_text(), "1970:01:01 00:00:00");
+    assert_eq!(candela_io::header::gmt_time(951_782_400).unwrap().radiance_text(), "2000:02:29 00:00:00");
 }
