@@ -36,9 +36,6 @@ impl Rng {
     fn range(&mut self, a: f64, b: f64) -> f64 {
         a + (b - a) * self.unif()
     }
-    fn pick<'a, T>(&mut self, v: &'a [T]) -> &'a T {
-        &v[(self.next() % v.len() as u64) as usize]
-    }
 }
 
 fn run_theirs(rcalc: &Path, args: &[String], input: &str) -> (i32, String) {
