@@ -37,6 +37,9 @@ pub struct Params {
     pub pass: u32,
     /// Render: loop iterations per thread and dispatch (see [`KernelOpts::budget`]).
     pub budget: u32,
+    /// Render: threads per primary ray (see [`GpuBackend::split_for`]).
+    pub split: u32,
+    pub pad: [u32; 3],
 }
 
 /// One input ray (matches `RayIn`).
@@ -148,7 +151,9 @@ impl Engine {
         let nodes = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("nodes"), contents: bytemuck::cast_slice(&pk.nodes), usage: wgpu::BufferUsages::STORAGE });
         let data = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("data"), contents: bytemuck::cast_slice(&pk.data), usage: wgpu::BufferUsages::STORAGE });
         let item = 160u64; // size of `Item` in storage layout
-        let mut batch: usize = std::env::var("CANDELA_GPU_BATCH").ok().and_then(|s| s.parse().ok()).unwrap_or(1 << 14);
+        // threads per dispatch: enough to fill a large GPU (an H100 holds ~270k threads)
+        let soft = crate::device::is_software(&ctx.info);
+        let mut batch: usize = std::env::var("CANDELA_GPU_BATCH").ok().and_then(|s| s.parse().ok()).unwrap_or(if soft { 1 << 14 } else { 1 << 17 });
         let maxb = (lim.max_storage_buffer_binding_size as u64).min(lim.max_buffer_size) / (item * opts.stack as u64);
         batch = batch.min(maxb as usize).max(1);
         let ssize = if opts.render { item * opts.stack as u64 * batch as u64 } else { 16 };
@@ -316,6 +321,8 @@ pub struct GpuBackend {
     eng: std::sync::Arc<Engine>,
     params: Params,
     seed: u64,
+    /// Threads per primary ray, if fixed (else [`GpuBackend::split_for`] chooses).
+    split: Option<u32>,
     /// Rays marked failed so far.
     pub failures: std::sync::atomic::AtomicU64,
     /// Failed rays by reason (index = the kernel's `FAIL_*` code, see [`FAIL_REASONS`]).
@@ -357,26 +364,67 @@ impl GpuBackend {
             nrays: 0, mode: 0, ab: p.ab, ad: p.ad, lr: p.lr, lw: p.lw as f32, dt: p.dt as f32, ds: p.ds as f32,
             dj: p.dj as f32, st: p.st as f32, ss: p.ss as f32, flags: (p.dv as u32) | ((p.backvis as u32) << 1),
             av: [p.av[0] as f32, p.av[1] as f32, p.av[2] as f32], eps: eng.eps(), cube_size: eng.pk.size as f32,
-            nsrc: eng.pk.nsrc, pass: 0, budget: 0,
+            nsrc: eng.pk.nsrc, pass: 0, budget: 0, split: 1, pad: [0; 3],
         };
-        GpuBackend { eng, params, seed: p.seed, failures: Default::default(), fail_reasons: Default::default() }
+        let split = std::env::var("CANDELA_GPU_SPLIT").ok().and_then(|v| v.parse().ok());
+        GpuBackend { eng, params, seed: p.seed, split, failures: Default::default(), fail_reasons: Default::default() }
     }
 
     /// The kernel's raw results (diagnostics: `failed` = reason code, `pad` = items | stack left << 24).
     pub fn trace_raw(&self, rays: &[PrimaryRay], mode: TraceMode) -> Result<Vec<RayOut>, GpuError> {
-        let ins: Vec<RayIn> = rays.iter().map(|r| self.eng.ray_in(r, self.seed)).collect();
-        let mut p = self.params;
-        p.mode = match mode { TraceMode::Value => 0, TraceMode::IrradianceAtOrigin => 1, TraceMode::CastOnly => 2 };
-        self.eng.dispatch(mode != TraceMode::CastOnly, p, &ins)
-    }
-
-    /// Trace a batch, returning an error instead of failing rays on a device error.
-    pub fn try_trace(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]) -> Result<(), GpuError> {
-        let ins: Vec<RayIn> = rays.iter().map(|r| self.eng.ray_in(r, self.seed)).collect();
         let mut p = self.params;
         p.mode = match mode { TraceMode::Value => 0, TraceMode::IrradianceAtOrigin => 1, TraceMode::CastOnly => 2 };
         let render = mode != TraceMode::CastOnly;
+        p.split = if render { self.split_for(rays.len()) } else { 1 };
+        let k = p.split as usize;
+        let mut ins: Vec<RayIn> = Vec::with_capacity(rays.len() * k);
+        for r in rays {
+            let base = self.eng.ray_in(r, self.seed);
+            ins.push(base);
+            for share in 1..k {
+                // share `share` of the ray: its own random stream
+                let seed = self.seed ^ candela_render::rng::mix64(0xC0FF_EE00 + share as u64);
+                let mut t = self.eng.ray_in(r, seed);
+                t.valid |= (share as u32) << 16;
+                ins.push(t);
+            }
+        }
         let outs = self.eng.dispatch(render, p, &ins)?;
+        if k == 1 { return Ok(outs); }
+        // one result per ray: the shares' light summed, the rest from share 0
+        Ok(outs.chunks(k).map(|sh| {
+            let mut o = sh[0];
+            for s in &sh[1..] {
+                for c in 0..3 { o.value[c] += s.value[c]; }
+                if o.failed == 0 { o.failed = s.failed; }
+                o.pad = o.pad.max(s.pad);
+            }
+            if o.failed != 0 { o.value = [0.0; 3]; }
+            o
+        }).collect())
+    }
+
+    /// Threads per primary ray for a batch of `nrays` (render kernel). With
+    /// indirect light (`-ab` > 0) one thread per sensor leaves a large GPU
+    /// mostly idle, so each ray's first ambient hemispheres are shared out
+    /// among `split` threads (cell k goes to thread k mod split; every thread
+    /// walks the rest of the tree, only share 0 counts the light that does not
+    /// pass through those cells). Software adapters keep 1 (no gain on a CPU);
+    /// `CANDELA_GPU_SPLIT=<n>` or [`GpuBackend::set_split`] fixes it.
+    pub fn split_for(&self, nrays: usize) -> u32 {
+        if self.params.ab <= 0 || self.params.ad <= 0 { return 1; }
+        if let Some(k) = self.split { return k.clamp(1, 4096); }
+        if crate::device::is_software(&self.eng.ctx.info) { return 1; }
+        let want = self.eng.batch / nrays.max(1);
+        (want as u32).clamp(1, (self.params.ad as u32).clamp(1, 256))
+    }
+
+    /// Fix the threads per primary ray (`None`: chosen per batch, see [`GpuBackend::split_for`]).
+    pub fn set_split(&mut self, k: Option<u32>) { self.split = k; }
+
+    /// Trace a batch, returning an error instead of failing rays on a device error.
+    pub fn try_trace(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]) -> Result<(), GpuError> {
+        let outs = self.trace_raw(rays, mode)?;
         let c = self.eng.pk.centre;
         for ((o, g), r) in out.iter_mut().zip(outs.iter()).zip(rays.iter()) {
             let mut t = Traced { dist_first: 1e10, dist_eff: 1e10, obj: u32::MAX, modifier: u32::MAX, point: r.org, ..Default::default() };

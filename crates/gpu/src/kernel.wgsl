@@ -91,13 +91,17 @@ struct Params {
     nsrc: u32,
     npass: u32,     // render: 0 first dispatch of a batch, else a resumed one
     budget: u32,    // render: loop iterations per thread and dispatch before it saves its state
+    split: u32,     // render: threads per primary ray (each takes every split-th cell of the first hemispheres)
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
 }
 
 struct RayIn {
     org: vec3f,
     rmax: f32,
     dir: vec3f,
-    valid: u32,
+    valid: u32,     // bit 0: a ray (zero direction: none); bits 16..: this thread's share k < P.split
     rng: vec4u,     // state lo, hi, inc lo, hi
 }
 
@@ -654,12 +658,24 @@ const NSTACK: u32 = MAXSTACK;
 var<private> sbase: u32;
 var<private> sp: u32;
 var<private> acc: vec3f;
+// Work split (P.split > 1 threads per primary ray, `tk` = this thread's share):
+// every thread walks the primary ray's tree, but takes only the cells
+// k = tk mod split of each first-level ambient hemisphere; what does not pass
+// through such a cell is counted by share 0 only. `mute`: the item being
+// processed is one whose light this thread does not count (Item.roul bit 1).
+var<private> tk: u32;
+var<private> mute: bool;
 
 fn push(it: Item) {
     if (sp >= NSTACK) { set_fail(FAIL_STACK); return; }
-    STK[sbase + sp] = it;
+    var c = it;
+    if (mute) { c.roul |= 2u; } else { c.roul &= ~2u; }
+    STK[sbase + sp] = c;
     sp++;
 }
+
+/// Light reaching the primary ray through `cp` (counted unless muted).
+fn gather(v: vec3f) { if (!mute) { acc += v; } }
 
 /// The node being shaded (Radiance's RAY after intersection).
 struct Node {
@@ -726,8 +742,8 @@ fn rayorigin(r: Node, rt: u32, rc: vec3f, has_rc: bool) -> Item {
 
 /// The random part of `Ray::child`: Russian roulette below `-lw`.
 fn roulette(c: ptr<function, Item>) -> bool {
-    if ((*c).roul == 0u) { return true; }
-    (*c).roul = 0u;
+    if (((*c).roul & 1u) == 0u) { return true; }
+    (*c).roul &= ~1u;
     if ((*c).weight >= P.lw) { return true; }
     if (rand() > (*c).weight / P.lw) { return false; }
     (*c).cp *= P.lw / (*c).weight;
@@ -988,12 +1004,13 @@ fn direct_sample(r: Node, np: NormDat, sn: u32, ct: vec3i, sz: vec3i, nparts: u3
     let skip = select(NONE, r.surf, r.flat || r.kind == K_MESHTRI);
     let tr = shadow_trans(sn, r.rop, dir, skip, r.inst);
     if (cmean(srccol * tr) <= FTINY) { return; }
-    acc += r.cp * val * tr;
+    gather(r.cp * val * tr);
 }
 
 /// Direct contribution of every source (`direct`; all samples are shadow-tested,
 /// none are skipped by the -dt/-dc heuristic).
 fn direct(r: Node, np: NormDat) {
+    if (mute) { return; }   // light this thread does not count (see `tk`)
     for (var sn = 0u; sn < P.nsrc; sn++) {
         work++;
         let b = sb(sn);
@@ -1076,7 +1093,7 @@ fn square2disk(sx: f32, sy: f32) -> vec2f {
 /// Indirect irradiance (`multambient` with -aa 0): queue a hemisphere whose
 /// samples are drawn lazily, in the CPU's order.
 fn multambient(aval: vec3f, r: Node, nrm: vec3f) {
-    if (P.ad <= 0 || r.amb_depth >= P.ab) { acc += r.cp * aval * P.av; return; }
+    if (P.ad <= 0 || r.amb_depth >= P.ab) { gather(r.cp * aval * P.av); return; }
     let rdot = dot(nrm, r.ron);
     let sgn = select(1.0, -1.0, rdot < 0.0);
     // samp_hemi's sample count
@@ -1122,8 +1139,18 @@ fn hemi_step(hin: Item) {
     }
     if (h.k == 0u) { return; }
     h.k -= 1u;
+    let split_here = P.split > 1u && h.amb_depth == 0;
+    if (split_here) {
+        // this thread's next cell: the largest index <= h.k that is tk mod split
+        let r = h.k % P.split;
+        let back = select(r + P.split - tk, r - tk, r >= tk);
+        if (back > h.k) { return; }
+        h.k -= back;
+    }
     let idx = h.k;
     if (h.k > 0u) { push(h); }
+    // the cell's light is this thread's to count
+    if (split_here) { mute = false; }
     // the parent ray, as rayorigin sees it
     var r: Node;
     r.rop = h.org; r.rot = h.prot; r.weight = h.weight; r.rlvl = h.rlvl; r.crtype = h.crtype; r.rmax = h.rmax;
@@ -1367,7 +1394,7 @@ fn m_light(r: Node, mi: u32) {
     if (mt == M_ILLUM) { raytrans(r); return; }
     if (!((P.flags & 1u) != 0u || distglow(mi, r.dist_before + r.rot))) { return; }
     if (r.rod < 0.0) { if ((P.flags & 2u) == 0u) { raytrans(r); } return; }
-    acc += r.cp * mcol(mi) * mat_pcol(mi, r.dir);
+    gather(r.cp * mcol(mi) * mat_pcol(mi, r.dir));
 }
 
 /// Shade one node with the material of its modifier (`rayshade` / `raycont`).
@@ -1444,6 +1471,8 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
     let i = gid.x;
     if (i >= P.nrays) { return; }
     let ri = RAYS[i];
+    tk = ri.valid >> 16u;
+    mute = false;
     sbase = i * NSTACK;
     work = 0u;
     var o: RayOut;
@@ -1455,7 +1484,7 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
         acc = vec3f(0.0);
         sp = 0u;
         o.obj = NONE; o.modifier = NONE; o.surf = NONE; o.inst = NONE; o.dist = FHUGE; o.point = ri.org;
-        if (ri.valid == 0u) {
+        if ((ri.valid & 1u) == 0u) {
             o.failed = 0u; o.value = vec3f(0.0); OUT[i] = o;
             TS[i].flags = 2u;
             return;
@@ -1474,8 +1503,10 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
             r.ron = ri.dir;
             r.rod = 1.0;
             o.dist = r.rot; o.point = r.rop; o.normal = r.ron;
+            mute = tk != 0u;
             shade_normal(r, vec3f(PI), 0.0, 0.0, false, false, 0.0, 0.0);
         } else {
+            mute = tk != 0u;
             push(c);
         }
         first = P.mode != 1u;
@@ -1496,6 +1527,7 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
         guard++;
         sp--;
         var it = STK[sbase + sp];
+        mute = (it.roul & 2u) != 0u;
         if (it.kind == IT_HEMI) { hemi_step(it); continue; }
         if (it.kind == IT_GAUSST) { gausst_step(it); continue; }
         if (!roulette(&it)) { continue; }

@@ -109,10 +109,15 @@ fn direct_only(case: &'static str, expensive: bool) {
 /// * bias: `|mean z| * sqrt(N) < 4` (the mean of N independent z's has sd ~1/sqrt(N))
 ///   and the overall means differ by less than 2%;
 /// * scatter: at most 5% + 1 of the sensors have `|z_i| > 4` (expected ~0.1%).
-fn monte_carlo(case: &'static str, expensive: bool) {
+///
+/// `split`: threads per primary ray on the GPU (None: the backend's choice,
+/// 1 on lavapipe); Some(k > 1) checks that sharing the first hemispheres out
+/// among k threads keeps the expectation.
+fn monte_carlo(case: &'static str, expensive: bool, split: Option<u32>) {
     if !gate(&format!("mc {case}"), expensive) { return; }
     let Some(f) = fixture(case) else { return };
-    let gpu = &f.gpu_mc;
+    let mut shared = f.gpu_mc.with_params(&f.mc);
+    let gpu = if split.is_some() { shared.set_split(split); &shared } else { &f.gpu_mc };
     let cpu = CpuBackend::new(&f.mc);
     let sens = read_rays(case, "sensors_irr.pts");
     let reps = 8usize;
@@ -144,9 +149,9 @@ fn monte_carlo(case: &'static str, expensive: bool) {
     let failed = g.iter().filter(|t| t.failed).count();
     let zbar = zsum / n as f64;
     let rel = (mg - mc) / mc;
-    eprintln!("{case} mc: {n} sensors x {reps}: mean lux GPU {:.3} CPU {:.3} ({:+.2}%), mean z {zbar:.3} (x sqrt(N) = {:.2}), \
+    eprintln!("{case} mc (split {}): {n} sensors x {reps}: mean lux GPU {:.3} CPU {:.3} ({:+.2}%), mean z {zbar:.3} (x sqrt(N) = {:.2}), \
         max |z| {:.2} at sensor {}, |z|>4: {bad}, failed {failed} ({}); GPU {tg:.2}s in {passes} dispatches, CPU {tc:.2}s",
-        mg / n as f64, mc / n as f64, 100.0 * rel, zbar * (n as f64).sqrt(), zmax.0, zmax.1, gpu.fail_summary());
+        gpu.split_for(rays.len()), mg / n as f64, mc / n as f64, 100.0 * rel, zbar * (n as f64).sqrt(), zmax.0, zmax.1, gpu.fail_summary());
     assert_eq!(failed, 0, "{case}: {failed} GPU rays failed ({})", gpu.fail_summary());
     assert!(rel.abs() < 0.02, "{case}: mean differs by {:.2}%", 100.0 * rel);
     assert!(zbar.abs() * (n as f64).sqrt() < 4.0, "{case}: bias: mean z {zbar:.3} over {n} sensors");
@@ -159,7 +164,9 @@ fn hits_cornell_box() { hits("cornell_box", false); }
 #[test]
 fn direct_cornell_box() { direct_only("cornell_box", false); }
 #[test]
-fn mc_cornell_box() { monte_carlo("cornell_box", false); }
+fn mc_cornell_box() { monte_carlo("cornell_box", false, None); }
+#[test]
+fn mc_split_cornell_box() { monte_carlo("cornell_box", false, Some(7)); }
 
 // CANDELA_FULL_GPU=1
 #[test]
@@ -169,8 +176,8 @@ fn direct_room_jugs() { direct_only("room_jugs", true); }
 #[test]
 fn direct_manhattan() { direct_only("manhattan", true); }
 #[test]
-fn mc_tutorial_room() { monte_carlo("tutorial_room", true); }
+fn mc_tutorial_room() { monte_carlo("tutorial_room", true, None); }
 #[test]
-fn mc_room_jugs() { monte_carlo("room_jugs", true); }
+fn mc_room_jugs() { monte_carlo("room_jugs", true, None); }
 #[test]
-fn mc_manhattan() { monte_carlo("manhattan", true); }
+fn mc_manhattan() { monte_carlo("manhattan", true, None); }
