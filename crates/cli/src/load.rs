@@ -52,6 +52,13 @@ pub fn backend<'a>(prog: &str, rd: &'a Renderer, gpu: Option<bool>) -> Result<Bo
         std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
     }
     let cpu = || -> Box<dyn candela_render::Backend + 'a> { Box::new(candela_render::CpuBackend::new(rd)) };
+    let passes = rd.params.ab > 0 && rd.params.aa > candela_render::ray::FTINY;
+    let cpu = || -> Box<dyn candela_render::Backend + 'a> {
+        // CANDELA_AMB=passes: the irradiance cache built in passes, as the GPU builds it (amb_passes.rs)
+        if passes && std::env::var("CANDELA_AMB").as_deref() == Ok("passes") {
+            Box::new(candela_render::amb_passes::PassBackend::new(rd, candela_render::amb_passes::CpuPassTracer::new(rd)))
+        } else { cpu() }
+    };
     let chosen: Box<dyn candela_render::Backend + 'a> = match gpu {
         Some(false) => cpu(),
         Some(true) => match GpuBackend::new(rd, AdapterPolicy::AllowSoftware) {

@@ -11,9 +11,9 @@ use glam::DVec3;
 use parking_lot::RwLock;
 use std::f64::consts::PI;
 
-const AVGREFL: f64 = 0.5;
+pub(crate) const AVGREFL: f64 = 0.5;
 
-const MINADIV: usize = 7;
+pub(crate) const MINADIV: usize = 7;
 const OCTSCALE: f64 = 1.0;
 
 /// One cached irradiance record.
@@ -96,24 +96,33 @@ impl AmbCache {
 }
 
 #[derive(Clone, Copy, Default)]
-struct Samp {
+pub(crate) struct Samp {
     p: DVec3,
     d: f64,
     v: Color,
 }
 
-struct Hemi {
-    ns: usize,
+pub(crate) struct Hemi {
+    pub(crate) ns: usize,
     sa: Vec<Samp>,
-    acoef: Color,
+    pub(crate) acoef: Color,
     acol: Color,
     onrm: DVec3,
     ux: DVec3,
     uy: DVec3,
-    atyp: u32,
-    samp_ok: i64,
+    pub(crate) atyp: u32,
+    pub(crate) samp_ok: i64,
     /// Reused sample ray (filled in place for each sample).
     ar: Option<Box<Ray>>,
+}
+
+/// The jittered direction of cell (i, j) (two random numbers).
+pub(crate) fn hemi_dir(hp: &Hemi, i: usize, j: usize, t: &mut Tls) -> DVec3 {
+    let ns = hp.ns as f64;
+    let (s0, s1) = (t.rand(), t.rand());
+    let (x, y) = square2disk((j as f64 + s1) / ns, (i as f64 + s0) / ns);
+    let zd = (1.0 - x * x - y * y).max(0.0).sqrt();
+    (hp.ux * x + hp.uy * y + hp.onrm * zd).normalize()
 }
 
 fn square2disk(sx: f64, sy: f64) -> (f64, f64) {
@@ -138,7 +147,7 @@ impl Renderer {
     /// The constant ambient value (`-av`), averaged with the computed values
     /// when `-aw` > 0 (Radiance's log average, each value counted with the
     /// assumed absorption AVGREFL).
-    fn dumbamb(&self, aval: Color) -> Color {
+    pub(crate) fn dumbamb(&self, aval: Color) -> Color {
         let p = &self.params;
         let av = DVec3::from_array(p.av);
         if p.aw <= 0 { return aval * av; }
@@ -180,6 +189,19 @@ impl Renderer {
             return acol;
         }
         // irradiance cache
+        if t.amb_depth == t.defer_level {
+            if let Some(d) = t.defer.as_mut() {
+                // built in passes (amb_passes.rs): note the point, or give its value
+                return match d {
+                    crate::amb_passes::Defer::Collect(v) => { v.push(crate::amb_passes::AmbQuery::from_ray(r, nrm, aval)); BLACK }
+                    crate::amb_passes::Defer::Replay { vals, next, bad } => {
+                        let c = vals.get(*next).copied();
+                        *next += 1;
+                        match c { Some(c) => aval * c, None => { *bad = true; BLACK } }
+                    }
+                };
+            }
+        }
         let (acol, w) = self.sumambient(r, nrm, t.amb_depth, t);
         if w > FTINY { return aval * (acol / w); }
         t.amb_depth += 1;
@@ -196,8 +218,15 @@ impl Renderer {
         let mut weight = AVGREFL.powi(al);
         if r.weight < 0.1 * weight { weight = 1.25 * r.weight; }
         let res = self.doambient(DVec3::splat(AVGREFL), r, weight * sgn, true, true, t)?;
+        Some(self.amb_store(r, rn, al, weight, sgn, res))
+    }
+
+    /// A new record from a hemisphere sampled for `r` (the end of
+    /// `makeambient`): stored in the cache if complete; returns the value at
+    /// `r` for shading normal `rn`.
+    pub(crate) fn amb_store(&self, r: &Ray, rn: DVec3, al: i32, weight: f64, sgn: f64, res: AmbResult) -> Color {
         let acol = res.col / AVGREFL;
-        if !res.full || res.ra[0] <= FTINY { return Some(acol); }
+        if !res.full || res.ra[0] <= FTINY { return acol; }
         let n = r.ron * sgn;
         let rec = AmbRecord { pos: r.rop, ndir: n, udir: res.uv[0], val: acol, rad: res.ra, gpos: res.pg, gdir: res.dg,
             lvl: al, weight, corral: res.corral };
@@ -206,7 +235,7 @@ impl Renderer {
             if let Some(c) = extambient(&rec, r.rop, rn) { out = c; }
         }
         self.avinsert(rec);
-        Some(out)
+        out
     }
 
     fn avinsert(&self, rec: AmbRecord) {
@@ -244,7 +273,7 @@ impl Renderer {
         tr.nodes[at].nrec += 1;
     }
 
-    fn sumambient(&self, r: &Ray, rn: DVec3, al: i32, t: &mut Tls) -> (Color, f64) {
+    pub(crate) fn sumambient(&self, r: &Ray, rn: DVec3, al: i32, t: &mut Tls) -> (Color, f64) {
         let tr = self.ambcache.inner.read();
         if tr.recs.is_empty() { return (BLACK, 0.0); }
         let mut acol = BLACK;
@@ -351,9 +380,15 @@ impl Renderer {
     /// sample values times `rcol/n²`; with `want_grad`, also the direction
     /// gradient, and with `want_radii` the Hessian radii, position gradient and corral flags.
     fn doambient(&self, rcol: Color, r: &mut Ray, wt: f64, want_grad: bool, want_radii: bool, t: &mut Tls) -> Option<AmbResult> {
-        let mut hp = self.samp_hemi(rcol, r, wt, t)?;
+        let hp = self.samp_hemi(rcol, r, wt, t)?;
+        Some(self.amb_result(hp, r.rop, wt, want_grad, want_radii))
+    }
+
+    /// The sampled hemisphere's value, with gradients and radii when wanted
+    /// (the part of `doambient` after sampling; no rays are traced).
+    pub(crate) fn amb_result(&self, mut hp: Hemi, rop: DVec3, wt: f64, want_grad: bool, want_radii: bool) -> AmbResult {
         let mut res = AmbResult { col: hp.acol, full: false, uv: [hp.ux, hp.uy], ra: [0.0; 2], pg: [0.0; 2], dg: [0.0; 2], corral: 0 };
-        if (!want_grad && !want_radii) || hp.samp_ok < 0 || hp.ns < MINADIV { return Some(res); }
+        if (!want_grad && !want_radii) || hp.samp_ok < 0 || hp.ns < MINADIV { return res; }
         let m = mean(res.col);
         let (d, k, mut want_pg, mut want_dg, mut want_cr);
         if m > FTINY {
@@ -368,9 +403,9 @@ impl Renderer {
         let _ = &mut want_dg;
         for s in hp.sa.iter_mut() { s.v.x = mean(s.v) * d + k; }
         let mut uv = [hp.ux, hp.uy];
-        let (mut ra, pg) = amb_hessian(&hp, r.rop, &mut uv, want_radii, want_pg);
+        let (mut ra, pg) = amb_hessian(&hp, rop, &mut uv, want_radii, want_pg);
         res.uv = uv;
-        if want_dg { res.dg = ambdirgrad(&hp, r.rop, &uv); }
+        if want_dg { res.dg = ambdirgrad(&hp, rop, &uv); }
         if want_radii {
             let mut pg = pg;
             if want_pg {
@@ -392,7 +427,7 @@ impl Renderer {
                 ra[1] = self.maxarad;
                 if ra[0] > self.maxarad { ra[0] = self.maxarad; }
             }
-            if want_cr { res.corral = self.ambcorral(&hp, r.rop, &uv, ra[0] * self.params.aa, ra[1] * self.params.aa); }
+            if want_cr { res.corral = self.ambcorral(&hp, rop, &uv, ra[0] * self.params.aa, ra[1] * self.params.aa); }
             if want_pg {
                 let dd = pg[0] * pg[0] * ra[0] * ra[0] + pg[1] * pg[1] * ra[1] * ra[1];
                 if dd > 1.0 { let s = 1.0 / dd.sqrt(); pg[0] *= s; pg[1] *= s; }
@@ -402,26 +437,34 @@ impl Renderer {
         }
         res.full = true;
         hp.sa.clear();
-        Some(res)
+        res
     }
 
-    fn samp_hemi(&self, rcol: Color, r: &mut Ray, wt: f64, t: &mut Tls) -> Option<Hemi> {
+    /// A hemisphere over `r`'s hit point, not yet sampled (the set-up part of
+    /// `samp_hemi`): divisions, frame. Returns it and the effective weight.
+    pub(crate) fn hemi_new(&self, rcol: Color, r: &Ray, wt: f64, cache: bool, ad: i32, t: &mut Tls) -> Option<(Hemi, f64)> {
         let p = &self.params;
         let mut d = intens(rcol);
         if d <= FTINY { return None; }
         let backside = wt < 0.0;
         let mut wt = wt.abs();
-        if p.aa <= FTINY {
+        if !cache {
             d *= 0.8 * r.weight / (p.ad as f64 * p.lw + 1e-20);
             if wt > d { wt = d; }
         }
-        let mut n = ((p.ad as f64 * wt).sqrt() + 0.5) as usize;
-        let nmin = if p.aa > FTINY { MINADIV } else { 1 };
+        let mut n = ((ad as f64 * wt).sqrt() + 0.5) as usize;
+        let nmin = if cache { MINADIV } else { 1 };
         if n < nmin { n = nmin; }
         let (atyp, onrm) = if backside { (TAMBIENT, -r.ron) } else { (RAMBIENT, r.ron) };
         let ux = crate::m_normal::perpendicular(onrm, t);
         let uy = onrm.cross(ux);
-        let mut hp = Hemi { ns: n, sa: vec![Samp::default(); n * n], acoef: rcol / (n * n) as f64, acol: BLACK, onrm, ux, uy, atyp, samp_ok: 0, ar: Some(Box::new(Ray::blank())) };
+        Some((Hemi { ns: n, sa: vec![Samp::default(); n * n], acoef: rcol / (n * n) as f64, acol: BLACK, onrm, ux, uy, atyp, samp_ok: 0, ar: Some(Box::new(Ray::blank())) }, wt))
+    }
+
+    fn samp_hemi(&self, rcol: Color, r: &mut Ray, wt: f64, t: &mut Tls) -> Option<Hemi> {
+        let p = &self.params;
+        let (mut hp, wt) = self.hemi_new(rcol, r, wt, p.aa > FTINY, p.ad, t)?;
+        let n = hp.ns;
         for i in (0..n).rev() {
             for j in (0..n).rev() {
                 if self.ambsample(&mut hp, r, i, j, 0, t) { hp.samp_ok += 1; }
@@ -449,22 +492,25 @@ impl Renderer {
     fn ambsample_ray(&self, hp: &mut Hemi, _r: &mut Ray, ar: &mut Ray, i: usize, j: usize, n: usize, t: &mut Tls) -> bool {
         let aa = self.params.aa;
         if aa > FTINY { ar.coef = ar.coef * hp.acoef / AVGREFL; }
-        let ns = hp.ns as f64;
-        let (s0, s1) = (t.rand(), t.rand());
-        let (x, y) = square2disk((j as f64 + s1) / ns, (i as f64 + s0) / ns);
-        let zd = (1.0 - x * x - y * y).max(0.0).sqrt();
-        ar.dir = (hp.ux * x + hp.uy * y + hp.onrm * zd).normalize();
+        ar.dir = hemi_dir(hp, i, j, t);
         self.rayvalue(ar, t);
-        let mut zd = ar.distance();
-        if zd <= FTINY { return false; }
         let val = ar.rcol * ar.coef;
+        self.hemi_add(hp, i, j, n, ar.org, ar.dir, val, ar.distance())
+    }
+
+    /// Add sample `n` (0: the first) of cell (i, j): value `val` (coefficient
+    /// applied), leaving `org` along `dir`, first hit at `zd` (the end of `ambsample`).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn hemi_add(&self, hp: &mut Hemi, i: usize, j: usize, n: usize, org: DVec3, dir: DVec3, val: Color, zd: f64) -> bool {
+        let mut zd = zd;
+        if zd <= FTINY { return false; }
         let idx = i * hp.ns + j;
         let ap = &mut hp.sa[idx];
         if zd * ap.d < 1.0 { ap.d = 1.0 / zd; }
         if n == 0 {
             let lim = 10.0 * self.world.cube.size + 1000.0;
             if zd > lim { zd = lim; }
-            ap.p = ar.org + ar.dir * zd;
+            ap.p = org + dir * zd;
             ap.v = val;
         } else {
             hp.acol -= ap.v;
@@ -535,7 +581,7 @@ impl Renderer {
 }
 
 /// Result of a hemisphere sampling.
-struct AmbResult {
+pub(crate) struct AmbResult {
     col: Color,
     /// True if Hessian/gradient information was computed.
     full: bool,
@@ -570,7 +616,7 @@ fn extambient(ap: &AmbRecord, pv: DVec3, nv: DVec3) -> Option<Color> {
     if d > min_d { Some(ap.val * d) } else { None }
 }
 
-fn getambdiffs(hp: &Hemi) -> Vec<f32> {
+pub(crate) fn getambdiffs(hp: &Hemi) -> Vec<f32> {
     let ns = hp.ns;
     let normf = 1.0 / (bright(hp.acoef) + FTINY);
     let mut earr = vec![0.0f32; 2 * ns * ns];

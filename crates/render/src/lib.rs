@@ -6,6 +6,7 @@
 //! backend traces batches of [`PrimaryRay`]s into [`Traced`] records that the
 //! writers turn into rtrace records or picture pixels.
 
+pub mod amb_passes;
 pub mod ambient;
 pub mod color;
 pub mod func;

@@ -27,12 +27,16 @@ pub struct Tls {
     /// Trace mode (`-o...t`): every evaluated ray of the tree, in the order
     /// Radiance prints them (children before their parent), with its depth.
     pub trace_out: Option<Vec<(u32, crate::Traced, [f64; 6], f64)>>,
+    /// Ambient evaluations at level `defer_level` noted or replayed instead of
+    /// computed (the cache built in passes, amb_passes.rs).
+    pub defer: Option<crate::amb_passes::Defer>,
+    pub defer_level: i32,
 }
 
 impl Tls {
     /// Fresh state for one worker.
     pub fn new(nsources: usize) -> Tls {
-        Tls { rng: crate::rng::Rng::for_ray(0, 0), amb_depth: 0, src_stats: vec![(1, 2); nsources], errors: 0, depth: 0, nrays: 0, trace_out: None }
+        Tls { rng: crate::rng::Rng::for_ray(0, 0), amb_depth: 0, src_stats: vec![(1, 2); nsources], errors: 0, depth: 0, nrays: 0, trace_out: None, defer: None, defer_level: 0 }
     }
     /// Uniform random number.
     #[inline]

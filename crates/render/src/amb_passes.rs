@@ -1,0 +1,463 @@
+//! The irradiance cache built in passes, for backends that trace many rays
+//! at once (the GPU, and its CPU twin [`CpuPassTracer`]).
+//!
+//! Radiance's cache is serial: a ray that finds no record computes one at once,
+//! and the next ray may use it. A GPU traces thousands of ray trees together,
+//! so here a batch goes through stages instead:
+//!
+//! 1. **defer**: the backend traces the batch with every level-0 ambient
+//!    evaluation (the indirect light seen by primary rays and their
+//!    specular/transmitted continuations) *noted* instead of computed: an
+//!    [`AmbQuery`] with the point, normals, ray weight and the coefficient that
+//!    carries its light to the primary ray.
+//! 2. **passes, coarse to fine**: queries that the cache covers (Radiance's own
+//!    acceptance test, `sumambient`) take their value from it. Of the rest, one
+//!    per grid cell of size `maxarad·aa` becomes a record site; all sites'
+//!    hemisphere samples (Radiance's stratified samples, then its `-as`
+//!    super-samples where the first ones differ most) are traced as one batch
+//!    by the backend; records get Radiance 5's Hessian radii, gradients and
+//!    corral flags (`amb_result`, `amb_store`, shared with the serial cache).
+//!    Then the cell size halves (down to `minarad·aa`, the smallest area a
+//!    record covers) and the uncovered queries are looked up again, until
+//!    none is left. So every query ends with a value: interpolated, or its own record,
+//!    or (a hemisphere without usable samples) `-av`: never black by omission.
+//! 3. **complete**: the backend adds each query's value times its coefficient
+//!    (the GPU keeps the coefficient; the CPU twin replays the ray tree with the
+//!    same random numbers and the values filled in).
+//!
+//! Deeper levels work the same way, recursively: a record's sample rays are
+//! traced with *their* first ambient evaluations (level L+1) noted, those
+//! queries are resolved by passes at level L+1 (records with Radiance's
+//! weight `AVGREFL^L` and its lookup rules per level), and the samples are
+//! completed before the level-L records are made. At level `-ab` the
+//! constant `-av` applies, as in Radiance. The difference from Radiance is
+//! the order in which records are made (per pass instead of per ray).
+//!
+//! No user-visible knob: the cell sizes come from `-ar`/`-aa` through
+//! `minarad`/`maxarad`, the samples from `-ad`/`-as`.
+
+use crate::ambient::{getambdiffs, Hemi, AVGREFL, MINADIV};
+use crate::color::{Color, BLACK};
+use crate::ray::{Ray, FTINY};
+use crate::trace::Tls;
+use crate::{Backend, PrimaryRay, Renderer, TraceMode, Traced};
+use glam::DVec3;
+use rayon::prelude::*;
+use std::collections::{HashMap, HashSet};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// An ambient evaluation noted while tracing.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct AmbQuery {
+    /// Index of the ray (primary or sample) in its batch.
+    pub ray: u32,
+    /// Hit point, surface normal (as the ray tree holds it: `Ray::ron`) and shading normal.
+    pub pos: DVec3,
+    pub ron: DVec3,
+    pub nrm: DVec3,
+    /// What the value is multiplied by on its way to the batch's ray (GPU:
+    /// coefficient product times the material's diffuse colour).
+    pub coef: Color,
+    pub weight: f64,
+    pub rlvl: i32,
+    pub crtype: u32,
+    pub cext: Color,
+    /// Surface (and instance) the sample rays must not hit again (GPU: planar self-intersection).
+    pub skip: u32,
+    pub skip_inst: u32,
+}
+
+impl AmbQuery {
+    /// The query for CPU ray `r` with shading normal `nrm` and diffuse colour `aval`.
+    pub fn from_ray(r: &Ray, nrm: DVec3, aval: Color) -> AmbQuery {
+        AmbQuery { ray: 0, pos: r.rop, ron: r.ron, nrm, coef: aval, weight: r.weight, rlvl: r.rlvl, crtype: r.crtype,
+            cext: r.cext, skip: u32::MAX, skip_inst: u32::MAX }
+    }
+    /// The ray at the query point, as the cache's lookups and records read it.
+    fn ray(&self) -> Ray {
+        let mut r = Ray::blank();
+        r.org = self.pos;
+        r.rop = self.pos;
+        r.ron = self.ron;
+        r.rot = 0.0;
+        r.weight = self.weight;
+        r.rlvl = self.rlvl;
+        r.crtype = self.crtype;
+        r.rtype = self.crtype;
+        r.cext = self.cext;
+        r
+    }
+}
+
+/// What the CPU renderer does at an ambient evaluation of level
+/// [`Tls::defer_level`] when [`Tls::defer`] is set.
+pub enum Defer {
+    /// Note the query and return black.
+    Collect(Vec<AmbQuery>),
+    /// Return the `next` value (times the diffuse colour); `bad` if there is none.
+    Replay { vals: Vec<Color>, next: usize, bad: bool },
+}
+
+/// One hemisphere sample ray of a record.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SampleRay {
+    pub org: DVec3,
+    pub dir: DVec3,
+    pub weight: f64,
+    pub rlvl: i32,
+    pub rtype: u32,
+    pub crtype: u32,
+    pub cext: Color,
+    pub skip: u32,
+    pub skip_inst: u32,
+    /// Random stream index (unique per sample in a run).
+    pub index: u64,
+    /// Ambient level the ray's tree starts at (the record's level + 1).
+    pub level: i32,
+}
+
+/// A traced sample: radiance (coefficient 1) and distance to the first hit.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SampleOut {
+    pub value: Color,
+    pub dist: f64,
+    pub ok: bool,
+}
+
+/// A backend that can run the stages.
+pub trait PassTracer: Sync {
+    /// Trace `rays` with level-0 ambient noted; `out` gets everything else.
+    fn defer(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]) -> Vec<AmbQuery>;
+    /// Add the queries' values `amb[k]` (irradiance factors) to `out`.
+    fn complete(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced], queries: &[AmbQuery], amb: &[Color]);
+    /// Trace record sample rays; with `defer`, their ambient at their own
+    /// level is noted (the queries' `ray` = sample index), else computed as
+    /// the level allows (at `-ab`: `-av`).
+    fn samples(&self, s: &[SampleRay], defer: bool) -> (Vec<SampleOut>, Vec<AmbQuery>);
+    /// Add the sample queries' values to `outs`.
+    fn complete_samples(&self, s: &[SampleRay], outs: &mut [SampleOut], queries: &[AmbQuery], amb: &[Color]);
+    /// Device description.
+    fn describe(&self) -> String;
+}
+
+/// A [`Backend`] that runs a [`PassTracer`] with the cache built in passes
+/// (for `-ab` > 0 with `-aa` > 0; with other settings `defer` notes nothing).
+pub struct PassBackend<'a, T: PassTracer> {
+    pub rd: &'a Renderer,
+    pub tracer: T,
+    /// Next random stream index of record construction.
+    counter: AtomicU64,
+    /// Records made and sample rays traced (diagnostics).
+    pub records: AtomicU64,
+    pub sample_rays: AtomicU64,
+}
+
+const SITE_SALT: u64 = 0xA5B1_0C0D_E5EE_D001;
+
+/// A record being built: its hemisphere, settings, random stream and the
+/// sample rays planned but not yet traced (cell i, j, sample number k,
+/// value factor, ray).
+struct Site {
+    hp: Hemi,
+    wt: f64,
+    weight: f64,
+    sgn: f64,
+    r: Ray,
+    t: Tls,
+    skip: (u32, u32),
+    plan: Vec<(usize, usize, usize, Color, SampleRay)>,
+}
+
+impl<'a, T: PassTracer> PassBackend<'a, T> {
+    pub fn new(rd: &'a Renderer, tracer: T) -> Self {
+        PassBackend { rd, tracer, counter: AtomicU64::new(1 << 40), records: AtomicU64::new(0), sample_rays: AtomicU64::new(0) }
+    }
+
+    /// Cache values of queries `idx` at `level` (None: not covered).
+    fn lookup(&self, qs: &[AmbQuery], idx: &[usize], level: i32) -> Vec<Option<Color>> {
+        let rd = self.rd;
+        let ns = rd.sources.list.len();
+        idx.par_iter().map_init(|| Tls::new(ns), |t, &k| {
+            let q = &qs[k];
+            let (acol, w) = rd.sumambient(&q.ray(), q.nrm, level, t);
+            (w > FTINY).then(|| acol / w)
+        }).collect()
+    }
+
+    /// Values of level-`level` queries, building records where the cache has none.
+    pub fn resolve(&self, qs: &[AmbQuery], level: i32) -> Vec<Color> {
+        let rd = self.rd;
+        let aa = rd.params.aa;
+        let mut amb = vec![BLACK; qs.len()];
+        let mut pending: Vec<usize> = (0..qs.len()).collect();
+        let mut cell = rd.maxarad * aa;
+        let finest = rd.minarad * aa;
+        for pass in 0.. {
+            if pending.is_empty() { break; }
+            let found = self.lookup(qs, &pending, level);
+            let mut left = Vec::new();
+            for (&k, v) in pending.iter().zip(found) {
+                match v { Some(c) => amb[k] = c, None => left.push(k) }
+            }
+            if left.is_empty() { break; }
+            // at the finest cell, passes go on until every query is covered
+            // (a record covers at least minarad·aa around itself); the last
+            // resort, after many passes, makes every query left a site
+            let last = pass >= 24;
+            let sites: Vec<usize> = if last { left.clone() } else {
+                let mut seen: HashMap<(i64, i64, i64), ()> = HashMap::new();
+                left.iter().copied().filter(|&k| {
+                    let g = qs[k].pos / cell;
+                    seen.insert((g.x.floor() as i64, g.y.floor() as i64, g.z.floor() as i64), ()).is_none()
+                }).collect()
+            };
+            let vals = self.build(qs, &sites, level);
+            for (&k, v) in sites.iter().zip(vals) { amb[k] = v; }
+            if last { break; }
+            let done: HashSet<usize> = sites.into_iter().collect();
+            pending = left.into_iter().filter(|k| !done.contains(k)).collect();
+            cell = (cell * 0.5).max(finest);
+        }
+        amb
+    }
+
+    /// Build level-`level` records at `sites` (query indices); returns each site's value.
+    fn build(&self, qs: &[AmbQuery], sites: &[usize], level: i32) -> Vec<Color> {
+        let rd = self.rd;
+        let p = &rd.params;
+        let ns = rd.sources.list.len();
+        let base = self.counter.fetch_add(sites.len() as u64, Ordering::Relaxed);
+        // hemisphere set-up and the first n x n sample rays (`makeambient`, `samp_hemi`)
+        let mut st: Vec<Option<Site>> = sites.par_iter().enumerate().map(|(si, &k)| {
+            let q = &qs[k];
+            let r = q.ray();
+            let mut t = Tls::new(ns);
+            t.rng = crate::rng::Rng::for_ray(p.seed ^ SITE_SALT, base + si as u64);
+            let sgn = if r.ron.dot(q.nrm) < 0.0 { -1.0 } else { 1.0 };
+            let mut weight = AVGREFL.powi(level);
+            if r.weight < 0.1 * weight { weight = 1.25 * r.weight; }
+            let (hp, wt) = rd.hemi_new(Color::splat(AVGREFL), &r, weight * sgn, true, p.ad, &mut t)?;
+            let mut site = Site { hp, wt, weight, sgn, r, t, skip: (q.skip, q.skip_inst), plan: Vec::new() };
+            for i in (0..site.hp.ns).rev() {
+                for j in (0..site.hp.ns).rev() {
+                    if let Some((c, sr)) = self.sample_of(&mut site, i, j, level) { site.plan.push((i, j, 0, c, sr)); }
+                }
+            }
+            Some(site)
+        }).collect();
+        self.trace_plans(&mut st, level);
+        // super-samples where the first ones differ most (`ambsupersamp`)
+        let any = st.par_iter_mut().map(|s| {
+            let Some(s) = s.as_mut() else { return false };
+            let n = s.hp.ns;
+            if s.hp.samp_ok <= 0 || (s.hp.samp_ok as usize) < n * n || s.hp.samp_ok as usize <= MINADIV * MINADIV { return false; }
+            let mut cnt = (p.as_ as f64 * s.wt + 0.5) as i64;
+            if cnt < 4 * n as i64 { return false; }
+            let earr = getambdiffs(&s.hp);
+            let mut e2rem: f64 = earr[..n * n].iter().map(|&x| x as f64).sum();
+            'cells: for i in 0..n {
+                for j in 0..n {
+                    if e2rem <= FTINY { break 'cells; }
+                    let e = earr[i * n + j] as f64;
+                    let nss = (e / e2rem * cnt as f64 + s.t.rand()) as i64;
+                    for k in 1..=nss.max(0) as usize {
+                        match self.sample_of(s, i, j, level) {
+                            Some((c, sr)) => s.plan.push((i, j, k, c, sr)),
+                            None => break,
+                        }
+                        cnt -= 1;
+                        if cnt == 0 { break 'cells; }
+                    }
+                    e2rem -= e;
+                }
+            }
+            !s.plan.is_empty()
+        }).reduce(|| false, |a, b| a || b);
+        if any { self.trace_plans(&mut st, level); }
+        // records (`doambient`'s end, `makeambient`)
+        let vals: Vec<Color> = st.into_iter().zip(sites.iter()).map(|(s, &k)| {
+            let Some(mut s) = s else { return rd.dumbamb(Color::ONE) };
+            if s.hp.samp_ok == 0 { return rd.dumbamb(Color::ONE); }
+            let n = s.hp.ns;
+            if s.hp.samp_ok > 0 && (s.hp.samp_ok as usize) < n * n { s.hp.samp_ok = -s.hp.samp_ok; }
+            let res = rd.amb_result(s.hp, s.r.rop, s.wt, true, true);
+            rd.amb_store(&s.r, qs[k].nrm, level, s.weight, s.sgn, res)
+        }).collect();
+        self.records.fetch_add(sites.len() as u64, Ordering::Relaxed);
+        vals
+    }
+
+    /// Sample (i, j) of a site's hemisphere: the child ray as `ambsample`
+    /// makes it, with the factor its value gets (`None`: weight or roulette ended it).
+    fn sample_of(&self, s: &mut Site, i: usize, j: usize, level: i32) -> Option<(Color, SampleRay)> {
+        let p = &self.rd.params;
+        let rng = &mut s.t.rng;
+        let c = s.r.child(s.hp.atyp, Some(Color::splat(AVGREFL)), p.lr, p.lw, &mut || rng.f64())?;
+        let dir = crate::ambient::hemi_dir(&s.hp, i, j, &mut s.t);
+        let scale = c.coef * s.hp.acoef / AVGREFL;
+        let sr = SampleRay { org: s.r.rop, dir, weight: c.weight, rlvl: c.rlvl, rtype: c.rtype, crtype: c.crtype,
+            cext: c.cext, skip: s.skip.0, skip_inst: s.skip.1, index: 0, level: level + 1 };
+        Some((scale, sr))
+    }
+
+    /// Trace every site's planned samples as one batch (their own ambient
+    /// resolved at the next level) and add them to the hemispheres.
+    fn trace_plans(&self, st: &mut [Option<Site>], level: i32) {
+        let mut rays = Vec::new();
+        for s in st.iter().flatten() { for pl in &s.plan { rays.push(pl.4); } }
+        if rays.is_empty() { return; }
+        let base = self.counter.fetch_add(rays.len() as u64, Ordering::Relaxed);
+        for (k, r) in rays.iter_mut().enumerate() { r.index = base + k as u64; }
+        let deeper = level + 1 < self.rd.params.ab;
+        let (mut outs, sub) = self.tracer.samples(&rays, deeper);
+        if !sub.is_empty() {
+            let v = self.resolve(&sub, level + 1);
+            self.tracer.complete_samples(&rays, &mut outs, &sub, &v);
+        }
+        self.sample_rays.fetch_add(rays.len() as u64, Ordering::Relaxed);
+        let mut at = 0;
+        for s in st.iter_mut().flatten() {
+            let plan = std::mem::take(&mut s.plan);
+            let mut dead: Option<(usize, usize)> = None;
+            for (i, j, k, c, sr) in plan {
+                let o = outs[at];
+                at += 1;
+                if k > 0 && dead == Some((i, j)) { continue; }
+                let ok = o.ok && self.rd.hemi_add(&mut s.hp, i, j, k, sr.org, sr.dir, o.value * c, o.dist);
+                if k == 0 { if ok { s.hp.samp_ok += 1; } } else if !ok { dead = Some((i, j)); }
+            }
+        }
+    }
+}
+
+impl<'a, T: PassTracer> Backend for PassBackend<'a, T> {
+    fn trace_batch(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]) {
+        let qs = self.tracer.defer(rays, mode, out);
+        if qs.is_empty() { return; }
+        let amb = self.resolve(&qs, 0);
+        self.tracer.complete(rays, mode, out, &qs, &amb);
+    }
+    fn describe(&self) -> String { format!("{}, irradiance cache in passes", self.tracer.describe()) }
+}
+
+/// The CPU twin of the GPU's pass stages: the CPU renderer with ambient
+/// evaluations noted (`Tls::defer`), and completion by replaying each ray
+/// tree with its random stream and the values filled in.
+pub struct CpuPassTracer<'a> {
+    pub rd: &'a Renderer,
+    pool: rayon::ThreadPool,
+}
+
+const SAMPLE_SALT: u64 = 0x5EED_0F5A_3B1E_0001;
+
+impl<'a> CpuPassTracer<'a> {
+    pub fn new(rd: &'a Renderer) -> Self {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(rd.threads.max(1)).build().expect("thread pool");
+        CpuPassTracer { rd, pool }
+    }
+
+    /// Trace a primary ray with `defer` at level 0 (per-ray shadow statistics,
+    /// so that a replay takes the same decisions).
+    fn primary_one(&self, r: &PrimaryRay, mode: TraceMode, defer: Defer, t: &mut Tls) -> (Traced, Option<Defer>) {
+        t.src_stats.iter_mut().for_each(|s| *s = (1, 2));
+        t.defer_level = 0;
+        t.defer = Some(defer);
+        let o = self.rd.trace_primary(r, mode, t);
+        (o, t.defer.take())
+    }
+
+    /// Trace one record sample ray from its level, with `defer` at that level.
+    fn sample_one(&self, sr: &SampleRay, defer: Option<Defer>, t: &mut Tls) -> (SampleOut, Option<Defer>) {
+        let rd = self.rd;
+        let mut r = Ray::blank();
+        r.org = sr.org;
+        r.dir = sr.dir;
+        r.rtype = sr.rtype;
+        r.crtype = sr.crtype;
+        r.rlvl = sr.rlvl;
+        r.weight = sr.weight;
+        r.cext = sr.cext;
+        r.clear();
+        t.rng = crate::rng::Rng::for_ray(rd.params.seed ^ SAMPLE_SALT, sr.index);
+        t.src_stats.iter_mut().for_each(|s| *s = (1, 2));
+        t.amb_depth = sr.level;
+        t.defer_level = sr.level;
+        t.defer = defer;
+        rd.rayvalue(&mut r, t);
+        t.amb_depth = 0;
+        t.defer_level = 0;
+        let d = t.defer.take();
+        let v = r.rcol;
+        let ok = v.is_finite();
+        (SampleOut { value: if ok { v } else { BLACK }, dist: r.distance(), ok }, d)
+    }
+}
+
+/// Values per batch ray, in the order the ray's tree met them.
+fn per_ray(n: usize, queries: &[AmbQuery], amb: &[Color]) -> Vec<Vec<Color>> {
+    let mut per: Vec<Vec<Color>> = vec![Vec::new(); n];
+    for (q, a) in queries.iter().zip(amb) { per[q.ray as usize].push(*a); }
+    per
+}
+
+/// True if a replay used exactly the `n` values it was given.
+fn replayed(d: &Option<Defer>, n: usize) -> bool {
+    matches!(d, Some(Defer::Replay { next, bad: false, .. }) if *next == n)
+}
+
+impl<'a> PassTracer for CpuPassTracer<'a> {
+    fn defer(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]) -> Vec<AmbQuery> {
+        let ns = self.rd.sources.list.len();
+        let per: Vec<Vec<AmbQuery>> = self.pool.install(|| out.par_iter_mut().zip(rays.par_iter()).enumerate().map_init(
+            || Tls::new(ns),
+            |t, (i, (o, r))| {
+                let (res, d) = self.primary_one(r, mode, Defer::Collect(Vec::new()), t);
+                *o = res;
+                let Some(Defer::Collect(mut v)) = d else { return Vec::new() };
+                for q in v.iter_mut() { q.ray = i as u32; }
+                v
+            }).collect());
+        per.into_iter().flatten().collect()
+    }
+
+    fn complete(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced], queries: &[AmbQuery], amb: &[Color]) {
+        let rd = self.rd;
+        let ns = rd.sources.list.len();
+        let per = per_ray(rays.len(), queries, amb);
+        self.pool.install(|| out.par_iter_mut().zip(rays.par_iter()).zip(per.into_par_iter()).for_each_init(
+            || Tls::new(ns),
+            |t, ((o, r), vals)| {
+                if vals.is_empty() { return; }
+                let n = vals.len();
+                let (res, d) = self.primary_one(r, mode, Defer::Replay { vals, next: 0, bad: false }, t);
+                if replayed(&d, n) { *o = res; } else { o.failed = true; rd.failures.fetch_add(1, Ordering::Relaxed); }
+            }));
+    }
+
+    fn samples(&self, s: &[SampleRay], defer: bool) -> (Vec<SampleOut>, Vec<AmbQuery>) {
+        let ns = self.rd.sources.list.len();
+        let res: Vec<(SampleOut, Vec<AmbQuery>)> = self.pool.install(|| s.par_iter().enumerate().map_init(|| Tls::new(ns), |t, (i, sr)| {
+            let (o, d) = self.sample_one(sr, if defer { Some(Defer::Collect(Vec::new())) } else { None }, t);
+            let mut qs = match d { Some(Defer::Collect(v)) => v, _ => Vec::new() };
+            for q in qs.iter_mut() { q.ray = i as u32; }
+            (o, qs)
+        }).collect());
+        let mut outs = Vec::with_capacity(res.len());
+        let mut all = Vec::new();
+        for (o, q) in res { outs.push(o); all.extend(q); }
+        (outs, all)
+    }
+
+    fn complete_samples(&self, s: &[SampleRay], outs: &mut [SampleOut], queries: &[AmbQuery], amb: &[Color]) {
+        let ns = self.rd.sources.list.len();
+        let per = per_ray(s.len(), queries, amb);
+        self.pool.install(|| outs.par_iter_mut().zip(s.par_iter()).zip(per.into_par_iter()).for_each_init(|| Tls::new(ns), |t, ((o, sr), vals)| {
+            if vals.is_empty() { return; }
+            let n = vals.len();
+            let (res, d) = self.sample_one(sr, Some(Defer::Replay { vals, next: 0, bad: false }), t);
+            if replayed(&d, n) { *o = res; } else { o.ok = false; }
+        }));
+    }
+
+    fn describe(&self) -> String { format!("CPU, {} threads", self.rd.threads) }
+}
