@@ -40,6 +40,13 @@ pub struct Params {
     /// Render: threads per primary ray (see [`GpuBackend::split_for`]).
     pub split: u32,
     pub pad: [u32; 3],
+    /// Bench: rays traced per thread (see [`GpuIntersector::bench`]).
+    pub bench_n: u32,
+    /// Bench: 0 primary (jittered), 1 diffuse.
+    pub bench_mode: u32,
+    /// Bench, primary mode: direction jitter (0: the input ray itself).
+    pub bench_jitter: f32,
+    pub pad3: u32,
 }
 
 /// One input ray (matches `RayIn`).
@@ -87,6 +94,11 @@ struct Engine {
     layout: wgpu::BindGroupLayout,
     cast: wgpu::ComputePipeline,
     render: Option<wgpu::ComputePipeline>,
+    /// Kernel options the module was generated with.
+    opts: KernelOpts,
+    pipeline_layout: wgpu::PipelineLayout,
+    /// The traversal benchmark kernel (`bench_main`), compiled on first use.
+    bench: std::sync::OnceLock<wgpu::ComputePipeline>,
     workgroup: u32,
     batch: usize,
     /// Per-thread ray-tree stack storage (render kernel).
@@ -163,7 +175,7 @@ impl Engine {
         let pending = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pending"), size: 16, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
         let pending_rb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pending_rb"), size: 16, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
         let budget = opts.budget.or_else(|| std::env::var("CANDELA_GPU_BUDGET").ok().and_then(|v| v.parse().ok())).unwrap_or(if crate::device::is_software(&ctx.info) { SOFTWARE_BUDGET } else { u32::MAX });
-        Ok(Engine { ctx, pk, nodes, data, layout, cast, render, workgroup: opts.workgroup, batch, stack, tstate, pending, pending_rb, budget,
+        Ok(Engine { ctx, pk, nodes, data, layout, cast, render, opts, pipeline_layout: pl, bench: Default::default(), workgroup: opts.workgroup, batch, stack, tstate, pending, pending_rb, budget,
             last_passes: Default::default(), lock: Mutex::new(()) })
     }
 
@@ -316,6 +328,234 @@ impl Engine {
     }
 }
 
+/// What the traversal benchmark traces (see [`GpuIntersector::bench`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum BenchMode {
+    /// Each thread traces its primary ray again and again, the direction
+    /// offset by a random amount of up to ±`jitter`/2 along two perpendicular
+    /// axes (about a pixel's angle keeps successive rays coherent); with
+    /// `jitter` 0 every ray is the input ray itself, bounded by its `rmax`.
+    Primary { jitter: f32 },
+    /// From each primary ray's hit point (found first with the `cast` kernel,
+    /// not timed; rays that miss are dropped), cosine-distributed directions
+    /// about the hit normal (on the side the ray came from), unbounded.
+    Diffuse,
+}
+
+/// Result of [`GpuIntersector::bench`].
+#[derive(Clone, Debug)]
+pub struct BenchResult {
+    /// Threads dispatched (input rays; diffuse: primary rays that hit).
+    pub threads: usize,
+    /// Rays traced in one dispatch (threads with a valid ray x per-thread count).
+    pub rays: u64,
+    /// Rays that hit a surface.
+    pub hits: u64,
+    /// Sum of the hit distances (a checksum).
+    pub tsum: f64,
+    /// Threads whose traversal failed (BVH stack overflow).
+    pub failed: u64,
+    /// GPU seconds of one dispatch: median over the repetitions.
+    pub gpu_s: f64,
+    /// The fastest repetition.
+    pub gpu_s_min: f64,
+    /// Wall-clock seconds of one dispatch (submit + wait), the empty-dispatch
+    /// time subtracted: median over the repetitions.
+    pub wall_s: f64,
+    /// The empty-dispatch (one workgroup, no rays) wall-clock time subtracted.
+    pub baseline_s: f64,
+    /// Timed dispatches.
+    pub reps: u32,
+    /// "timestamp" (GPU timestamp queries) or "wall-clock" (no timestamp support: `gpu_s` = `wall_s`).
+    pub timer: &'static str,
+}
+
+impl BenchResult {
+    /// Rays per second (from `gpu_s`).
+    pub fn rays_per_s(&self) -> f64 { self.rays as f64 / self.gpu_s }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    if v.is_empty() { return f64::NAN; }
+    let n = v.len();
+    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+}
+
+impl GpuIntersector {
+    /// Traversal throughput: see [`BenchMode`]. Uploads the rays once, then
+    /// dispatches `bench_main` `reps` times (each thread traces `per_thread`
+    /// rays and writes one record), waiting for each; reports the GPU time of
+    /// one dispatch from timestamp queries where the device has them, else
+    /// wall-clock minus an empty dispatch. The first
+    /// (untimed) dispatches include the kernel compile on lavapipe.
+    pub fn bench(&self, rays: &[PrimaryRay], mode: BenchMode, per_thread: u32, reps: u32) -> Result<BenchResult, GpuError> {
+        self.eng.bench(rays, mode, per_thread, reps.max(1))
+    }
+    /// True on a software adapter (lavapipe).
+    pub fn is_software(&self) -> bool { crate::device::is_software(&self.eng.ctx.info) }
+}
+
+impl Engine {
+    fn bench_pipeline(&self) -> Result<&wgpu::ComputePipeline, GpuError> {
+        if let Some(p) = self.bench.get() { return Ok(p); }
+        let dev = &self.ctx.device;
+        let opts = KernelOpts { render: false, bench: true, ..self.opts };
+        let src = generate(&self.pk, &opts);
+        let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("candela-bench"), source: wgpu::ShaderSource::Wgsl(src.into()) });
+        let pipe = dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("bench_main"), layout: Some(&self.pipeline_layout), module: &module, entry_point: Some("bench_main"),
+            compilation_options: Default::default(), cache: None,
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) { return Err(GpuError::Shader(e.to_string())); }
+        Ok(self.bench.get_or_init(|| pipe))
+    }
+
+    /// Map a read-back buffer and copy its contents.
+    fn read_back(&self, b: &wgpu::Buffer) -> Result<Vec<u8>, GpuError> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        b.slice(..).map_async(wgpu::MapMode::Read, move |r| { let _ = tx.send(r); });
+        self.ctx.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Runtime(e.to_string()))?;
+        match rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(GpuError::Runtime(e.to_string())),
+            Err(e) => return Err(GpuError::Runtime(e.to_string())),
+        }
+        let v = b.slice(..).get_mapped_range().map_err(|e| GpuError::Runtime(e.to_string()))?.to_vec();
+        b.unmap();
+        Ok(v)
+    }
+
+    fn bench(&self, rays: &[PrimaryRay], mode: BenchMode, per_thread: u32, reps: u32) -> Result<BenchResult, GpuError> {
+        let pipe = self.bench_pipeline()?;
+        // inputs: primary rays, or the hit points of a cast pass
+        let ins: Vec<RayIn> = match mode {
+            BenchMode::Primary { .. } => rays.iter().map(|r| self.ray_in(r, 1)).collect(),
+            BenchMode::Diffuse => {
+                let prim: Vec<RayIn> = rays.iter().map(|r| self.ray_in(r, 0)).collect();
+                let p = Params { eps: self.eps(), cube_size: self.pk.size as f32, ..Default::default() };
+                let outs = self.dispatch(false, p, &prim)?;
+                outs.iter().zip(rays).zip(&prim).filter(|((o, _), ri)| ri.valid != 0 && o.surf != u32::MAX && o.failed == 0)
+                    .map(|((o, r), ri)| {
+                        let n = glam::Vec3::from_array(o.normal);
+                        let n = if n.dot(glam::Vec3::from_array(ri.dir)) > 0.0 { -n } else { n };
+                        let w = Pcg32::for_ray(2, r.index).words();
+                        RayIn { org: o.point, rmax: 0.0, dir: n.to_array(), valid: 1, rng: [w[0], w[1], o.surf, o.inst] }
+                    }).collect()
+            }
+        };
+        let _g = self.lock.lock().map_err(|_| GpuError::Runtime("lock poisoned".into()))?;
+        let dev = &self.ctx.device;
+        let lim = dev.limits();
+        let n = ins.len();
+        let osize = (n.max(1) * std::mem::size_of::<RayOut>()) as u64;
+        let maxb = (lim.max_storage_buffer_binding_size as u64).min(lim.max_buffer_size);
+        if osize > maxb {
+            return Err(GpuError::Unsupported(format!("{n} bench threads need a {osize}-byte buffer, device allows {maxb}")));
+        }
+        let (jitter, bmode) = match mode { BenchMode::Primary { jitter } => (jitter, 0), BenchMode::Diffuse => (0.0, 1) };
+        let params = Params { nrays: n as u32, eps: self.eps(), cube_size: self.pk.size as f32, bench_n: per_thread, bench_mode: bmode, bench_jitter: jitter, ..Default::default() };
+        let empty = Params { nrays: 0, ..params };
+        let mkbuf = |label: &str, bytes: &[u8], usage: wgpu::BufferUsages| dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytes, usage });
+        let dummy = [RayIn::default()];
+        let rb = mkbuf("bench rays", bytemuck::cast_slice(if ins.is_empty() { &dummy[..] } else { &ins[..] }), wgpu::BufferUsages::STORAGE);
+        let ob = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("bench out"), size: osize, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
+        let sb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("bench staging"), size: osize, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+        let bind = |ub: &wgpu::Buffer| dev.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("bench"),
+            layout: &self.layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: ub.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: self.nodes.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: self.data.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: rb.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 4, resource: ob.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 5, resource: self.stack.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 6, resource: self.tstate.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 7, resource: self.pending.as_entire_binding() },
+            ],
+        });
+        let ub = mkbuf("bench params", bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
+        let ube = mkbuf("bench params (empty)", bytemuck::bytes_of(&empty), wgpu::BufferUsages::UNIFORM);
+        let warm = Params { nrays: (n as u32).min(1024), ..params };
+        let ubw = mkbuf("bench params (warm-up)", bytemuck::bytes_of(&warm), wgpu::BufferUsages::UNIFORM);
+        let (bg, bge, bgw) = (bind(&ub), bind(&ube), bind(&ubw));
+        // timestamps where the device has them
+        let ts = dev.features().contains(wgpu::Features::TIMESTAMP_QUERY);
+        let qs = ts.then(|| dev.create_query_set(&wgpu::QuerySetDescriptor { label: Some("bench"), ty: wgpu::QueryType::Timestamp, count: 2 }));
+        let qres = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("bench ts"), size: 16, usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
+        let qrb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("bench ts rb"), size: 16, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+        let period = self.ctx.queue.get_timestamp_period() as f64 * 1e-9;
+        let groups = (n as u32).div_ceil(self.workgroup).max(1);
+        let maxg = lim.max_compute_workgroups_per_dimension.max(1);
+        let (gx, gy) = if groups <= maxg { (groups, 1) } else { (maxg, groups.div_ceil(maxg)) };
+        // one dispatch, waited for: (wall seconds, GPU seconds from the timestamps)
+        let run = |bg: &wgpu::BindGroup, gx: u32, gy: u32, stamp: bool| -> Result<(f64, Option<f64>), GpuError> {
+            let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("bench") });
+            {
+                let tw = qs.as_ref().filter(|_| stamp).map(|q| wgpu::ComputePassTimestampWrites { query_set: q, beginning_of_pass_write_index: Some(0), end_of_pass_write_index: Some(1) });
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("bench"), timestamp_writes: tw });
+                pass.set_pipeline(pipe);
+                pass.set_bind_group(0, bg, &[]);
+                pass.dispatch_workgroups(gx, gy, 1);
+            }
+            let stamped = stamp && qs.is_some();
+            if let (true, Some(q)) = (stamped, qs.as_ref()) {
+                enc.resolve_query_set(q, 0..2, &qres, 0);
+                enc.copy_buffer_to_buffer(&qres, 0, &qrb, 0, 16);
+            }
+            let cb = enc.finish();
+            let t0 = std::time::Instant::now();
+            self.ctx.queue.submit([cb]);
+            dev.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Runtime(e.to_string()))?;
+            let wall = t0.elapsed().as_secs_f64();
+            let gpu = if stamped {
+                let v = self.read_back(&qrb)?;
+                let t: &[u64] = bytemuck::cast_slice(&v);
+                Some(t[1].wrapping_sub(t[0]) as f64 * period)
+            } else { None };
+            Ok((wall, gpu))
+        };
+        // warm-up (untimed): the first dispatches compile the kernel and are slow on lavapipe
+        run(&bge, 1, 1, false)?;
+        run(&bgw, warm.nrays.div_ceil(self.workgroup).max(1), 1, false)?;
+        // empty dispatches: the submit + wait overhead
+        let mut base: Vec<f64> = (0..5).map(|_| run(&bge, 1, 1, false).map(|r| r.0)).collect::<Result<_, _>>()?;
+        let baseline = median(&mut base);
+        let (mut walls, mut gpus) = (Vec::new(), Vec::new());
+        for _ in 0..reps {
+            let (w, g) = run(&bg, gx, gy, true)?;
+            walls.push((w - baseline).max(0.0));
+            if let Some(g) = g { gpus.push(g); }
+        }
+        // results (identical for every repetition)
+        let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("bench") });
+        enc.copy_buffer_to_buffer(&ob, 0, &sb, 0, osize);
+        self.ctx.queue.submit([enc.finish()]);
+        let v = self.read_back(&sb)?;
+        let outs: &[RayOut] = bytemuck::cast_slice(&v);
+        let (mut hits, mut tsum, mut done, mut failed) = (0u64, 0f64, 0u64, 0u64);
+        for o in &outs[..n] {
+            hits += o.obj as u64;
+            tsum += o.dist as f64;
+            done += o.surf as u64;
+            failed += (o.failed != 0) as u64;
+        }
+        let valid = ins.iter().filter(|r| r.valid & 1 != 0).count() as u64 * per_thread as u64;
+        if done != valid {
+            return Err(GpuError::Runtime(format!("bench: {done} of {valid} rays traced (the driver's loop limiter? use fewer rays per thread)")));
+        }
+        let wall_s = median(&mut walls.clone());
+        let min_w = walls.iter().cloned().fold(f64::INFINITY, f64::min);
+        let (gpu_s, gpu_s_min, timer) = if gpus.is_empty() { (wall_s, min_w, "wall-clock") } else {
+            let m = gpus.iter().cloned().fold(f64::INFINITY, f64::min);
+            (median(&mut gpus), m, "timestamp")
+        };
+        Ok(BenchResult { threads: n, rays: done, hits, tsum, failed, gpu_s, gpu_s_min, wall_s, baseline_s: baseline, reps, timer })
+    }
+}
+
 /// The GPU path tracer as a [`Backend`].
 pub struct GpuBackend {
     eng: std::sync::Arc<Engine>,
@@ -364,7 +604,7 @@ impl GpuBackend {
             nrays: 0, mode: 0, ab: p.ab, ad: p.ad, lr: p.lr, lw: p.lw as f32, dt: p.dt as f32, ds: p.ds as f32,
             dj: p.dj as f32, st: p.st as f32, ss: p.ss as f32, flags: (p.dv as u32) | ((p.backvis as u32) << 1),
             av: [p.av[0] as f32, p.av[1] as f32, p.av[2] as f32], eps: eng.eps(), cube_size: eng.pk.size as f32,
-            nsrc: eng.pk.nsrc, pass: 0, budget: 0, split: 1, pad: [0; 3],
+            nsrc: eng.pk.nsrc, pass: 0, budget: 0, split: 1, pad: [0; 3], bench_n: 0, bench_mode: 0, bench_jitter: 0.0, pad3: 0,
         };
         let split = std::env::var("CANDELA_GPU_SPLIT").ok().and_then(|v| v.parse().ok());
         GpuBackend { eng, params, seed: p.seed, split, failures: Default::default(), fail_reasons: Default::default() }

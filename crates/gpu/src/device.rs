@@ -71,9 +71,11 @@ impl GpuContext {
         cands.sort_by_key(|(_, i)| (type_rank(i.device_type), is_software(i)));
         let (adapter, info) = cands.into_iter().next().expect("non-empty");
         let limits = adapter.limits();
+        // timestamps for the traversal benchmark (GpuIntersector::bench), where available
+        let features = adapter.features() & wgpu::Features::TIMESTAMP_QUERY;
         let dd = wgpu::DeviceDescriptor {
             label: Some("candela"),
-            required_features: wgpu::Features::empty(),
+            required_features: features,
             required_limits: limits,
             experimental_features: wgpu::ExperimentalFeatures::disabled(),
             memory_hints: wgpu::MemoryHints::Performance,

@@ -95,6 +95,10 @@ struct Params {
     pad0: u32,
     pad1: u32,
     pad2: u32,
+    bench_n: u32,       // bench: rays traced per thread
+    bench_mode: u32,    // bench: 0 primary (jittered), 1 diffuse (cosine about the hit normal)
+    bench_jitter: f32,  // bench, primary: direction jitter (0: the input ray itself)
+    pad3: u32,
 }
 
 struct RayIn {
@@ -524,6 +528,76 @@ fn cast_main(@builtin(global_invocation_id) gid: vec3u) {
     o.failed = fail;
     OUT[i] = o;
 }
+
+//#if BENCH
+// ---------------------------------------------------------------- traversal benchmark (GpuIntersector::bench)
+// Each thread traces P.bench_n rays derived from its input ray, counting only hits, and
+// writes one record: OUT.obj = hits, OUT.dist = sum of hit distances (checksum),
+// OUT.surf = rays traced (less than bench_n: the driver's loop limiter), OUT.failed = fail code.
+// bench_mode 0 (primary): RAYS[i] is a primary ray; ray k is its direction plus a random offset
+//   of up to +-bench_jitter/2 along two perpendicular axes (0: the input ray itself, bounded by rmax),
+//   so successive rays of a thread are coherent.
+// bench_mode 1 (diffuse): RAYS[i].org is a hit point, .dir the hit normal facing the incoming ray,
+//   rng.z the surface hit and rng.w its instance (skipped if planar, as rayorigin does); the rays
+//   are cosine-distributed about the normal, unbounded.
+// Random numbers: the kernel's PCG32 (`rand`), state rng.xy, increment from the thread index.
+
+/// Orthonormal basis vectors perpendicular to unit `n` (Duff et al. 2017, branchless).
+fn onb(n: vec3f) -> mat2x3f {
+    let s = select(-1.0, 1.0, n.z >= 0.0);
+    let a = -1.0 / (s + n.z);
+    let b = n.x * n.y * a;
+    return mat2x3f(vec3f(1.0 + s * n.x * n.x * a, s * b, -s * n.x), vec3f(b, s + n.y * n.y * a, -n.y));
+}
+
+@compute @workgroup_size(WG)
+fn bench_main(@builtin(global_invocation_id) gid: vec3u, @builtin(num_workgroups) nwg: vec3u) {
+    let i = gid.x + gid.y * nwg.x * WG;
+    if (i >= P.nrays) { return; }
+    fail = 0u;
+    work = 0u;
+    let ri = RAYS[i];
+    var hits = 0u;
+    var tsum = 0.0;
+    var done = 0u;
+    if ((ri.valid & 1u) != 0u) {
+        rs = vec4u(ri.rng.x, ri.rng.y, (i << 1u) | 1u, i >> 31u);
+        let diffuse = P.bench_mode == 1u;
+        let n = ri.dir;
+        let uv = onb(n);
+        var skip = NONE;
+        var skip_inst = NONE;
+        var tmax = FHUGE;
+        if (diffuse) {
+            let s = ri.rng.z;
+            if (s != NONE) {
+                let kind = D[OFF_SURF + 4u * s];
+                if (kind == K_POLY || kind == K_RING || kind == K_MESHTRI) { skip = s; skip_inst = ri.rng.w; }
+            }
+        } else if (ri.rmax > FTINY) {
+            tmax = ri.rmax;
+        }
+        for (var k = 0u; k < P.bench_n; k++) {
+            var d = n;
+            if (diffuse) {
+                let phi = 2.0 * PI * rand();
+                let r2 = rand();
+                let st = sqrt(r2);
+                d = normalize(uv[0] * (cos(phi) * st) + uv[1] * (sin(phi) * st) + n * sqrt(max(0.0, 1.0 - r2)));
+            } else if (P.bench_jitter > 0.0) {
+                d = normalize(n + (uv[0] * (rand() - 0.5) + uv[1] * (rand() - 0.5)) * P.bench_jitter);
+            }
+            let b = world_intersect(ri.org, d, tmax, skip, skip_inst);
+            if (b.surf != NONE) { hits++; tsum += b.t; }
+            done++;
+        }
+    }
+    var o: RayOut;
+    o.obj = hits; o.dist = tsum; o.surf = done; o.failed = fail;
+    o.modifier = NONE; o.inst = NONE;
+    OUT[i] = o;
+}
+//#endif
 
 //#if RENDER
 // ---------------------------------------------------------------- materials and patterns

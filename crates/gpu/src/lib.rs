@@ -20,7 +20,7 @@ pub mod pack;
 pub mod rng;
 pub mod shader;
 
-pub use backend::{GpuBackend, GpuIntersector};
+pub use backend::{BenchMode, BenchResult, GpuBackend, GpuIntersector};
 pub use device::{AdapterPolicy, GpuContext};
 
 /// Why the GPU backend cannot be used or failed.

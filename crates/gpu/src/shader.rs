@@ -23,10 +23,12 @@ pub struct KernelOpts {
     /// Loop iterations per thread and dispatch of the render kernel (None: by
     /// adapter, see [`crate::backend::SOFTWARE_BUDGET`]; unlimited on hardware).
     pub budget: Option<u32>,
+    /// Include the traversal benchmark (`bench_main`, see [`crate::GpuIntersector::bench`]).
+    pub bench: bool,
 }
 
 impl Default for KernelOpts {
-    fn default() -> Self { KernelOpts { workgroup: 64, stack: 48, max_items: 1 << 22, render: true, budget: None } }
+    fn default() -> Self { KernelOpts { workgroup: 64, stack: 48, max_items: 1 << 22, render: true, budget: None, bench: false } }
 }
 
 /// Keep or drop `//#if` blocks (they nest).
@@ -48,7 +50,7 @@ pub fn generate(pk: &Packed, o: &KernelOpts) -> String {
     let on = |n: &str| match n {
         "POLY" => f.poly, "SPHERE" => f.sphere, "CONE" => f.cone, "RING" => f.ring, "MESH" => f.mesh,
         "INST" => f.inst, "NORMAL" => f.normal, "GLASS" => f.glass, "DIELECTRIC" => f.dielectric,
-        "SKYBR" => f.skybr, "PEREZ" => f.perez, "RENDER" => o.render,
+        "SKYBR" => f.skybr, "PEREZ" => f.perez, "RENDER" => o.render, "BENCH" => o.bench,
         _ => false,
     };
     let off = &pk.off;

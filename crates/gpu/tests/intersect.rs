@@ -30,3 +30,57 @@ fn manhattan() { check("manhattan", 20000, true); }
 fn rt_inst() { check("rt_inst", 20000, false); }
 #[test]
 fn rt_mesh() { check("rt_mesh", 20000, false); }
+
+/// The traversal benchmark kernel (`GpuIntersector::bench`): in primary mode
+/// with zero jitter every thread traces its input ray `per_thread` times, so
+/// the hit count and the distance checksum must equal `World::intersect`'s for
+/// the same rays (random directions from the sensors and view origins, random
+/// `rmax` so that about half miss; rays whose nearest hit lies within 0.1% of
+/// `rmax` or very close to the origin are left out as ambiguous in f32).
+/// Diffuse mode must run and hit something. Cheap: cast-sized kernel, few rays.
+#[test]
+fn bench_kernel() {
+    let case = "cornell_box";
+    if !gpu_ok() { return; }
+    let Some(rd) = load(case, RenderParams::rtrace()) else { eprintln!("{case}: skipped (not available)"); return };
+    let w = &rd.world;
+    let gi = GpuIntersector::new(w, AdapterPolicy::AllowSoftware).expect("gpu intersector");
+    let mut origins: Vec<_> = read_rays(case, "sensors_irr.pts").iter().map(|r| r.0).collect();
+    origins.extend(read_rays(case, "rays_view.txt").iter().map(|r| r.0));
+    assert!(!origins.is_empty());
+    let size = w.cube.size;
+    let mut rng = candela_render::rng::Rng::for_ray(5, 3);
+    let (mut rays, mut cpu_hits, mut cpu_t) = (Vec::new(), 0u64, 0f64);
+    while rays.len() < 500 {
+        let o = origins[rays.len() % origins.len()];
+        let d = rand_dir(&mut rng);
+        let rmax = size * (0.02 + 0.5 * rng.f64());
+        let ambiguous = match w.intersect(o, d, 1e10) {
+            Some(h) => (h.t - rmax).abs() <= 1e-3 * rmax || h.t < 1e-3 * size,
+            None => false,
+        };
+        if ambiguous { continue; }
+        if let Some(h) = w.intersect(o, d, rmax) { cpu_hits += 1; cpu_t += h.t; }
+        rays.push(candela_render::PrimaryRay { org: o, dir: d, rmax, index: rays.len() as u64 });
+    }
+    let per = 3u32;
+    let r = gi.bench(&rays, candela_gpu::BenchMode::Primary { jitter: 0.0 }, per, 2).expect("bench primary");
+    eprintln!("bench primary: {r:?}; CPU hits {cpu_hits} of {}", rays.len());
+    assert_eq!(r.threads, rays.len());
+    assert_eq!(r.rays, per as u64 * rays.len() as u64);
+    assert_eq!(r.failed, 0);
+    assert!(cpu_hits > 50 && cpu_hits < rays.len() as u64 - 50, "rays should both hit and miss: {cpu_hits}");
+    assert_eq!(r.hits, per as u64 * cpu_hits, "bench hit count vs World::intersect");
+    let want = per as f64 * cpu_t;
+    assert!((r.tsum - want).abs() <= 1e-4 * want, "distance checksum {} vs CPU {want}", r.tsum);
+    assert!(r.gpu_s > 0.0 && r.gpu_s.is_finite(), "{r:?}");
+    // jittered and diffuse modes run
+    let view = primaries(&read_rays(case, "rays_view.txt"));
+    let j = gi.bench(&view, candela_gpu::BenchMode::Primary { jitter: 1e-3 }, 4, 1).expect("bench jittered");
+    assert_eq!((j.rays, j.failed), (4 * view.len() as u64, 0));
+    let d = gi.bench(&view, candela_gpu::BenchMode::Diffuse, 8, 1).expect("bench diffuse");
+    eprintln!("bench jittered: {j:?}\nbench diffuse: {d:?}");
+    assert!(d.threads > 0 && d.threads <= view.len());
+    assert_eq!((d.rays, d.failed), (8 * d.threads as u64, 0));
+    assert!(d.hits > d.rays / 2, "diffuse rays inside the box should mostly hit: {d:?}");
+}

@@ -11,7 +11,7 @@ fn compiles_with_all_features() {
     let mut pk = Packed::default();
     pk.feat = Features { poly: true, sphere: true, cone: true, ring: true, mesh: true, inst: true, normal: true,
         glass: true, dielectric: true, skybr: true, perez: true };
-    let src = generate(&pk, &KernelOpts::default());
+    let src = generate(&pk, &KernelOpts { bench: true, ..KernelOpts::default() });
     let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
     let _m = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("all"), source: wgpu::ShaderSource::Wgsl(src.into()) });
     if let Some(e) = pollster::block_on(scope.pop()) { panic!("{e}"); }
