@@ -115,6 +115,8 @@ fn main() {
         }
         i += 2;
     }
+    // absolute: scene loading changes the working directory
+    if let Ok(c) = std::fs::canonicalize(&corpus) { corpus = c; }
     if list {
         println!("case             surfaces  mesh_tris  instances  traced_surfaces");
         let mut names: Vec<String> = std::fs::read_dir(&corpus).map(|d| d.filter_map(|e| e.ok()).filter(|e| e.path().join("case.toml").is_file())

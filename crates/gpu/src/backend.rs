@@ -450,7 +450,7 @@ impl Engine {
         let lim = dev.limits();
         let n = ins.len();
         let osize = (n.max(1) * std::mem::size_of::<RayOut>()) as u64;
-        let maxb = (lim.max_storage_buffer_binding_size as u64).min(lim.max_buffer_size);
+        let maxb = lim.max_storage_buffer_binding_size.min(lim.max_buffer_size);
         if osize > maxb {
             return Err(GpuError::Unsupported(format!("{n} bench threads need a {osize}-byte buffer, device allows {maxb}")));
         }
