@@ -364,7 +364,7 @@ pub struct BenchResult {
     pub wall_s: f64,
     /// The empty-dispatch (one workgroup, no rays) wall-clock time subtracted.
     pub baseline_s: f64,
-    /// Timed dispatches.
+    /// Timed dispatches (fewer than asked for once 10 s have passed).
     pub reps: u32,
     /// "timestamp" (GPU timestamp queries) or "wall-clock" (no timestamp support: `gpu_s` = `wall_s`).
     pub timer: &'static str,
@@ -524,11 +524,15 @@ impl Engine {
         let mut base: Vec<f64> = (0..5).map(|_| run(&bge, 1, 1, false).map(|r| r.0)).collect::<Result<_, _>>()?;
         let baseline = median(&mut base);
         let (mut walls, mut gpus) = (Vec::new(), Vec::new());
+        let t_all = std::time::Instant::now();
         for _ in 0..reps {
             let (w, g) = run(&bg, gx, gy, true)?;
             walls.push((w - baseline).max(0.0));
             if let Some(g) = g { gpus.push(g); }
+            // keep a slow device's run short: no new repetition after 10 s
+            if t_all.elapsed().as_secs_f64() > 10.0 { break; }
         }
+        let reps = walls.len() as u32;
         // results (identical for every repetition)
         let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("bench") });
         enc.copy_buffer_to_buffer(&ob, 0, &sb, 0, osize);
