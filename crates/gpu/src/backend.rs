@@ -372,10 +372,19 @@ impl GpuBackend {
 
     /// The kernel's raw results (diagnostics: `failed` = reason code, `pad` = items | stack left << 24).
     pub fn trace_raw(&self, rays: &[PrimaryRay], mode: TraceMode) -> Result<Vec<RayOut>, GpuError> {
+        self.trace_raw_as(rays, mode, rays.len())
+    }
+
+    /// [`GpuBackend::trace_raw`] with the threads per ray chosen for a batch of
+    /// `nominal` rays ([`GpuBackend::split_for`]): the split changes the random
+    /// streams, so a caller that cuts one batch into pieces ([`crate::MultiBackend`])
+    /// passes the same `nominal` for every piece and the results do not depend
+    /// on where the cuts fall or which device traced a piece.
+    pub fn trace_raw_as(&self, rays: &[PrimaryRay], mode: TraceMode, nominal: usize) -> Result<Vec<RayOut>, GpuError> {
         let mut p = self.params;
         p.mode = match mode { TraceMode::Value => 0, TraceMode::IrradianceAtOrigin => 1, TraceMode::CastOnly => 2 };
         let render = mode != TraceMode::CastOnly;
-        p.split = if render { self.split_for(rays.len()) } else { 1 };
+        p.split = if render { self.split_for(nominal) } else { 1 };
         let k = p.split as usize;
         let mut ins: Vec<RayIn> = Vec::with_capacity(rays.len() * k);
         for r in rays {
@@ -424,7 +433,12 @@ impl GpuBackend {
 
     /// Trace a batch, returning an error instead of failing rays on a device error.
     pub fn try_trace(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]) -> Result<(), GpuError> {
-        let outs = self.trace_raw(rays, mode)?;
+        self.try_trace_as(rays, mode, out, rays.len())
+    }
+
+    /// [`GpuBackend::try_trace`] with the split of a batch of `nominal` rays (see [`GpuBackend::trace_raw_as`]).
+    pub fn try_trace_as(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced], nominal: usize) -> Result<(), GpuError> {
+        let outs = self.trace_raw_as(rays, mode, nominal)?;
         let c = self.eng.pk.centre;
         for ((o, g), r) in out.iter_mut().zip(outs.iter()).zip(rays.iter()) {
             let mut t = Traced { dist_first: 1e10, dist_eff: 1e10, obj: u32::MAX, modifier: u32::MAX, point: r.org, ..Default::default() };
@@ -455,6 +469,14 @@ impl GpuBackend {
     /// Device description.
     pub fn device(&self) -> String { self.eng.ctx.describe() }
 
+    /// The device this backend runs on.
+    pub fn context(&self) -> &GpuContext { &self.eng.ctx }
+
+    /// Failed rays by reason so far (index = the kernel's code, see [`FAIL_REASONS`]).
+    pub fn fail_counts(&self) -> [u64; 8] {
+        std::array::from_fn(|i| self.fail_reasons[i].load(std::sync::atomic::Ordering::Relaxed))
+    }
+
     /// "n reason, ..." for the failed rays so far (empty if none).
     pub fn fail_summary(&self) -> String {
         let v: Vec<String> = self.fail_reasons.iter().enumerate()
@@ -472,5 +494,5 @@ impl Backend for GpuBackend {
             self.failures.fetch_add(out.len() as u64, std::sync::atomic::Ordering::Relaxed);
         }
     }
-    fn describe(&self) -> String { format!("GPU, {}", self.eng.ctx.describe()) }
+    fn describe(&self) -> String { format!("GPU, {}", self.eng.ctx.label()) }
 }

@@ -9,6 +9,8 @@
 //!   materials and sky functions present in the scene.
 //! * [`backend`]: [`GpuBackend`], a [`candela_render::Backend`], and
 //!   [`GpuIntersector`] for hit-distance checks against `World::intersect`.
+//! * [`multi`]: [`MultiBackend`], several devices (each with the whole scene)
+//!   as one backend: batches cut into chunks, handed out dynamically, merged in order.
 //! * [`rng`]: the host half of the counter-based random streams (the GPU
 //!   continues the same PCG32 stream as `candela_render::rng::Rng`).
 //!
@@ -16,12 +18,14 @@
 
 pub mod backend;
 pub mod device;
+pub mod multi;
 pub mod pack;
 pub mod rng;
 pub mod shader;
 
 pub use backend::{GpuBackend, GpuIntersector};
 pub use device::{AdapterPolicy, GpuContext};
+pub use multi::MultiBackend;
 
 /// Why the GPU backend cannot be used or failed.
 #[derive(Debug, Clone)]
