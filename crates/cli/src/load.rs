@@ -39,13 +39,64 @@ pub fn threads(argv: &[String], nproc: usize) -> usize {
 /// and probing adapters and compiling kernels costs 0.1-1 s per run.
 const GPU_BY_DEFAULT: bool = false;
 
+/// The GPU backend over every suitable device ([`candela_gpu::GpuContext::open_all`]:
+/// all adapters allowed by `policy`, `CANDELA_GPU_LOGICAL=<n>` logical devices
+/// per adapter, at most `CANDELA_GPUS=<n>`): one device is a plain
+/// [`candela_gpu::GpuBackend`], several a [`candela_gpu::MultiBackend`].
+fn gpu_backend<'a>(prog: &str, rd: &'a Renderer, policy: candela_gpu::AdapterPolicy, verbose: bool) -> Result<Box<dyn candela_render::Backend + 'a>, candela_gpu::GpuError> {
+    use candela_gpu::{GpuBackend, GpuContext, MultiBackend};
+    // scene support first: no device is opened for a scene the kernels cannot render
+    let pk = candela_gpu::pack::pack_render(rd)?;
+    let mut ctxs = GpuContext::open_all(policy)?;
+    if ctxs.len() == 1 {
+        let ctx = ctxs.pop().expect("one");
+        return Ok(Box::new(GpuBackend::with_context(rd, ctx, pk, candela_gpu::shader::KernelOpts::default())?));
+    }
+    let m = MultiBackend::from_contexts(rd, ctxs, &pk, candela_gpu::shader::KernelOpts::default())?;
+    if verbose {
+        eprintln!("{prog}: {} GPU devices, batches cut into chunks handed out dynamically:", m.len());
+        for (d, g) in m.shards().iter().enumerate() { eprintln!("{prog}:   device {d}: {}", g.context().label()); }
+    }
+    if m.len() == 1 {
+        // the others failed to set up: a single device needs no scheduler
+        let g = m.into_shards().pop().expect("one");
+        return Ok(Box::new(g));
+    }
+    Ok(Box::new(Reported { prog: prog.to_string(), verbose, m }))
+}
+
+/// A [`candela_gpu::MultiBackend`] that, with `CANDELA_VERBOSE`, says on stderr
+/// at the end how the work was shared out among the devices.
+struct Reported {
+    prog: String,
+    verbose: bool,
+    m: candela_gpu::MultiBackend,
+}
+
+impl candela_render::Backend for Reported {
+    fn trace_batch(&self, rays: &[candela_render::PrimaryRay], mode: candela_render::TraceMode, out: &mut [candela_render::Traced]) {
+        self.m.trace_batch(rays, mode, out)
+    }
+    fn describe(&self) -> String { self.m.describe() }
+}
+
+impl Drop for Reported {
+    fn drop(&mut self) {
+        if !self.verbose { return; }
+        for l in self.m.report() { eprintln!("{}: {l}", self.prog); }
+        let f = self.m.failures();
+        if f > 0 { eprintln!("{}: {f} GPU ray(s) failed: {}", self.prog, self.m.fail_summary()); }
+    }
+}
+
 /// Choose the backend: `-g-` CPU, `-g+` a GPU (software adapters such as
 /// lavapipe allowed; an error naming the reason if none), default the CPU for
 /// now (see [`GPU_BY_DEFAULT`]; when enabled: a hardware GPU when one is present
 /// and the scene and options are supported, else the CPU). With
-/// `CANDELA_VERBOSE` set, the choice is reported on stderr.
+/// `CANDELA_VERBOSE` set, the choice is reported on stderr. Several GPUs (or
+/// `CANDELA_GPU_LOGICAL=<n>`) are used together, see [`gpu_backend`].
 pub fn backend<'a>(prog: &str, rd: &'a Renderer, gpu: Option<bool>) -> Result<Box<dyn candela_render::Backend + 'a>, String> {
-    use candela_gpu::{AdapterPolicy, GpuBackend};
+    use candela_gpu::AdapterPolicy;
     let verbose = std::env::var_os("CANDELA_VERBOSE").is_some();
     if gpu != Some(false) && std::env::var_os("XDG_RUNTIME_DIR").is_none() {
         // Mesa's Vulkan drivers complain on stderr without it; nothing is written there
@@ -54,16 +105,16 @@ pub fn backend<'a>(prog: &str, rd: &'a Renderer, gpu: Option<bool>) -> Result<Bo
     let cpu = || -> Box<dyn candela_render::Backend + 'a> { Box::new(candela_render::CpuBackend::new(rd)) };
     let chosen: Box<dyn candela_render::Backend + 'a> = match gpu {
         Some(false) => cpu(),
-        Some(true) => match GpuBackend::new(rd, AdapterPolicy::AllowSoftware) {
-            Ok(g) => Box::new(g),
+        Some(true) => match gpu_backend(prog, rd, AdapterPolicy::AllowSoftware, verbose) {
+            Ok(g) => g,
             Err(e) => return Err(format!("{prog}: fatal - -g+: {e}")),
         },
         None => {
             if !GPU_BY_DEFAULT {
                 cpu()
             } else {
-                match GpuBackend::new(rd, AdapterPolicy::HardwareOnly) {
-                    Ok(g) => Box::new(g),
+                match gpu_backend(prog, rd, AdapterPolicy::HardwareOnly, verbose) {
+                    Ok(g) => g,
                     Err(e) => {
                         if verbose { eprintln!("{prog}: GPU not used: {e}"); }
                         cpu()

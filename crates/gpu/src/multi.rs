@@ -140,6 +140,8 @@ impl<S: Shard> MultiBackend<S> {
 
     /// The devices.
     pub fn shards(&self) -> &[S] { &self.shards }
+    /// The devices, taken out.
+    pub fn into_shards(self) -> Vec<S> { self.shards }
     /// Number of devices.
     pub fn len(&self) -> usize { self.shards.len() }
     /// Never true (kept for clippy's `len` rule).
