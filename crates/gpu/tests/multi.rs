@@ -49,7 +49,6 @@ fn two_logical_devices_match_one() {
     let Some(direct) = load(case, params(0, 64, 7)) else { eprintln!("{case}: not available"); return };
     let Some(mc) = load(case, params(2, 64, 11)) else { return };
     let t0 = std::time::Instant::now();
-    let single = GpuBackend::new(&direct, AdapterPolicy::AllowSoftware).expect("GPU backend");
     let ctxs = GpuContext::open_logical(AdapterPolicy::AllowSoftware, 2).expect("2 logical devices");
     assert_eq!(ctxs.len(), 2);
     assert_eq!(ctxs[1].ordinal, 1);
@@ -62,6 +61,9 @@ fn two_logical_devices_match_one() {
     let mut dynamic = rr.with_params(&direct);
     dynamic.set_schedule(Schedule::Dynamic);
     dynamic.set_chunk(None);
+    // the single-device reference: the plain GpuBackend of logical device 0, traced on its own
+    // (an extra GpuBackend::new would cost a third kernel compile, ~23 s on lavapipe with a cold cache)
+    let single: &GpuBackend = &rr.shards()[0];
 
     let sensors = primaries(&read_rays(case, "sensors_irr.pts"));
     let view = primaries(&read_rays(case, "rays_view.txt"));
@@ -69,7 +71,7 @@ fn two_logical_devices_match_one() {
 
     // direct only
     for (file, rays, mode) in [("sensors_irr.pts", &sensors, TraceMode::IrradianceAtOrigin), ("rays_view.txt", &view, TraceMode::Value)] {
-        let want = run(&single, rays, mode);
+        let want = run(single, rays, mode);
         assert!(want.iter().all(|t| !t.failed));
         same(&format!("-ab 0 {file}, round robin, chunks of 5"), &run(&rr, rays, mode), &want);
         same(&format!("-ab 0 {file}, dynamic, {:?}", dynamic.plan(rays.len())), &run(&dynamic, rays, mode), &want);
@@ -83,7 +85,7 @@ fn two_logical_devices_match_one() {
     let single_mc = single.with_params(&mc);
     let rr_mc = { let mut m = rr.with_params(&mc); m.set_schedule(Schedule::RoundRobin); m.set_chunk(Some(7)); m };
     let dyn_mc = { let mut m = rr.with_params(&mc); m.set_schedule(Schedule::Dynamic); m.set_chunk(Some(9)); m };
-    let direct_sensors = run(&single, &sensors, TraceMode::IrradianceAtOrigin);
+    let direct_sensors = run(single, &sensors, TraceMode::IrradianceAtOrigin);
     let t0 = std::time::Instant::now();
     let want = run(&single_mc, &sensors, TraceMode::IrradianceAtOrigin);
     let mean = |v: &[Traced]| v.iter().map(|t| t.value.y).sum::<f64>() / v.len() as f64;
