@@ -48,9 +48,14 @@ fn gpu_backend<'a>(prog: &str, rd: &'a Renderer, policy: candela_gpu::AdapterPol
     // scene support first: no device is opened for a scene the kernels cannot render
     let pk = candela_gpu::pack::pack_render(rd)?;
     let mut ctxs = GpuContext::open_all(policy)?;
-    if ctxs.len() == 1 {
-        let ctx = ctxs.pop().expect("one");
-        return Ok(Box::new(GpuBackend::with_context(rd, ctx, pk, candela_gpu::shader::KernelOpts::default())?));
+    if ctxs.len() == 1 || (rd.params.ab > 0 && rd.params.aa > candela_render::ray::FTINY) {
+        let ctx = ctxs.swap_remove(0);
+        let g = GpuBackend::with_context(rd, ctx, pk, candela_gpu::shader::KernelOpts::default())?;
+        if g.needs_passes() {
+            // -aa > 0: the irradiance cache built in passes, the GPU tracing (one device for now)
+            return Ok(Box::new(candela_render::amb_passes::PassBackend::new(rd, g)));
+        }
+        return Ok(Box::new(g));
     }
     let m = MultiBackend::from_contexts(rd, ctxs, &pk, candela_gpu::shader::KernelOpts::default())?;
     if verbose {

@@ -60,6 +60,27 @@ pub struct RayIn {
     pub rng: [u32; 4],
 }
 
+/// A deferred ambient evaluation (matches `Query` in kernel.wgsl; positions relative to the scene centre).
+#[derive(Clone, Copy, Debug, Pod, Zeroable, Default)]
+#[repr(C)]
+pub struct Query {
+    pub pos: [f32; 3], pub ray: u32,
+    pub ron: [f32; 3], pub weight: f32,
+    pub nrm: [f32; 3], pub rlvl: i32,
+    pub coef: [f32; 3], pub crtype: u32,
+    pub cext: [f32; 3], pub skip: u32,
+    pub skip_inst: u32, pub pad: [u32; 3],
+}
+
+/// A record sample ray's state (matches `SampIn`).
+#[derive(Clone, Copy, Debug, Pod, Zeroable, Default)]
+#[repr(C)]
+pub struct SampIn {
+    pub cext: [f32; 3], pub weight: f32,
+    pub rtype: u32, pub crtype: u32, pub rlvl: i32, pub level: i32,
+    pub skip: u32, pub skip_inst: u32, pub pad: [u32; 2],
+}
+
 /// One result (matches `RayOut`).
 #[derive(Clone, Copy, Debug, Pod, Zeroable, Default)]
 #[repr(C)]
@@ -147,7 +168,7 @@ impl Engine {
                     count: None,
                 },
                 storage(1, true), storage(2, true), storage(3, true), storage(4, false), storage(5, false),
-                storage(6, false), storage(7, false),
+                storage(6, false), storage(7, false), storage(8, false), storage(9, true),
             ],
         });
         let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("candela"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
@@ -181,13 +202,29 @@ impl Engine {
 
     /// Run `entry` over `rays`, in batches.
     fn dispatch(&self, render: bool, params: Params, rays: &[RayIn]) -> Result<Vec<RayOut>, GpuError> {
+        Ok(self.dispatch_q(render, params, rays, None, 0)?.0)
+    }
+
+    /// [`Engine::dispatch`] with record sample rays `samp` (mode 3, one per ray)
+    /// and up to `qper` deferred ambient queries per ray (`Params::defer`);
+    /// the queries' `ray` indexes `rays`.
+    fn dispatch_q(&self, render: bool, params: Params, rays: &[RayIn], samp: Option<&[SampIn]>, qper: u32) -> Result<(Vec<RayOut>, Vec<Query>), GpuError> {
         let _g = self.lock.lock().map_err(|_| GpuError::Runtime("lock poisoned".into()))?;
         let dev = &self.ctx.device;
         let pipe = if render { self.render.as_ref().ok_or_else(|| GpuError::Runtime("no render kernel".into()))? } else { &self.cast };
         let mut out = Vec::with_capacity(rays.len());
-        for chunk in rays.chunks(self.batch.max(1)) {
+        let mut queries = Vec::new();
+        let bsz = self.batch.max(1);
+        for (ci, chunk) in rays.chunks(bsz).enumerate() {
             let mut p = params;
             p.nrays = chunk.len() as u32;
+            let qcap = (qper as usize * chunk.len()).max(1);
+            p.pad[1] = if qper > 0 { qcap as u32 } else { 0 };
+            let sdummy = [SampIn::default()];
+            let sin: &[SampIn] = match samp { Some(v) => &v[ci * bsz..ci * bsz + chunk.len()], None => &sdummy };
+            let sbuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("samples"), contents: bytemuck::cast_slice(sin), usage: wgpu::BufferUsages::STORAGE });
+            let qsize = (qcap * std::mem::size_of::<Query>()) as u64;
+            let qbuf = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("queries"), size: qsize, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
             let rb = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("rays"), contents: bytemuck::cast_slice(chunk), usage: wgpu::BufferUsages::STORAGE });
             let osize = (chunk.len() * std::mem::size_of::<RayOut>()) as u64;
             let ob = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("out"), size: osize, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
@@ -214,10 +251,13 @@ impl Engine {
                         wgpu::BindGroupEntry { binding: 5, resource: self.stack.as_entire_binding() },
                         wgpu::BindGroupEntry { binding: 6, resource: self.tstate.as_entire_binding() },
                         wgpu::BindGroupEntry { binding: 7, resource: self.pending.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 8, resource: qbuf.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 9, resource: sbuf.as_entire_binding() },
                     ],
                 });
                 let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("candela") });
-                enc.clear_buffer(&self.pending, 0, None);
+                // word 0: threads pending after this dispatch; word 1: queries of the chunk
+                enc.clear_buffer(&self.pending, 0, if pass_no == 0 { None } else { Some(4) });
                 {
                     let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("candela"), timestamp_writes: None });
                     pass.set_pipeline(pipe);
@@ -236,6 +276,26 @@ impl Engine {
                 if pass_no > 1 << 20 { return Err(GpuError::Runtime(format!("{left} rays still pending after {pass_no} dispatches"))); }
             }
             if render { self.last_passes.store(pass_no, std::sync::atomic::Ordering::Relaxed); }
+            if qper > 0 {
+                let nq = (self.read_words(&self.pending_rb)?[1] as usize).min(qcap);
+                if nq > 0 {
+                    let bytes = (nq * std::mem::size_of::<Query>()) as u64;
+                    let qs = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("queries staging"), size: bytes, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+                    let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("candela") });
+                    enc.copy_buffer_to_buffer(&qbuf, 0, &qs, 0, bytes);
+                    self.ctx.queue.submit([enc.finish()]);
+                    let (tx, rx) = std::sync::mpsc::channel();
+                    qs.slice(..).map_async(wgpu::MapMode::Read, move |r| { let _ = tx.send(r); });
+                    dev.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Runtime(e.to_string()))?;
+                    match rx.recv() { Ok(Ok(())) => {} Ok(Err(e)) => return Err(GpuError::Runtime(e.to_string())), Err(e) => return Err(GpuError::Runtime(e.to_string())) }
+                    {
+                        let view = qs.slice(..).get_mapped_range().map_err(|e| GpuError::Runtime(e.to_string()))?;
+                        let base = (ci * bsz) as u32;
+                        queries.extend(bytemuck::cast_slice::<u8, Query>(&view[..]).iter().map(|q| Query { ray: q.ray + base, ..*q }));
+                    }
+                    qs.unmap();
+                }
+            }
             let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("candela") });
             enc.copy_buffer_to_buffer(&ob, 0, &sb, 0, osize);
             self.ctx.queue.submit([enc.finish()]);
@@ -253,7 +313,22 @@ impl Engine {
             }
             sb.unmap();
         }
-        Ok(out)
+        Ok((out, queries))
+    }
+
+    /// Map a 16-byte read-back buffer and return its four words.
+    fn read_words(&self, b: &wgpu::Buffer) -> Result<[u32; 4], GpuError> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        b.slice(..).map_async(wgpu::MapMode::Read, move |r| { let _ = tx.send(r); });
+        self.ctx.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Runtime(e.to_string()))?;
+        match rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(GpuError::Runtime(e.to_string())),
+            Err(e) => return Err(GpuError::Runtime(e.to_string())),
+        }
+        let v = { let view = b.slice(..).get_mapped_range().map_err(|e| GpuError::Runtime(e.to_string()))?; let w = bytemuck::cast_slice::<u8, u32>(&view[..]); [w[0], w[1], w[2], w[3]] };
+        b.unmap();
+        Ok(v)
     }
 
     /// Map a 16-byte read-back buffer and return its first word.
@@ -462,6 +537,8 @@ impl Engine {
         let rb = mkbuf("bench rays", bytemuck::cast_slice(if ins.is_empty() { &dummy[..] } else { &ins[..] }), wgpu::BufferUsages::STORAGE);
         let ob = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("bench out"), size: osize, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
         let sb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("bench staging"), size: osize, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+        let qdummy = mkbuf("bench queries", bytemuck::bytes_of(&Query::default()), wgpu::BufferUsages::STORAGE);
+        let sdummy = mkbuf("bench samples", bytemuck::bytes_of(&SampIn::default()), wgpu::BufferUsages::STORAGE);
         let bind = |ub: &wgpu::Buffer| dev.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("bench"),
             layout: &self.layout,
@@ -474,6 +551,8 @@ impl Engine {
                 wgpu::BindGroupEntry { binding: 5, resource: self.stack.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 6, resource: self.tstate.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 7, resource: self.pending.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 8, resource: qdummy.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 9, resource: sdummy.as_entire_binding() },
             ],
         });
         let ub = mkbuf("bench params", bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
@@ -567,6 +646,8 @@ pub struct GpuBackend {
     seed: u64,
     /// Threads per primary ray, if fixed (else [`GpuBackend::split_for`] chooses).
     split: Option<u32>,
+    /// `-aa` (the cache runs on the host, see [`GpuBackend::needs_passes`]).
+    aa: f64,
     /// Rays marked failed so far.
     pub failures: std::sync::atomic::AtomicU64,
     /// Failed rays by reason (index = the kernel's `FAIL_*` code, see [`FAIL_REASONS`]).
@@ -608,10 +689,10 @@ impl GpuBackend {
             nrays: 0, mode: 0, ab: p.ab, ad: p.ad, lr: p.lr, lw: p.lw as f32, dt: p.dt as f32, ds: p.ds as f32,
             dj: p.dj as f32, st: p.st as f32, ss: p.ss as f32, flags: (p.dv as u32) | ((p.backvis as u32) << 1),
             av: [p.av[0] as f32, p.av[1] as f32, p.av[2] as f32], eps: eng.eps(), cube_size: eng.pk.size as f32,
-            nsrc: eng.pk.nsrc, pass: 0, budget: 0, split: 1, pad: [0; 3], bench_n: 0, bench_mode: 0, bench_jitter: 0.0, pad3: 0,
+            nsrc: eng.pk.nsrc, pass: 0, budget: 0, split: 1, pad: [u32::MAX, 0, 0], bench_n: 0, bench_mode: 0, bench_jitter: 0.0, pad3: 0,
         };
         let split = std::env::var("CANDELA_GPU_SPLIT").ok().and_then(|v| v.parse().ok());
-        GpuBackend { eng, params, seed: p.seed, split, failures: Default::default(), fail_reasons: Default::default() }
+        GpuBackend { eng, params, seed: p.seed, aa: p.aa, split, failures: Default::default(), fail_reasons: Default::default() }
     }
 
     /// The kernel's raw results (diagnostics: `failed` = reason code, `pad` = items | stack left << 24).
@@ -626,8 +707,11 @@ impl GpuBackend {
     /// on where the cuts fall or which device traced a piece.
     pub fn trace_raw_as(&self, rays: &[PrimaryRay], mode: TraceMode, nominal: usize) -> Result<Vec<RayOut>, GpuError> {
         let mut p = self.params;
-        p.mode = match mode { TraceMode::Value => 0, TraceMode::IrradianceAtOrigin => 1, TraceMode::CastOnly => 2 };
+        p.mode = Self::mode_word(mode);
         let render = mode != TraceMode::CastOnly;
+        if render && self.needs_passes() {
+            return Err(GpuError::Unsupported(format!("-aa {} with -ab {}: the irradiance cache runs through amb_passes::PassBackend", self.aa, self.params.ab)));
+        }
         p.split = if render { self.split_for(nominal) } else { 1 };
         let k = p.split as usize;
         let mut ins: Vec<RayIn> = Vec::with_capacity(rays.len() * k);
@@ -675,14 +759,8 @@ impl GpuBackend {
     /// Fix the threads per primary ray (`None`: chosen per batch, see [`GpuBackend::split_for`]).
     pub fn set_split(&mut self, k: Option<u32>) { self.split = k; }
 
-    /// Trace a batch, returning an error instead of failing rays on a device error.
-    pub fn try_trace(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]) -> Result<(), GpuError> {
-        self.try_trace_as(rays, mode, out, rays.len())
-    }
-
-    /// [`GpuBackend::try_trace`] with the split of a batch of `nominal` rays (see [`GpuBackend::trace_raw_as`]).
-    pub fn try_trace_as(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced], nominal: usize) -> Result<(), GpuError> {
-        let outs = self.trace_raw_as(rays, mode, nominal)?;
+    /// Convert kernel results to [`Traced`] (counting failures).
+    fn to_traced(&self, rays: &[PrimaryRay], mode: TraceMode, outs: &[RayOut], out: &mut [Traced]) {
         let c = self.eng.pk.centre;
         for ((o, g), r) in out.iter_mut().zip(outs.iter()).zip(rays.iter()) {
             let mut t = Traced { dist_first: 1e10, dist_eff: 1e10, obj: u32::MAX, modifier: u32::MAX, point: r.org, ..Default::default() };
@@ -707,6 +785,31 @@ impl GpuBackend {
             }
             *o = t;
         }
+    }
+
+    /// Trace a batch, returning an error instead of failing rays on a device error.
+    pub fn try_trace(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]) -> Result<(), GpuError> {
+        self.try_trace_as(rays, mode, out, rays.len())
+    }
+
+    /// True if `-ab` > 0 with `-aa` > 0: the ambient needs the cache built in
+    /// passes ([`candela_render::amb_passes::PassBackend`] over this backend).
+    pub fn needs_passes(&self) -> bool { self.params.ab > 0 && self.aa > 1e-7 }
+
+    fn mode_word(mode: TraceMode) -> u32 { match mode { TraceMode::Value => 0, TraceMode::IrradianceAtOrigin => 1, TraceMode::CastOnly => 2 } }
+
+    fn amb_query(&self, q: &Query) -> candela_render::amb_passes::AmbQuery {
+        let v = |a: [f32; 3]| glam::Vec3::from_array(a).as_dvec3();
+        candela_render::amb_passes::AmbQuery {
+            ray: q.ray, pos: v(q.pos) + self.eng.pk.centre, ron: v(q.ron), nrm: v(q.nrm), coef: v(q.coef), weight: q.weight as f64,
+            rlvl: q.rlvl, crtype: q.crtype, cext: v(q.cext), skip: q.skip, skip_inst: q.skip_inst,
+        }
+    }
+
+    /// [`GpuBackend::try_trace`] with the split of a batch of `nominal` rays (see [`GpuBackend::trace_raw_as`]).
+    pub fn try_trace_as(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced], nominal: usize) -> Result<(), GpuError> {
+        let outs = self.trace_raw_as(rays, mode, nominal)?;
+        self.to_traced(rays, mode, &outs, out);
         Ok(())
     }
 
@@ -739,4 +842,83 @@ impl Backend for GpuBackend {
         }
     }
     fn describe(&self) -> String { format!("GPU, {}", self.eng.ctx.label()) }
+}
+
+/// Queries a ray may note before the query buffer is full (the ray then fails).
+const QUERIES_PER_RAY: u32 = 16;
+const SAMPLE_SALT: u64 = 0x5EED_0F5A_3B1E_0002;
+
+/// The GPU's stages of the irradiance cache built in passes: the kernel notes
+/// ambient evaluations at `Params::defer` (queries with their coefficient
+/// product) and traces record sample rays (mode 3); the host resolves the
+/// queries (candela_render::amb_passes).
+impl candela_render::amb_passes::PassTracer for GpuBackend {
+    fn defer(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]) -> Vec<candela_render::amb_passes::AmbQuery> {
+        let mut p = self.params;
+        p.mode = Self::mode_word(mode);
+        p.split = 1;
+        p.pad[0] = 0;
+        let ins: Vec<RayIn> = rays.iter().map(|r| self.eng.ray_in(r, self.seed)).collect();
+        match self.eng.dispatch_q(mode != TraceMode::CastOnly, p, &ins, None, QUERIES_PER_RAY) {
+            Ok((outs, qs)) => {
+                self.to_traced(rays, mode, &outs, out);
+                qs.iter().filter(|q| !out[q.ray as usize].failed).map(|q| self.amb_query(q)).collect()
+            }
+            Err(e) => {
+                eprintln!("candela: GPU error: {e}");
+                for o in out.iter_mut() { *o = Traced { failed: true, dist_first: 1e10, dist_eff: 1e10, obj: u32::MAX, modifier: u32::MAX, ..Default::default() }; }
+                self.failures.fetch_add(out.len() as u64, std::sync::atomic::Ordering::Relaxed);
+                Vec::new()
+            }
+        }
+    }
+
+    fn complete(&self, _rays: &[PrimaryRay], _mode: TraceMode, out: &mut [Traced], queries: &[candela_render::amb_passes::AmbQuery], amb: &[candela_render::Color]) {
+        for (q, a) in queries.iter().zip(amb) {
+            let o = &mut out[q.ray as usize];
+            if !o.failed { o.value += q.coef * *a; }
+        }
+    }
+
+    fn samples(&self, s: &[candela_render::amb_passes::SampleRay], defer: bool) -> (Vec<candela_render::amb_passes::SampleOut>, Vec<candela_render::amb_passes::AmbQuery>) {
+        use candela_render::amb_passes::SampleOut;
+        let c = self.eng.pk.centre;
+        let mut p = self.params;
+        p.mode = 3;
+        p.split = 1;
+        p.pad[0] = if defer { s.first().map(|r| r.level).unwrap_or(0) as u32 } else { u32::MAX };
+        let ins: Vec<RayIn> = s.iter().map(|r| RayIn {
+            org: (r.org - c).as_vec3().to_array(), rmax: 0.0, dir: r.dir.as_vec3().to_array(), valid: 1,
+            rng: Pcg32::for_ray(self.seed ^ SAMPLE_SALT, r.index).words(),
+        }).collect();
+        let f = |v: glam::DVec3| v.as_vec3().to_array();
+        let si: Vec<SampIn> = s.iter().map(|r| SampIn {
+            cext: f(r.cext), weight: r.weight as f32, rtype: r.rtype, crtype: r.crtype, rlvl: r.rlvl, level: r.level,
+            skip: r.skip, skip_inst: r.skip_inst, pad: [0; 2],
+        }).collect();
+        match self.eng.dispatch_q(true, p, &ins, Some(&si), if defer { QUERIES_PER_RAY } else { 0 }) {
+            Ok((outs, qs)) => {
+                let so: Vec<SampleOut> = outs.iter().map(|o| SampleOut {
+                    value: glam::Vec3::from_array(o.value).as_dvec3(),
+                    dist: if o.dist >= 1e9 { 1e10 } else { o.dist as f64 },
+                    ok: o.failed == 0,
+                }).collect();
+                let q = qs.iter().filter(|q| so[q.ray as usize].ok).map(|q| self.amb_query(q)).collect();
+                (so, q)
+            }
+            Err(e) => {
+                eprintln!("candela: GPU error: {e}");
+                (vec![SampleOut::default(); s.len()], Vec::new())
+            }
+        }
+    }
+
+    fn complete_samples(&self, _s: &[candela_render::amb_passes::SampleRay], outs: &mut [candela_render::amb_passes::SampleOut], queries: &[candela_render::amb_passes::AmbQuery], amb: &[candela_render::Color]) {
+        for (q, a) in queries.iter().zip(amb) {
+            let o = &mut outs[q.ray as usize];
+            if o.ok { o.value += q.coef * *a; }
+        }
+    }
+
+    fn describe(&self) -> String { format!("GPU, {}", self.eng.ctx.describe()) }
 }

@@ -92,8 +92,8 @@ struct Params {
     npass: u32,     // render: 0 first dispatch of a batch, else a resumed one
     budget: u32,    // render: loop iterations per thread and dispatch before it saves its state
     split: u32,     // render: threads per primary ray (each takes every split-th cell of the first hemispheres)
-    pad0: u32,
-    pad1: u32,
+    defer: i32,     // render: ambient evaluations at this level become queries (QOUT); -1 none
+    qcap: u32,      // render: capacity of QOUT
     pad2: u32,
     bench_n: u32,       // bench: rays traced per thread
     bench_mode: u32,    // bench: 0 primary (jittered), 1 diffuse (cosine about the hit normal)
@@ -740,6 +740,25 @@ var<private> acc: vec3f;
 var<private> tk: u32;
 var<private> mute: bool;
 
+// The irradiance cache built in passes (amb_passes.rs): deferred ambient
+// evaluations (queries) out, record sample rays in (mode 3).
+struct Query {
+    pos: vec3f, ray: u32,
+    ron: vec3f, weight: f32,
+    nrm: vec3f, rlvl: i32,
+    coef: vec3f, crtype: u32,
+    cext: vec3f, skip: u32,
+    skip_inst: u32, q0: u32, q1: u32, q2: u32,
+}
+struct SampIn {
+    cext: vec3f, weight: f32,
+    rtype: u32, crtype: u32, rlvl: i32, level: i32,
+    skip: u32, skip_inst: u32, s0: u32, s1: u32,
+}
+@group(0) @binding(8) var<storage, read_write> QOUT: array<Query>;
+@group(0) @binding(9) var<storage, read> SAMP: array<SampIn>;
+var<private> cur_ray: u32;
+
 fn push(it: Item) {
     if (sp >= NSTACK) { set_fail(FAIL_STACK); return; }
     var c = it;
@@ -1168,6 +1187,18 @@ fn square2disk(sx: f32, sy: f32) -> vec2f {
 /// samples are drawn lazily, in the CPU's order.
 fn multambient(aval: vec3f, r: Node, nrm: vec3f) {
     if (P.ad <= 0 || r.amb_depth >= P.ab) { gather(r.cp * aval * P.av); return; }
+    if (P.defer >= 0 && r.amb_depth == P.defer) {
+        // noted for the host's cache passes instead of sampled here
+        if (intens(aval) <= FTINY) { return; }
+        let qi = atomicAdd(&PENDING[1], 1u);
+        if (qi >= P.qcap) { set_fail(FAIL_ITEMS); return; }
+        var q: Query;
+        q.pos = r.rop; q.ray = cur_ray; q.ron = r.ron; q.weight = r.weight; q.nrm = nrm; q.rlvl = r.rlvl;
+        q.coef = r.cp * aval; q.crtype = r.crtype; q.cext = r.cext;
+        q.skip = select(NONE, r.surf, r.flat || r.kind == K_MESHTRI); q.skip_inst = r.inst;
+        QOUT[qi] = q;
+        return;
+    }
     let rdot = dot(nrm, r.ron);
     let sgn = select(1.0, -1.0, rdot < 0.0);
     // samp_hemi's sample count
@@ -1547,6 +1578,7 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
     let ri = RAYS[i];
     tk = ri.valid >> 16u;
     mute = false;
+    cur_ray = i;
     sbase = i * NSTACK;
     work = 0u;
     var o: RayOut;
@@ -1567,6 +1599,12 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
         c.kind = IT_RAY; c.rtype = PRIMARY; c.crtype = PRIMARY; c.rlvl = 0; c.org = ri.org; c.weight = 1.0; c.dir = ri.dir;
         c.rmax = ri.rmax; c.cp = vec3f(1.0); c.dist_before = 0.0; c.cext = vec3f(0.0); c.amb_depth = 0; c.roul = 0u;
         c.skip = NONE; c.skip_inst = NONE;
+        if (P.mode == 3u) {
+            // a record's sample ray, from its level
+            let s = SAMP[i];
+            c.rtype = s.rtype; c.crtype = s.crtype; c.rlvl = s.rlvl; c.weight = s.weight; c.cext = s.cext;
+            c.amb_depth = s.level; c.skip = s.skip; c.skip_inst = s.skip_inst; c.rmax = 0.0;
+        }
         if (P.mode == 1u) {
             // -I: a Lambertian surface of reflectance pi at the origin, facing the ray
             var r = node_from(c);

@@ -354,7 +354,7 @@ impl<'a> MatBuilder<'a> {
 /// Check the render settings the kernels implement.
 pub fn check_params(rd: &Renderer) -> Result<(), GpuError> {
     let p = &rd.params;
-    if p.ab > 0 && p.aa > 1e-7 { return Err(GpuError::Unsupported(format!("-aa {} (the GPU does pure Monte Carlo ambient: use -aa 0)", p.aa))); }
+    // -aa > 0 with -ab > 0: the cache is built in passes on the host (amb_passes.rs), the GPU traces
     if p.me.iter().any(|&x| x != 0.0) || p.ma.iter().any(|&x| x != 0.0) { return Err(GpuError::Unsupported("participating media (-me/-ma)".into())); }
     if !p.amb_list.is_empty() { return Err(GpuError::Unsupported("-ae/-ai ambient lists".into())); }
     if p.irradiance { return Err(GpuError::Unsupported("-i (irradiance at the first surface); -I is supported".into())); }
