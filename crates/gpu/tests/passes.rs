@@ -1,0 +1,61 @@
+//! The irradiance cache built in passes (candela_render::amb_passes): the GPU
+//! stages and their CPU twin against the CPU's serial (Radiance) cache and the
+//! pure Monte Carlo answer, on corpus cornell_box (lavapipe in CI).
+mod common;
+
+use candela_gpu::{AdapterPolicy, GpuBackend};
+use candela_render::amb_passes::{CpuPassTracer, PassBackend};
+use candela_render::{Backend, CpuBackend, PrimaryRay, RenderParams, TraceMode, Traced};
+use common::*;
+
+fn lum(v: glam::DVec3) -> f64 { 179.0 * (0.265 * v.x + 0.670 * v.y + 0.065 * v.z) }
+
+fn params(aa: f64, ar: i32, ab: i32, ad: i32) -> RenderParams {
+    let mut p = RenderParams::rtrace();
+    p.ab = ab; p.ad = ad; p.as_ = ad / 4; p.aa = aa; p.ar = ar; p.lw = 1e-3; p.seed = 5; p.nproc = 2;
+    p
+}
+
+fn run(b: &dyn Backend, rays: &[PrimaryRay]) -> Vec<f64> {
+    let mut out = vec![Traced::default(); rays.len()];
+    b.trace_batch(rays, TraceMode::IrradianceAtOrigin, &mut out);
+    assert!(out.iter().all(|t| !t.failed), "{}: failed rays", b.describe());
+    out.iter().map(|t| lum(t.value)).collect()
+}
+
+fn mean(v: &[f64]) -> f64 { v.iter().sum::<f64>() / v.len() as f64 }
+
+/// Radiance's default cache settings (scaled down for lavapipe): the GPU's
+/// passes and the CPU twin agree with the serial cache on the mean (3%), and
+/// with thin coverage (`-ar 8 -aa 0.05 -ab 4`) no sensor is black or more than
+/// 10x off the `-aa 0` Monte Carlo reference.
+#[test]
+fn passes_cornell_box() {
+    if !gpu_ok() { eprintln!("skipped: no GPU adapter"); return; }
+    let sens = read_rays("cornell_box", "sensors_irr.pts");
+    let rays: Vec<PrimaryRay> = sens.iter().enumerate().map(|(i, &(o, d))| PrimaryRay { org: o, dir: d, rmax: 0.0, index: i as u64 }).collect();
+    for (name, aa, ar, ab) in [("default", 0.15, 32, 2), ("thin", 0.05, 8, 4)] {
+        let Some(rd) = load("cornell_box", params(aa, ar, ab, 64)) else { return };
+        let Some(mc) = load("cornell_box", params(0.0, ar, ab, 64)) else { return };
+        let serial = run(&CpuBackend::new(&rd), &rays);
+        let rd2 = load("cornell_box", params(aa, ar, ab, 64)).expect("scene");
+        let twin = PassBackend::new(&rd2, CpuPassTracer::new(&rd2));
+        let cpu_passes = run(&twin, &rays);
+        let rd3 = load("cornell_box", params(aa, ar, ab, 64)).expect("scene");
+        let g = GpuBackend::new(&rd3, AdapterPolicy::AllowSoftware).unwrap_or_else(|e| panic!("GPU backend refused: {e}"));
+        let gp = PassBackend::new(&rd3, g);
+        let gpu_passes = run(&gp, &rays);
+        let refmc = run(&CpuBackend::new(&mc), &rays);
+        eprintln!("{name}: mean lux serial {:.1}, CPU passes {:.1} ({} records), GPU passes {:.1} ({} records, {} sample rays), MC {:.1}",
+            mean(&serial), mean(&cpu_passes), twin.records.load(std::sync::atomic::Ordering::Relaxed),
+            mean(&gpu_passes), gp.records.load(std::sync::atomic::Ordering::Relaxed), gp.sample_rays.load(std::sync::atomic::Ordering::Relaxed), mean(&refmc));
+        for (what, v) in [("CPU passes", &cpu_passes), ("GPU passes", &gpu_passes)] {
+            let rel = mean(v) / mean(&serial) - 1.0;
+            assert!(rel.abs() < 0.03, "{name}: {what} mean differs from the serial cache by {:.2}%", 100.0 * rel);
+            for (i, (&a, &m)) in v.iter().zip(&refmc).enumerate() {
+                assert!(a > 0.0, "{name}: {what}: sensor {i} black");
+                assert!(a < 10.0 * m && a > 0.1 * m, "{name}: {what}: sensor {i} {a:.1} vs Monte Carlo {m:.1}");
+            }
+        }
+    }
+}
