@@ -39,6 +39,10 @@ pub fn threads(argv: &[String], nproc: usize) -> usize {
 /// and probing adapters and compiling kernels costs 0.1-1 s per run.
 const GPU_BY_DEFAULT: bool = false;
 
+/// `-ab` > 0 with `-aa` > 0: the ambient needs the irradiance cache, which
+/// batch backends build in passes (candela_render::amb_passes).
+fn needs_passes(rd: &Renderer) -> bool { rd.params.ab > 0 && rd.params.aa > candela_render::ray::FTINY }
+
 /// The GPU backend over every suitable device ([`candela_gpu::GpuContext::open_all`]:
 /// all adapters allowed by `policy`, `CANDELA_GPU_LOGICAL=<n>` logical devices
 /// per adapter, at most `CANDELA_GPUS=<n>`): one device is a plain
@@ -48,11 +52,12 @@ fn gpu_backend<'a>(prog: &str, rd: &'a Renderer, policy: candela_gpu::AdapterPol
     // scene support first: no device is opened for a scene the kernels cannot render
     let pk = candela_gpu::pack::pack_render(rd)?;
     let mut ctxs = GpuContext::open_all(policy)?;
-    if ctxs.len() == 1 || (rd.params.ab > 0 && rd.params.aa > candela_render::ray::FTINY) {
+    if ctxs.len() == 1 || needs_passes(rd) {
         let ctx = ctxs.swap_remove(0);
         let g = GpuBackend::with_context(rd, ctx, pk, candela_gpu::shader::KernelOpts::default())?;
-        if g.needs_passes() {
-            // -aa > 0: the irradiance cache built in passes, the GPU tracing (one device for now)
+        if needs_passes(rd) {
+            // the irradiance cache built in passes, the GPU tracing (on one device for now)
+            if verbose && !ctxs.is_empty() { eprintln!("{prog}: -aa > 0: using one of {} GPU devices", ctxs.len() + 1); }
             return Ok(Box::new(candela_render::amb_passes::PassBackend::new(rd, g)));
         }
         return Ok(Box::new(g));
@@ -107,13 +112,11 @@ pub fn backend<'a>(prog: &str, rd: &'a Renderer, gpu: Option<bool>) -> Result<Bo
         // Mesa's Vulkan drivers complain on stderr without it; nothing is written there
         std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
     }
-    let cpu = || -> Box<dyn candela_render::Backend + 'a> { Box::new(candela_render::CpuBackend::new(rd)) };
-    let passes = rd.params.ab > 0 && rd.params.aa > candela_render::ray::FTINY;
     let cpu = || -> Box<dyn candela_render::Backend + 'a> {
         // CANDELA_AMB=passes: the irradiance cache built in passes, as the GPU builds it (amb_passes.rs)
-        if passes && std::env::var("CANDELA_AMB").as_deref() == Ok("passes") {
+        if needs_passes(rd) && std::env::var("CANDELA_AMB").as_deref() == Ok("passes") {
             Box::new(candela_render::amb_passes::PassBackend::new(rd, candela_render::amb_passes::CpuPassTracer::new(rd)))
-        } else { cpu() }
+        } else { Box::new(candela_render::CpuBackend::new(rd)) }
     };
     let chosen: Box<dyn candela_render::Backend + 'a> = match gpu {
         Some(false) => cpu(),

@@ -228,7 +228,6 @@ impl Engine {
             let rb = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("rays"), contents: bytemuck::cast_slice(chunk), usage: wgpu::BufferUsages::STORAGE });
             let osize = (chunk.len() * std::mem::size_of::<RayOut>()) as u64;
             let ob = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("out"), size: osize, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
-            let sb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("staging"), size: osize, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
             let groups = (chunk.len() as u32).div_ceil(self.workgroup);
             let maxg = dev.limits().max_compute_workgroups_per_dimension.max(1);
             let (gx, gy) = (groups.min(maxg), groups.div_ceil(maxg).max(1));
@@ -279,71 +278,34 @@ impl Engine {
             if qper > 0 {
                 let nq = (self.read_words(&self.pending_rb)?[1] as usize).min(qcap);
                 if nq > 0 {
-                    let bytes = (nq * std::mem::size_of::<Query>()) as u64;
-                    let qs = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("queries staging"), size: bytes, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
-                    let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("candela") });
-                    enc.copy_buffer_to_buffer(&qbuf, 0, &qs, 0, bytes);
-                    self.ctx.queue.submit([enc.finish()]);
-                    let (tx, rx) = std::sync::mpsc::channel();
-                    qs.slice(..).map_async(wgpu::MapMode::Read, move |r| { let _ = tx.send(r); });
-                    dev.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Runtime(e.to_string()))?;
-                    match rx.recv() { Ok(Ok(())) => {} Ok(Err(e)) => return Err(GpuError::Runtime(e.to_string())), Err(e) => return Err(GpuError::Runtime(e.to_string())) }
-                    {
-                        let view = qs.slice(..).get_mapped_range().map_err(|e| GpuError::Runtime(e.to_string()))?;
-                        let base = (ci * bsz) as u32;
-                        queries.extend(bytemuck::cast_slice::<u8, Query>(&view[..]).iter().map(|q| Query { ray: q.ray + base, ..*q }));
-                    }
-                    qs.unmap();
+                    let bytes = self.copy_back(&qbuf, (nq * std::mem::size_of::<Query>()) as u64)?;
+                    let base = (ci * bsz) as u32;
+                    queries.extend(bytemuck::cast_slice::<u8, Query>(&bytes).iter().map(|q| Query { ray: q.ray + base, ..*q }));
                 }
             }
-            let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("candela") });
-            enc.copy_buffer_to_buffer(&ob, 0, &sb, 0, osize);
-            self.ctx.queue.submit([enc.finish()]);
-            let (tx, rx) = std::sync::mpsc::channel();
-            sb.slice(..).map_async(wgpu::MapMode::Read, move |r| { let _ = tx.send(r); });
-            dev.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Runtime(e.to_string()))?;
-            match rx.recv() {
-                Ok(Ok(())) => {}
-                Ok(Err(e)) => return Err(GpuError::Runtime(e.to_string())),
-                Err(e) => return Err(GpuError::Runtime(e.to_string())),
-            }
-            {
-                let view = sb.slice(..).get_mapped_range().map_err(|e| GpuError::Runtime(e.to_string()))?;
-                out.extend_from_slice(bytemuck::cast_slice::<u8, RayOut>(&view[..]));
-            }
-            sb.unmap();
+            out.extend_from_slice(bytemuck::cast_slice::<u8, RayOut>(&self.copy_back(&ob, osize)?));
         }
         Ok((out, queries))
     }
 
     /// Map a 16-byte read-back buffer and return its four words.
     fn read_words(&self, b: &wgpu::Buffer) -> Result<[u32; 4], GpuError> {
-        let (tx, rx) = std::sync::mpsc::channel();
-        b.slice(..).map_async(wgpu::MapMode::Read, move |r| { let _ = tx.send(r); });
-        self.ctx.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Runtime(e.to_string()))?;
-        match rx.recv() {
-            Ok(Ok(())) => {}
-            Ok(Err(e)) => return Err(GpuError::Runtime(e.to_string())),
-            Err(e) => return Err(GpuError::Runtime(e.to_string())),
-        }
-        let v = { let view = b.slice(..).get_mapped_range().map_err(|e| GpuError::Runtime(e.to_string()))?; let w = bytemuck::cast_slice::<u8, u32>(&view[..]); [w[0], w[1], w[2], w[3]] };
-        b.unmap();
-        Ok(v)
+        let v = self.read_back(b)?;
+        let w = bytemuck::cast_slice::<u8, u32>(&v);
+        Ok([w[0], w[1], w[2], w[3]])
     }
 
     /// Map a 16-byte read-back buffer and return its first word.
-    fn read_u32(&self, b: &wgpu::Buffer) -> Result<u32, GpuError> {
-        let (tx, rx) = std::sync::mpsc::channel();
-        b.slice(..).map_async(wgpu::MapMode::Read, move |r| { let _ = tx.send(r); });
-        self.ctx.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Runtime(e.to_string()))?;
-        match rx.recv() {
-            Ok(Ok(())) => {}
-            Ok(Err(e)) => return Err(GpuError::Runtime(e.to_string())),
-            Err(e) => return Err(GpuError::Runtime(e.to_string())),
-        }
-        let v = { let view = b.slice(..).get_mapped_range().map_err(|e| GpuError::Runtime(e.to_string()))?; bytemuck::cast_slice::<u8, u32>(&view[..])[0] };
-        b.unmap();
-        Ok(v)
+    fn read_u32(&self, b: &wgpu::Buffer) -> Result<u32, GpuError> { Ok(self.read_words(b)?[0]) }
+
+    /// Copy the first `bytes` of device buffer `src` to the host.
+    fn copy_back(&self, src: &wgpu::Buffer, bytes: u64) -> Result<Vec<u8>, GpuError> {
+        let dev = &self.ctx.device;
+        let sb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("staging"), size: bytes, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+        let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("candela") });
+        enc.copy_buffer_to_buffer(src, 0, &sb, 0, bytes);
+        self.ctx.queue.submit([enc.finish()]);
+        self.read_back(&sb)
     }
 
     fn ray_in(&self, r: &PrimaryRay, seed: u64) -> RayIn {

@@ -43,7 +43,7 @@ use crate::trace::Tls;
 use crate::{Backend, PrimaryRay, Renderer, TraceMode, Traced};
 use glam::DVec3;
 use rayon::prelude::*;
-use std::collections::{HashMap, HashSet};
+use std::collections::HashSet;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 /// An ambient evaluation noted while tracing.
@@ -83,7 +83,6 @@ impl AmbQuery {
         r.weight = self.weight;
         r.rlvl = self.rlvl;
         r.crtype = self.crtype;
-        r.rtype = self.crtype;
         r.cext = self.cext;
         r
     }
@@ -147,7 +146,7 @@ pub struct PassBackend<'a, T: PassTracer> {
     pub tracer: T,
     /// Next random stream index of record construction.
     counter: AtomicU64,
-    /// Records made and sample rays traced (diagnostics).
+    /// Record sites (records made, or hemispheres without usable samples) and sample rays traced (diagnostics).
     pub records: AtomicU64,
     pub sample_rays: AtomicU64,
 }
@@ -205,10 +204,10 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
             // resort, after many passes, makes every query left a site
             let last = pass >= 24;
             let sites: Vec<usize> = if last { left.clone() } else {
-                let mut seen: HashMap<(i64, i64, i64), ()> = HashMap::new();
+                let mut seen: HashSet<(i64, i64, i64)> = HashSet::new();
                 left.iter().copied().filter(|&k| {
-                    let g = qs[k].pos / cell;
-                    seen.insert((g.x.floor() as i64, g.y.floor() as i64, g.z.floor() as i64), ()).is_none()
+                    let g = (qs[k].pos / cell).floor();
+                    seen.insert((g.x as i64, g.y as i64, g.z as i64))
                 }).collect()
             };
             let vals = self.build(qs, &sites, level);
