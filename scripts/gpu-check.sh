@@ -29,6 +29,10 @@ for t in .gpu/bin/test_*; do
 done
 echo "== benchmark ($OPTS, sensors x $REPS)"
 .gpu/bin/gpubench --corpus "$CANDELA_CORPUS" --reps "$REPS" --threads 16 --opts "$OPTS" $CASES 2>"$OUTD/bench.err" | tee "$OUTD/bench.txt"
+# the irradiance cache (accurate set): GPU passes vs the CPU's serial cache
+ACC=${ACC:-"-ab 3 -ad 1024 -as 256 -aa 0.1 -ar 128 -lw 1e-4"}
+echo "== benchmark, irradiance cache ($ACC, sensors x 1)"
+timeout 240 .gpu/bin/gpubench --corpus "$CANDELA_CORPUS" --reps 1 --threads 16 --opts "$ACC" ${ACC_CASES:-cornell_box tutorial_room} 2>>"$OUTD/bench.err" | tee "$OUTD/bench_acc.txt"
 echo "== raybench (${RAYBENCH_CASE:-rt_mesh})"
 timeout 120 .gpu/bin/raybench --corpus "$CANDELA_CORPUS" --case "${RAYBENCH_CASE:-rt_mesh}" $RAYBENCH_OPTS 2>"$OUTD/raybench.err" | tee "$OUTD/raybench.txt" \
   || echo "raybench failed or timed out (exit ${PIPESTATUS[0]}), see raybench.err" | tee -a "$OUTD/raybench.txt"
@@ -48,6 +52,7 @@ fi
 echo
 echo "== summary: GPU vs CPU candela (16 threads) vs Radiance rtrace -n 16; $OPTS; sensors x $REPS; -I lux"
 cat "$OUTD/bench.txt"
+echo "-- irradiance cache ($ACC): GPU = cache in passes on the GPU, CPU = serial cache"; cat "$OUTD/bench_acc.txt" 2>/dev/null
 echo "Radiance: case rays seconds mean_lux"
 cat "$RADT"
 echo

@@ -72,7 +72,7 @@ fn main() {
             let w = candela_geom::World::build(s, &raypath).map_err(|e| e.to_string());
             let rd = w.and_then(|w| candela_render::Renderer::new(w, p, &raypath).map_err(|e| e.to_string()));
             let _ = std::env::set_current_dir(&old);
-            let rd = rd?;
+            let mut rd = rd?;
             let text = std::fs::read_to_string(dir.join("sensors_irr.pts")).map_err(|e| e.to_string())?;
             let sens: Vec<(DVec3, DVec3)> = text.lines().filter_map(|l| {
                 let v: Vec<f64> = l.split_whitespace().filter_map(|x| x.parse().ok()).collect();
@@ -80,7 +80,10 @@ fn main() {
             }).collect();
             let mut rays = Vec::new();
             for k in 0..reps { for (i, &(o, d)) in sens.iter().enumerate() { rays.push(PrimaryRay { org: o, dir: d, rmax: 0.0, index: (k * sens.len() + i) as u64 }); } }
-            let gpu = GpuBackend::new(&rd, AdapterPolicy::AllowSoftware).map_err(|e| e.to_string())?;
+            let g0 = GpuBackend::new(&rd, AdapterPolicy::AllowSoftware).map_err(|e| e.to_string())?;
+            // -aa > 0: the irradiance cache built in passes, the GPU tracing (as `candela rtrace -g+` does)
+            let passes = g0.needs_passes();
+            let gpu: Box<dyn Backend + '_> = if passes { Box::new(candela_render::amb_passes::PassBackend::new(&rd, g0)) } else { Box::new(g0) };
             eprintln!("{case}: {}", gpu.describe());
             let mut g = vec![Traced::default(); rays.len()];
             let t0 = std::time::Instant::now();
@@ -88,6 +91,9 @@ fn main() {
             let tg = t0.elapsed().as_secs_f64();
             let mg = g.iter().map(|t| lum(t.value)).sum::<f64>() / rays.len() as f64;
             let failed = g.iter().filter(|t| t.failed).count();
+            // the CPU starts with an empty irradiance cache, as the GPU did
+            drop(gpu);
+            rd.ambcache = Default::default();
             let (tc, mc) = if nocpu { (f64::NAN, f64::NAN) } else {
                 let cpu = CpuBackend::new(&rd);
                 let mut c = vec![Traced::default(); rays.len()];
