@@ -799,7 +799,7 @@ impl Backend for GpuBackend {
     fn trace_batch(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]) {
         if let Err(e) = self.try_trace(rays, mode, out) {
             eprintln!("candela: GPU error: {e}");
-            for o in out.iter_mut() { *o = Traced { failed: true, dist_first: 1e10, dist_eff: 1e10, obj: u32::MAX, modifier: u32::MAX, ..Default::default() }; }
+            for o in out.iter_mut() { *o = Traced::failure(); }
             self.failures.fetch_add(out.len() as u64, std::sync::atomic::Ordering::Relaxed);
         }
     }
@@ -828,7 +828,7 @@ impl candela_render::amb_passes::PassTracer for GpuBackend {
             }
             Err(e) => {
                 eprintln!("candela: GPU error: {e}");
-                for o in out.iter_mut() { *o = Traced { failed: true, dist_first: 1e10, dist_eff: 1e10, obj: u32::MAX, modifier: u32::MAX, ..Default::default() }; }
+                for o in out.iter_mut() { *o = Traced::failure(); }
                 self.failures.fetch_add(out.len() as u64, std::sync::atomic::Ordering::Relaxed);
                 Vec::new()
             }

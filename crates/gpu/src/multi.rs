@@ -109,10 +109,6 @@ pub struct MultiBackend<S: Shard = GpuBackend> {
     pub lost: AtomicU64,
 }
 
-fn failed_record() -> Traced {
-    Traced { failed: true, dist_first: 1e10, dist_eff: 1e10, dist_mirrored: 1e10, dist_unmirrored: 1e10, obj: u32::MAX, modifier: u32::MAX, ..Default::default() }
-}
-
 impl<S: Shard> MultiBackend<S> {
     /// A backend over `shards` (at least one), dynamic schedule, chunk size from
     /// `CANDELA_GPU_CHUNK` or [`MultiBackend::plan`].
@@ -255,7 +251,7 @@ impl<S: Shard> Backend for MultiBackend<S> {
                 Some(&d) => { self.run_chunk(d, c, rays, mode, &plan, &slots[c], &retry); }
                 None => {
                     let mut o = slots[c].lock().unwrap_or_else(|e| e.into_inner());
-                    for t in o.iter_mut() { *t = failed_record(); }
+                    for t in o.iter_mut() { *t = Traced::failure(); }
                     self.lost.fetch_add(o.len() as u64, Ordering::Relaxed);
                 }
             }

@@ -85,6 +85,14 @@ pub struct Traced {
     pub failed: bool,
 }
 
+impl Traced {
+    /// The record of a ray whose computation failed (nothing hit, value zero).
+    pub fn failure() -> Traced {
+        Traced { failed: true, dist_first: ray::FHUGE, dist_eff: ray::FHUGE, dist_mirrored: ray::FHUGE, dist_unmirrored: ray::FHUGE,
+            obj: u32::MAX, modifier: u32::MAX, ..Default::default() }
+    }
+}
+
 /// A rendering backend: traces batches of primary rays. CPU and GPU implement it.
 pub trait Backend: Sync {
     /// Trace `rays` into `out` (same length, same order).
