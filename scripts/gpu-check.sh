@@ -16,6 +16,8 @@ export CANDELA_GPU_ADAPTER=${CANDELA_GPU_ADAPTER:-nvidia}
 OPTS=${OPTS:-"-ab 3 -ad 1024 -as 0 -aa 0 -lw 1e-4"}
 CASES=${CASES:-"cornell_box tutorial_room room_jugs manhattan"}
 REPS=${REPS:-16}
+STAGES=${STAGES:-"tests bench acc ray rad"}   # a subset runs only those parts (e.g. STAGES=acc)
+on() { case " $STAGES " in *" $1 "*) return 0;; *) return 1;; esac; }
 RAYBENCH_OPTS=${RAYBENCH_OPTS:-}   # e.g. "--size 1024 --per-thread 64 --reps 5" (the hardware defaults)
 HAVE_RAD=0
 if ls .whl/pyradiance-*.whl >/dev/null 2>&1; then
@@ -24,20 +26,20 @@ if ls .whl/pyradiance-*.whl >/dev/null 2>&1; then
     && export PATH=$RB:$PATH RAYPATH=.:$CANDELA_CORPUS/radlib && HAVE_RAD=1
 fi
 echo "== tests"
-for t in .gpu/bin/test_*; do
+on tests && for t in .gpu/bin/test_*; do
   echo "-- $t"; timeout 900 "$t" --test-threads 1 --nocapture 2>&1 | grep -vE "XDG_RUNTIME_DIR" | tee -a "$OUTD/tests.log" | grep -E "agree|within|mc:|test result|panicked|skipped" || true
 done
 echo "== benchmark ($OPTS, sensors x $REPS)"
-.gpu/bin/gpubench --corpus "$CANDELA_CORPUS" --reps "$REPS" --threads 16 --opts "$OPTS" $CASES 2>"$OUTD/bench.err" | tee "$OUTD/bench.txt"
+on bench && .gpu/bin/gpubench --corpus "$CANDELA_CORPUS" --reps "$REPS" --threads 16 --opts "$OPTS" $CASES 2>"$OUTD/bench.err" | tee "$OUTD/bench.txt"
 # the irradiance cache (accurate set): GPU passes vs the CPU's serial cache
 ACC=${ACC:-"-ab 3 -ad 1024 -as 256 -aa 0.1 -ar 128 -lw 1e-4"}
 echo "== benchmark, irradiance cache ($ACC, sensors x 1)"
-timeout 240 .gpu/bin/gpubench --corpus "$CANDELA_CORPUS" --reps 1 --threads 16 --opts "$ACC" ${ACC_CASES:-cornell_box tutorial_room} 2>>"$OUTD/bench.err" | tee "$OUTD/bench_acc.txt"
+on acc && CANDELA_AMB_STATS=1 timeout 240 .gpu/bin/gpubench --corpus "$CANDELA_CORPUS" --reps 1 --threads 16 --opts "$ACC" ${ACC_CASES:-cornell_box tutorial_room} 2>>"$OUTD/bench.err" | tee "$OUTD/bench_acc.txt"
 echo "== raybench (${RAYBENCH_CASE:-rt_mesh})"
-timeout 120 .gpu/bin/raybench --corpus "$CANDELA_CORPUS" --case "${RAYBENCH_CASE:-rt_mesh}" $RAYBENCH_OPTS 2>"$OUTD/raybench.err" | tee "$OUTD/raybench.txt" \
+on ray && timeout 120 .gpu/bin/raybench --corpus "$CANDELA_CORPUS" --case "${RAYBENCH_CASE:-rt_mesh}" $RAYBENCH_OPTS 2>"$OUTD/raybench.err" | tee "$OUTD/raybench.txt" \
   || echo "raybench failed or timed out (exit ${PIPESTATUS[0]}), see raybench.err" | tee -a "$OUTD/raybench.txt"
 RADT="$OUTD/radiance.txt"; : > "$RADT"
-if [ $HAVE_RAD = 1 ]; then
+if [ $HAVE_RAD = 1 ] && on rad; then
   for c in $CASES; do
     (cd "$CANDELA_CORPUS/$c" && files=$(python3 -c "import re;t=open('case.toml').read().split('[scene]')[1];print(' '.join(re.findall(r'\"([^\"]+)\"', t.split('files')[1].split(']')[0])))") \
       && mkdir -p build && oconv $files > build/scene.oct \
@@ -53,6 +55,7 @@ echo
 echo "== summary: GPU vs CPU candela (16 threads) vs Radiance rtrace -n 16; $OPTS; sensors x $REPS; -I lux"
 cat "$OUTD/bench.txt"
 echo "-- irradiance cache ($ACC): GPU = cache in passes on the GPU, CPU = serial cache"; cat "$OUTD/bench_acc.txt" 2>/dev/null
+grep -h "amb passes" "$OUTD/bench.err" 2>/dev/null || true
 echo "Radiance: case rays seconds mean_lux"
 cat "$RADT"
 echo

@@ -215,19 +215,22 @@ impl Engine {
         let mut out = Vec::with_capacity(rays.len());
         let mut queries = Vec::new();
         let bsz = self.batch.max(1);
+        // buffers sized for the largest chunk, allocated once per call and reused by every chunk
+        let most = rays.len().min(bsz).max(1);
+        let qcap_most = (qper as usize * most).max(1);
+        let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST;
+        let sbuf = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("samples"), size: (if samp.is_some() { most } else { 1 } * std::mem::size_of::<SampIn>()) as u64, usage: storage, mapped_at_creation: false });
+        let qbuf = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("queries"), size: (qcap_most * std::mem::size_of::<Query>()) as u64, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
+        let rb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("rays"), size: (most * std::mem::size_of::<RayIn>()) as u64, usage: storage, mapped_at_creation: false });
+        let ob = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("out"), size: (most * std::mem::size_of::<RayOut>()) as u64, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
         for (ci, chunk) in rays.chunks(bsz).enumerate() {
             let mut p = params;
             p.nrays = chunk.len() as u32;
             let qcap = (qper as usize * chunk.len()).max(1);
             p.pad[1] = if qper > 0 { qcap as u32 } else { 0 };
-            let sdummy = [SampIn::default()];
-            let sin: &[SampIn] = match samp { Some(v) => &v[ci * bsz..ci * bsz + chunk.len()], None => &sdummy };
-            let sbuf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("samples"), contents: bytemuck::cast_slice(sin), usage: wgpu::BufferUsages::STORAGE });
-            let qsize = (qcap * std::mem::size_of::<Query>()) as u64;
-            let qbuf = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("queries"), size: qsize, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
-            let rb = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("rays"), contents: bytemuck::cast_slice(chunk), usage: wgpu::BufferUsages::STORAGE });
+            if let Some(v) = samp { self.ctx.queue.write_buffer(&sbuf, 0, bytemuck::cast_slice(&v[ci * bsz..ci * bsz + chunk.len()])); }
+            self.ctx.queue.write_buffer(&rb, 0, bytemuck::cast_slice(chunk));
             let osize = (chunk.len() * std::mem::size_of::<RayOut>()) as u64;
-            let ob = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("out"), size: osize, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
             let groups = (chunk.len() as u32).div_ceil(self.workgroup);
             let maxg = dev.limits().max_compute_workgroups_per_dimension.max(1);
             let (gx, gy) = (groups.min(maxg), groups.div_ceil(maxg).max(1));

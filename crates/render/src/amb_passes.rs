@@ -43,7 +43,7 @@ use crate::trace::Tls;
 use crate::{Backend, PrimaryRay, Renderer, TraceMode, Traced};
 use glam::DVec3;
 use rayon::prelude::*;
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 /// An ambient evaluation noted while tracing.
@@ -149,6 +149,21 @@ pub struct PassBackend<'a, T: PassTracer> {
     /// Record sites (records made, or hemispheres without usable samples) and sample rays traced (diagnostics).
     pub records: AtomicU64,
     pub sample_rays: AtomicU64,
+    /// Sample-ray batches traced per record level (diagnostics: each is a round trip on a GPU).
+    pub rounds: [AtomicU64; 8],
+    /// Nanoseconds spent in: lookups, site set-up, tracing (backend), adding samples, making records.
+    pub nanos: [AtomicU64; 5],
+    /// Queries, and lookups made (a query is looked up once per pass until covered).
+    pub queries: AtomicU64,
+    pub lookups: AtomicU64,
+}
+
+/// Adds the time `f` takes to `acc` (diagnostics).
+fn timed<R>(acc: &AtomicU64, f: impl FnOnce() -> R) -> R {
+    let t = std::time::Instant::now();
+    let r = f();
+    acc.fetch_add(t.elapsed().as_nanos() as u64, Ordering::Relaxed);
+    r
 }
 
 const SITE_SALT: u64 = 0xA5B1_0C0D_E5EE_D001;
@@ -169,24 +184,26 @@ struct Site {
 
 impl<'a, T: PassTracer> PassBackend<'a, T> {
     pub fn new(rd: &'a Renderer, tracer: T) -> Self {
-        PassBackend { rd, tracer, counter: AtomicU64::new(1 << 40), records: AtomicU64::new(0), sample_rays: AtomicU64::new(0) }
+        PassBackend { rd, tracer, counter: AtomicU64::new(1 << 40), records: AtomicU64::new(0), sample_rays: AtomicU64::new(0), rounds: Default::default(), nanos: Default::default(), queries: AtomicU64::new(0), lookups: AtomicU64::new(0) }
     }
 
     /// Cache values of queries `idx` at `level` (None: not covered).
     fn lookup(&self, qs: &[AmbQuery], idx: &[usize], level: i32) -> Vec<Option<Color>> {
         let rd = self.rd;
         let ns = rd.sources.list.len();
-        idx.par_iter().map_init(|| Tls::new(ns), |t, &k| {
+        self.lookups.fetch_add(idx.len() as u64, Ordering::Relaxed);
+        timed(&self.nanos[0], || idx.par_iter().map_init(|| Tls::new(ns), |t, &k| {
             let q = &qs[k];
             let (acol, w) = rd.sumambient(&q.ray(), q.nrm, level, t);
             (w > FTINY).then(|| acol / w)
-        }).collect()
+        }).collect())
     }
 
     /// Values of level-`level` queries, building records where the cache has none.
     pub fn resolve(&self, qs: &[AmbQuery], level: i32) -> Vec<Color> {
         let rd = self.rd;
         let aa = rd.params.aa;
+        self.queries.fetch_add(qs.len() as u64, Ordering::Relaxed);
         let mut amb = vec![BLACK; qs.len()];
         let mut pending: Vec<usize> = (0..qs.len()).collect();
         let mut cell = rd.maxarad * aa;
@@ -203,13 +220,7 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
             // (a record covers at least minarad·aa around itself); the last
             // resort, after many passes, makes every query left a site
             let last = pass >= 24;
-            let sites: Vec<usize> = if last { left.clone() } else {
-                let mut seen: HashSet<(i64, i64, i64)> = HashSet::new();
-                left.iter().copied().filter(|&k| {
-                    let g = (qs[k].pos / cell).floor();
-                    seen.insert((g.x as i64, g.y as i64, g.z as i64))
-                }).collect()
-            };
+            let sites: Vec<usize> = if last { left.clone() } else { spaced_sites(qs, &left, cell) };
             let vals = self.build(qs, &sites, level);
             for (&k, v) in sites.iter().zip(vals) { amb[k] = v; }
             if last { break; }
@@ -227,7 +238,7 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
         let ns = rd.sources.list.len();
         let base = self.counter.fetch_add(sites.len() as u64, Ordering::Relaxed);
         // hemisphere set-up and the first n x n sample rays (`makeambient`, `samp_hemi`)
-        let mut st: Vec<Option<Site>> = sites.par_iter().enumerate().map(|(si, &k)| {
+        let mut st: Vec<Option<Site>> = timed(&self.nanos[1], || sites.par_iter().enumerate().map(|(si, &k)| {
             let q = &qs[k];
             let r = q.ray();
             let mut t = Tls::new(ns);
@@ -243,7 +254,7 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
                 }
             }
             Some(site)
-        }).collect();
+        }).collect());
         self.trace_plans(&mut st, level);
         // super-samples where the first ones differ most (`ambsupersamp`)
         let any = st.par_iter_mut().map(|s| {
@@ -274,14 +285,21 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
         }).reduce(|| false, |a, b| a || b);
         if any { self.trace_plans(&mut st, level); }
         // records (`doambient`'s end, `makeambient`)
-        let vals: Vec<Color> = st.into_iter().zip(sites.iter()).map(|(s, &k)| {
-            let Some(mut s) = s else { return rd.dumbamb(Color::ONE) };
-            if s.hp.samp_ok == 0 { return rd.dumbamb(Color::ONE); }
-            let n = s.hp.ns;
-            if s.hp.samp_ok > 0 && (s.hp.samp_ok as usize) < n * n { s.hp.samp_ok = -s.hp.samp_ok; }
-            let res = rd.amb_result(s.hp, s.r.rop, s.wt, true, true);
-            rd.amb_store(&s.r, qs[k].nrm, level, s.weight, s.sgn, res)
-        }).collect();
+        // (radii and gradients in parallel, then stored in site order so that the cache does not depend on threads)
+        let vals: Vec<Color> = timed(&self.nanos[4], || {
+            let made: Vec<Result<(Ray, f64, f64, crate::ambient::AmbResult), Color>> = st.into_par_iter().map(|s| {
+                let Some(Site { mut hp, r, wt, weight, sgn, .. }) = s else { return Err(rd.dumbamb(Color::ONE)) };
+                if hp.samp_ok == 0 { return Err(rd.dumbamb(Color::ONE)); }
+                let n = hp.ns;
+                if hp.samp_ok > 0 && (hp.samp_ok as usize) < n * n { hp.samp_ok = -hp.samp_ok; }
+                let res = rd.amb_result(hp, r.rop, wt, true, true);
+                Ok((r, weight, sgn, res))
+            }).collect();
+            made.into_iter().zip(sites.iter()).map(|(m, &k)| match m {
+                Ok((r, weight, sgn, res)) => rd.amb_store(&r, qs[k].nrm, level, weight, sgn, res),
+                Err(c) => c,
+            }).collect()
+        });
         self.records.fetch_add(sites.len() as u64, Ordering::Relaxed);
         vals
     }
@@ -308,14 +326,19 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
         let base = self.counter.fetch_add(rays.len() as u64, Ordering::Relaxed);
         for (k, r) in rays.iter_mut().enumerate() { r.index = base + k as u64; }
         let deeper = level + 1 < self.rd.params.ab;
-        let (mut outs, sub) = self.tracer.samples(&rays, deeper);
+        self.rounds[(level as usize).min(7)].fetch_add(1, Ordering::Relaxed);
+        let (mut outs, sub) = timed(&self.nanos[2], || self.tracer.samples(&rays, deeper));
         if !sub.is_empty() {
             let v = self.resolve(&sub, level + 1);
-            self.tracer.complete_samples(&rays, &mut outs, &sub, &v);
+            timed(&self.nanos[2], || self.tracer.complete_samples(&rays, &mut outs, &sub, &v));
         }
+        let t_add = std::time::Instant::now();
         self.sample_rays.fetch_add(rays.len() as u64, Ordering::Relaxed);
+        let mut starts = Vec::with_capacity(st.len());
         let mut at = 0;
-        for s in st.iter_mut().flatten() {
+        for s in st.iter() { starts.push(at); if let Some(s) = s { at += s.plan.len(); } }
+        st.par_iter_mut().zip(starts).for_each(|(s, mut at)| {
+            let Some(s) = s.as_mut() else { return };
             let plan = std::mem::take(&mut s.plan);
             let mut dead: Option<(usize, usize)> = None;
             for (i, j, k, c, sr) in plan {
@@ -325,7 +348,44 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
                 let ok = o.ok && self.rd.hemi_add(&mut s.hp, i, j, k, sr.org, sr.dir, o.value * c, o.dist);
                 if k == 0 { if ok { s.hp.samp_ok += 1; } } else if !ok { dead = Some((i, j)); }
             }
-        }
+        });
+        self.nanos[3].fetch_add(t_add.elapsed().as_nanos() as u64, Ordering::Relaxed);
+    }
+}
+
+/// Record sites for one pass: queries of `left` (in order) kept only if no
+/// site already kept lies within `cell` of them with a similar normal, so that
+/// the records of one pass do not overlap much (a grid with one site per cell
+/// puts sites of neighbouring cells arbitrarily close).
+fn spaced_sites(qs: &[AmbQuery], left: &[usize], cell: f64) -> Vec<usize> {
+    let mut grid: HashMap<(i64, i64, i64), Vec<usize>> = HashMap::new();
+    let key = |p: DVec3| { let g = (p / cell).floor(); (g.x as i64, g.y as i64, g.z as i64) };
+    let mut sites = Vec::new();
+    'q: for &k in left {
+        let q = &qs[k];
+        let (gx, gy, gz) = key(q.pos);
+        for dx in -1..=1 { for dy in -1..=1 { for dz in -1..=1 {
+            if let Some(v) = grid.get(&(gx + dx, gy + dy, gz + dz)) {
+                for &o in v {
+                    let p = &qs[o];
+                    if p.pos.distance_squared(q.pos) < cell * cell && p.ron.dot(q.ron) > 0.9 { continue 'q; }
+                }
+            }
+        }}}
+        grid.entry((gx, gy, gz)).or_default().push(k);
+        sites.push(k);
+    }
+    sites
+}
+
+impl<'a, T: PassTracer> Drop for PassBackend<'a, T> {
+    /// `CANDELA_AMB_STATS=1`: records, sample rays and rounds per level on stderr.
+    fn drop(&mut self) {
+        if std::env::var_os("CANDELA_AMB_STATS").is_none() { return; }
+        let r: Vec<u64> = self.rounds.iter().map(|a| a.load(Ordering::Relaxed)).collect();
+        let t: Vec<String> = self.nanos.iter().map(|a| format!("{:.2}", a.load(Ordering::Relaxed) as f64 * 1e-9)).collect();
+        eprintln!("amb passes: {} record sites, {} sample rays, sample batches per level {:?}; seconds lookup/setup/trace/add/record {:?}; {} queries, {} lookups",
+            self.records.load(Ordering::Relaxed), self.sample_rays.load(Ordering::Relaxed), r, t, self.queries.load(Ordering::Relaxed), self.lookups.load(Ordering::Relaxed));
     }
 }
 
