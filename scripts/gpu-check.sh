@@ -7,7 +7,7 @@
 set -uo pipefail
 ROOT=$(pwd)
 OUTD=${OUT:-/tmp/gpu-check}; mkdir -p "$OUTD"
-for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig
+[ -n "${SKIP_GL:-}" ] || { for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; }
 if [ -f /usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json ] && [ -z "${VK_DRIVER_FILES:-}" ]; then
   export VK_DRIVER_FILES=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
 fi
@@ -31,10 +31,60 @@ on tests && for t in .gpu/bin/test_*; do
 done
 echo "== benchmark ($OPTS, sensors x $REPS)"
 on bench && .gpu/bin/gpubench --corpus "$CANDELA_CORPUS" --reps "$REPS" --threads 16 --opts "$OPTS" $CASES 2>"$OUTD/bench.err" | tee "$OUTD/bench.txt"
-# the irradiance cache (accurate set): GPU passes vs the CPU's serial cache
+# the irradiance cache (accurate set): GPU passes vs the CPU's serial cache vs Radiance's cache,
+# and the -aa 0 answer of the same cost class, each against a converged reference
+# (GPU Monte Carlo with the mc options, sensors x REF_REPS)
 ACC=${ACC:-"-ab 3 -ad 1024 -as 256 -aa 0.1 -ar 128 -lw 1e-4"}
+ACC_CASES=${ACC_CASES:-"cornell_box tutorial_room"}
+REF_REPS=${REF_REPS:-64}
 echo "== benchmark, irradiance cache ($ACC, sensors x 1)"
-on acc && CANDELA_AMB_STATS=1 timeout 240 .gpu/bin/gpubench --corpus "$CANDELA_CORPUS" --reps 1 --threads 16 --opts "$ACC" ${ACC_CASES:-cornell_box tutorial_room} 2>>"$OUTD/bench.err" | tee "$OUTD/bench_acc.txt"
+if on acc; then
+  mkdir -p "$OUTD/ref" "$OUTD/mc1" "$OUTD/acc"
+  timeout 120 .gpu/bin/gpubench --corpus "$CANDELA_CORPUS" --reps "$REF_REPS" --seed 7 --no-cpu --opts "$OPTS" --dump "$OUTD/ref" $ACC_CASES 2>>"$OUTD/bench.err" > "$OUTD/bench_ref.txt"
+  timeout 120 .gpu/bin/gpubench --corpus "$CANDELA_CORPUS" --reps 1 --threads 16 --opts "$OPTS" --dump "$OUTD/mc1" $ACC_CASES 2>>"$OUTD/bench.err" > "$OUTD/bench_mc1.txt"
+  CANDELA_AMB_STATS=1 timeout 240 .gpu/bin/gpubench --corpus "$CANDELA_CORPUS" --reps 1 --threads 16 --opts "$ACC" --dump "$OUTD/acc" $ACC_CASES 2>>"$OUTD/bench.err" | tee "$OUTD/bench_acc.txt"
+  if [ $HAVE_RAD = 1 ]; then
+    for c in $ACC_CASES; do
+      (cd "$CANDELA_CORPUS/$c" && files=$(python3 -c "import re;t=open('case.toml').read().split('[scene]')[1];print(' '.join(re.findall(r'\"([^\"]+)\"', t.split('files')[1].split(']')[0])))") \
+        && mkdir -p build && oconv $files > build/scene.oct \
+        && s=$(date +%s.%N) && rtrace -h -I -ov -n 16 $ACC build/scene.oct < sensors_irr.pts > build/rad_acc.out && e=$(date +%s.%N) \
+        && python3 -c "print('%.3f' % ($e - $s))" > "$OUTD/acc/${c}_rad.time" \
+        && python3 -c "
+for l in open('build/rad_acc.out'):
+    a,b,c=map(float,l.split()[:3]); print('%.6f'%(179*(.265*a+.670*b+.065*c)))" > "$OUTD/acc/${c}_rad.txt") 2>>"$OUTD/bench.err"
+    done
+  fi
+  python3 - "$OUTD" $ACC_CASES > "$OUTD/acc_error.txt" <<'PY'
+import sys, os, math
+d = sys.argv[1]
+def rd(p):
+    return [float(x) for x in open(p)] if os.path.exists(p) else None
+def col(path, key):
+    for l in open(path):
+        w = l.split()
+        if w and w[0] == key and len(w) > 3 and w[1] != 'error':
+            return w
+    return None
+print("case           method                     seconds  rms_err_vs_ref  mean_bias")
+for c in sys.argv[2:]:
+    ref = rd(f"{d}/ref/{c}_gpu.txt")
+    if not ref:
+        print(f"{c:<14} (no reference)"); continue
+    rows = []
+    m = col(f"{d}/bench_mc1.txt", c); a = col(f"{d}/bench_acc.txt", c)
+    if m: rows += [("GPU -aa 0 (mc set)", float(m[2]), f"{d}/mc1/{c}_gpu.txt"), ("CPU16 -aa 0 (mc set)", float(m[3]), f"{d}/mc1/{c}_cpu.txt")]
+    if a: rows += [("GPU cache in passes", float(a[2]), f"{d}/acc/{c}_gpu.txt"), ("CPU16 serial cache", float(a[3]), f"{d}/acc/{c}_cpu.txt")]
+    t = f"{d}/acc/{c}_rad.time"
+    if os.path.exists(t): rows.append(("Radiance -n 16 cache", float(open(t).read()), f"{d}/acc/{c}_rad.txt"))
+    for name, sec, p in rows:
+        v = rd(p)
+        if not v or len(v) != len(ref):
+            print(f"{c:<14} {name:<26} {sec:8.3f}  (no values)"); continue
+        rel = [(x - r) / r for x, r in zip(v, ref) if abs(r) > 1e-9]
+        rms = math.sqrt(sum(e * e for e in rel) / len(rel)); bias = sum(rel) / len(rel)
+        print(f"{c:<14} {name:<26} {sec:8.3f}  {100*rms:12.2f}%  {100*bias:+8.2f}%")
+PY
+fi
 echo "== raybench (${RAYBENCH_CASE:-rt_mesh})"
 on ray && timeout 120 .gpu/bin/raybench --corpus "$CANDELA_CORPUS" --case "${RAYBENCH_CASE:-rt_mesh}" $RAYBENCH_OPTS 2>"$OUTD/raybench.err" | tee "$OUTD/raybench.txt" \
   || echo "raybench failed or timed out (exit ${PIPESTATUS[0]}), see raybench.err" | tee -a "$OUTD/raybench.txt"
@@ -55,6 +105,7 @@ echo
 echo "== summary: GPU vs CPU candela (16 threads) vs Radiance rtrace -n 16; $OPTS; sensors x $REPS; -I lux"
 cat "$OUTD/bench.txt"
 echo "-- irradiance cache ($ACC): GPU = cache in passes on the GPU, CPU = serial cache"; cat "$OUTD/bench_acc.txt" 2>/dev/null
+echo "-- error against a converged reference (GPU, mc options, sensors x $REF_REPS), per-sensor relative RMS"; cat "$OUTD/acc_error.txt" 2>/dev/null
 grep -h "amb passes" "$OUTD/bench.err" 2>/dev/null || true
 echo "Radiance: case rays seconds mean_lux"
 cat "$RADT"

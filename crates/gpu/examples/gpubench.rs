@@ -1,10 +1,13 @@
 //! Benchmark: the GPU backend against the CPU backend on corpus cases.
 //!
-//! `gpubench [--corpus DIR] [--reps N] [--threads N] [--opts "-ab 3 -ad 1024 -as 0 -aa 0 -lw 1e-4"] CASE...`
+//! `gpubench [--corpus DIR] [--reps N] [--threads N] [--seed N] [--dump DIR] [--no-cpu] [--opts "-ab 3 -ad 1024 -as 0 -aa 0 -lw 1e-4"] CASE...`
 //!
 //! For each case: irradiance (-I) at the case's sensors, each repeated N
 //! times, through the GPU and the CPU with the same options; prints one
-//! line per case: rays, seconds, rays/s, mean lux of both.
+//! line per case: rays, seconds, rays/s, mean lux of both. `--dump DIR`
+//! writes each sensor's lux (mean over the repetitions) to
+//! `DIR/<case>_gpu.txt` and `DIR/<case>_cpu.txt`, one line per sensor, for
+//! error figures against a converged reference (scripts/gpu-check.sh).
 
 use candela_gpu::{AdapterPolicy, GpuBackend};
 use candela_render::{Backend, CpuBackend, PrimaryRay, RenderParams, TraceMode, Traced};
@@ -43,6 +46,8 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let mut corpus = PathBuf::from(std::env::var("CANDELA_CORPUS").unwrap_or_else(|_| "/work/shared/corpus".into()));
     let (mut reps, mut threads, mut opts, mut cases, mut nocpu) = (4usize, 0usize, "-ab 3 -ad 1024 -as 0 -aa 0 -lw 1e-4".to_string(), Vec::new(), false);
+    let mut dump: Option<PathBuf> = None;
+    let mut seed = 1u64;
     while let Some(a) = args.next() {
         match a.as_str() {
             "--corpus" => corpus = PathBuf::from(args.next().unwrap_or_default()),
@@ -50,6 +55,8 @@ fn main() {
             "--threads" => threads = args.next().and_then(|s| s.parse().ok()).unwrap_or(0),
             "--opts" => opts = args.next().unwrap_or_default(),
             "--no-cpu" => nocpu = true,
+            "--dump" => dump = args.next().map(PathBuf::from),
+            "--seed" => seed = args.next().and_then(|s| s.parse().ok()).unwrap_or(1),
             c => cases.push(c.to_string()),
         }
     }
@@ -64,7 +71,7 @@ fn main() {
             let mut p = RenderParams::rtrace();
             apply_opts(&mut p, &opts)?;
             p.nproc = threads;
-            p.seed = 1;
+            p.seed = seed;
             let s = candela_scene::load_scene(&files).map_err(|e| e.to_string());
             let _ = std::env::set_current_dir(&old);
             let s = s?;
@@ -91,6 +98,10 @@ fn main() {
             let tg = t0.elapsed().as_secs_f64();
             let mg = g.iter().map(|t| lum(t.value)).sum::<f64>() / rays.len() as f64;
             let failed = g.iter().filter(|t| t.failed).count();
+            let per_sensor = |v: &[Traced]| -> String {
+                (0..sens.len()).map(|i| format!("{:.6}\n", (0..reps).map(|k| lum(v[k * sens.len() + i].value)).sum::<f64>() / reps as f64)).collect()
+            };
+            if let Some(d) = &dump { let _ = std::fs::write(d.join(format!("{case}_gpu.txt")), per_sensor(&g)); }
             // the CPU starts with an empty irradiance cache, as the GPU did
             drop(gpu);
             rd.ambcache = Default::default();
@@ -99,6 +110,7 @@ fn main() {
                 let mut c = vec![Traced::default(); rays.len()];
                 let t0 = std::time::Instant::now();
                 cpu.trace_batch(&rays, TraceMode::IrradianceAtOrigin, &mut c);
+                if let Some(d) = &dump { let _ = std::fs::write(d.join(format!("{case}_cpu.txt")), per_sensor(&c)); }
                 (t0.elapsed().as_secs_f64(), c.iter().map(|t| lum(t.value)).sum::<f64>() / rays.len() as f64)
             };
             let n = rays.len() as f64;
