@@ -106,6 +106,21 @@ pub struct RayOut {
 /// 8 lanes x 6000 stays below 65535 even if the lanes never overlapped.
 pub const SOFTWARE_BUDGET: u32 = 6000;
 
+/// Parameters of the cache lookup kernel (amblook.wgsl `LookParams`).
+#[derive(Clone, Copy, Debug, Pod, Zeroable, Default)]
+#[repr(C)]
+struct LookParams { n: u32, nnodes: u32, aa: f32, minarad: f32, cube_org: [f32; 3], cube_size: f32 }
+
+/// One cache lookup (amblook.wgsl `LookIn`): point (relative to the scene centre), weight, surface normal, level, shading normal.
+#[derive(Clone, Copy, Debug, Pod, Zeroable, Default)]
+#[repr(C)]
+pub struct LookIn { pub pos: [f32; 3], pub weight: f32, pub ron: [f32; 3], pub level: i32, pub nrm: [f32; 3], pub pad: u32 }
+
+/// A lookup's result: weighted sum of record values, sum of weights, and 1 if the host must look it up (a leak test).
+#[derive(Clone, Copy, Debug, Pod, Zeroable, Default)]
+#[repr(C)]
+pub struct LookOut { pub acol: [f32; 3], pub wsum: f32, pub host: u32, pub pad: [u32; 3] }
+
 /// Device buffers and pipelines for one scene.
 struct Engine {
     ctx: GpuContext,
@@ -120,6 +135,8 @@ struct Engine {
     pipeline_layout: wgpu::PipelineLayout,
     /// The traversal benchmark kernel (`bench_main`), compiled on first use.
     bench: std::sync::OnceLock<wgpu::ComputePipeline>,
+    /// The irradiance cache lookup kernel (amblook.wgsl), built when first used.
+    amblook: std::sync::OnceLock<Result<(wgpu::ComputePipeline, wgpu::BindGroupLayout), GpuError>>,
     workgroup: u32,
     batch: usize,
     /// Per-thread ray-tree stack storage (render kernel).
@@ -196,7 +213,7 @@ impl Engine {
         let pending = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pending"), size: 16, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
         let pending_rb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pending_rb"), size: 16, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
         let budget = opts.budget.or_else(|| std::env::var("CANDELA_GPU_BUDGET").ok().and_then(|v| v.parse().ok())).unwrap_or(if crate::device::is_software(&ctx.info) { SOFTWARE_BUDGET } else { u32::MAX });
-        Ok(Engine { ctx, pk, nodes, data, layout, cast, render, opts, pipeline_layout: pl, bench: Default::default(), workgroup: opts.workgroup, batch, stack, tstate, pending, pending_rb, budget,
+        Ok(Engine { ctx, pk, nodes, data, layout, cast, render, opts, pipeline_layout: pl, bench: Default::default(), amblook: Default::default(), workgroup: opts.workgroup, batch, stack, tstate, pending, pending_rb, budget,
             last_passes: Default::default(), lock: Mutex::new(()) })
     }
 
@@ -309,6 +326,74 @@ impl Engine {
         enc.copy_buffer_to_buffer(src, 0, &sb, 0, bytes);
         self.ctx.queue.submit([enc.finish()]);
         self.read_back(&sb)
+    }
+
+    /// Irradiance cache lookups on the device (amblook.wgsl, the twin of `sumambient`).
+    fn amb_lookup(&self, flat: &candela_render::ambient::AmbFlat, aa: f64, minarad: f64, q: &[LookIn]) -> Result<Vec<LookOut>, GpuError> {
+        if q.is_empty() { return Ok(Vec::new()); }
+        let dev = &self.ctx.device;
+        let built = self.amblook.get_or_init(|| {
+            let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
+            let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("amblook"), source: wgpu::ShaderSource::Wgsl(include_str!("amblook.wgsl").into()) });
+            let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("amblook"),
+                entries: &[
+                    wgpu::BindGroupLayoutEntry { binding: 0, visibility: wgpu::ShaderStages::COMPUTE,
+                        ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None }, count: None },
+                    storage(1, true), storage(2, true), storage(3, true), storage(4, true), storage(5, false),
+                ],
+            });
+            let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("amblook"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
+            let pipe = dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some("amb_lookup_main"), layout: Some(&pl), module: &module, entry_point: Some("amb_lookup_main"),
+                compilation_options: Default::default(), cache: None,
+            });
+            match pollster::block_on(scope.pop()) { Some(e) => Err(GpuError::Shader(e.to_string())), None => Ok((pipe, layout)) }
+        });
+        let (pipe, layout) = built.as_ref().map_err(|e| e.clone())?;
+        let _g = self.lock.lock().map_err(|_| GpuError::Runtime("lock poisoned".into()))?;
+        let init = |label, bytes: &[u8], usage| dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytes, usage });
+        let st = wgpu::BufferUsages::STORAGE;
+        // empty arrays still need a binding
+        let nodes: Vec<[u32; 4]> = if flat.nodes.is_empty() { vec![[u32::MAX, 0, 0, 0]] } else { flat.nodes.clone() };
+        let keys: &[u32] = if flat.keys.is_empty() { &[0] } else { &flat.keys };
+        let recs: &[f32] = if flat.recs.is_empty() { &[0.0; 24] } else { &flat.recs };
+        let nb = init("amb nodes", bytemuck::cast_slice(&nodes), st);
+        let kb = init("amb keys", bytemuck::cast_slice(keys), st);
+        let rb = init("amb records", bytemuck::cast_slice(recs), st);
+        let mut out = Vec::with_capacity(q.len());
+        let chunk = (self.batch.max(1) * 8).min(1 << 20);
+        let maxg = dev.limits().max_compute_workgroups_per_dimension.max(1);
+        for part in q.chunks(chunk) {
+            let lp = LookParams { n: part.len() as u32, nnodes: flat.nodes.len() as u32, aa: aa as f32, minarad: minarad as f32, cube_org: flat.cube_org, cube_size: flat.cube_size };
+            let ub = init("look params", bytemuck::bytes_of(&lp), wgpu::BufferUsages::UNIFORM);
+            let ib = init("lookups", bytemuck::cast_slice(part), st);
+            let osize = (part.len() * std::mem::size_of::<LookOut>()) as u64;
+            let ob = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("lookup out"), size: osize, usage: st | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
+            let bg = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("amblook"), layout,
+                entries: &[
+                    wgpu::BindGroupEntry { binding: 0, resource: ub.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 1, resource: nb.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 2, resource: kb.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 3, resource: rb.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 4, resource: ib.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 5, resource: ob.as_entire_binding() },
+                ],
+            });
+            let groups = (part.len() as u32).div_ceil(64);
+            let (gx, gy) = (groups.min(maxg), groups.div_ceil(maxg).max(1));
+            let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("amblook") });
+            {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("amblook"), timestamp_writes: None });
+                pass.set_pipeline(pipe);
+                pass.set_bind_group(0, &bg, &[]);
+                pass.dispatch_workgroups(gx, gy, 1);
+            }
+            self.ctx.queue.submit([enc.finish()]);
+            out.extend_from_slice(bytemuck::cast_slice::<u8, LookOut>(&self.copy_back(&ob, osize)?));
+        }
+        Ok(out)
     }
 
     fn ray_in(&self, r: &PrimaryRay, seed: u64) -> RayIn {
@@ -617,6 +702,9 @@ pub struct GpuBackend {
     pub failures: std::sync::atomic::AtomicU64,
     /// Failed rays by reason (index = the kernel's `FAIL_*` code, see [`FAIL_REASONS`]).
     pub fail_reasons: [std::sync::atomic::AtomicU64; 8],
+    /// Irradiance cache lookups on the device (`CANDELA_GPU_LOOKUP=0`: on the host).
+    pub gpu_lookup: bool,
+    lookup_failed: std::sync::atomic::AtomicBool,
 }
 
 /// Names of the kernel's failure codes (`RayOut.failed`), index = code.
@@ -657,7 +745,9 @@ impl GpuBackend {
             nsrc: eng.pk.nsrc, pass: 0, budget: 0, split: 1, pad: [u32::MAX, 0, 0], bench_n: 0, bench_mode: 0, bench_jitter: 0.0, pad3: 0,
         };
         let split = std::env::var("CANDELA_GPU_SPLIT").ok().and_then(|v| v.parse().ok());
-        GpuBackend { eng, params, seed: p.seed, aa: p.aa, split, failures: Default::default(), fail_reasons: Default::default() }
+        // lookups on the device by default on hardware; a software adapter is slower at them than the host
+        let gpu_lookup = std::env::var("CANDELA_GPU_LOOKUP").map(|v| v != "0").unwrap_or(!crate::device::is_software(&eng.ctx.info));
+        GpuBackend { eng, params, seed: p.seed, aa: p.aa, split, failures: Default::default(), fail_reasons: Default::default(), gpu_lookup, lookup_failed: Default::default() }
     }
 
     /// The kernel's raw results (diagnostics: `failed` = reason code, `pad` = items | stack left << 24).
@@ -886,4 +976,23 @@ impl candela_render::amb_passes::PassTracer for GpuBackend {
     }
 
     fn describe(&self) -> String { format!("GPU, {}", self.eng.ctx.describe()) }
+
+    fn lookup(&self, rd: &Renderer, qs: &[candela_render::amb_passes::AmbQuery], idx: &[usize], level: i32) -> Option<Vec<Option<(candela_render::Color, f64)>>> {
+        if !self.gpu_lookup { return None; }
+        let c = self.eng.pk.centre;
+        let cube = &rd.world.cube;
+        let flat = rd.ambcache.flat(DVec3::from_array(cube.org), cube.size, c);
+        let f = |v: DVec3| v.as_vec3().to_array();
+        let ins: Vec<LookIn> = idx.iter().map(|&k| {
+            let q = &qs[k];
+            LookIn { pos: f(q.pos - c), weight: q.weight as f32, ron: f(q.ron), level, nrm: f(q.nrm), pad: 0 }
+        }).collect();
+        match self.eng.amb_lookup(&flat, rd.params.aa, rd.minarad, &ins) {
+            Ok(v) => Some(v.iter().map(|o| (o.host == 0).then(|| (glam::Vec3::from_array(o.acol).as_dvec3(), o.wsum as f64))).collect()),
+            Err(e) => {
+                if !self.lookup_failed.swap(true, std::sync::atomic::Ordering::Relaxed) { eprintln!("candela: GPU cache lookups failed ({e}); looking up on the host"); }
+                None
+            }
+        }
+    }
 }

@@ -59,3 +59,59 @@ fn passes_cornell_box() {
         }
     }
 }
+
+/// The device's cache lookups (amblook.wgsl) against the host's `sumambient`
+/// on the same cache: a cornell_box cache from the serial CPU renderer, queried
+/// at the ambient evaluations of primary rays through a grid of view rays and
+/// sensors; acceptance and values agree (f32 on the device, f64 on the host).
+#[test]
+fn gpu_lookups_match_host() {
+    use candela_render::amb_passes::PassTracer;
+    if !gpu_ok() { eprintln!("skipped: no GPU adapter"); return; }
+    let Some(rd) = load("cornell_box", params(0.15, 32, 2, 64)) else { return };
+    // radiance rays fanned out from near the box's centre: the serial renderer fills the
+    // cache with the first fan, the queries are the ambient evaluations of a second one
+    let fan = |o: glam::DVec3, m: usize| -> Vec<PrimaryRay> {
+        let mut v = Vec::new();
+        for i in 0..m { for j in 0..m {
+            let (th, ph) = (std::f64::consts::PI * (i as f64 + 0.5) / m as f64, 2.0 * std::f64::consts::PI * (j as f64 + 0.5) / m as f64);
+            let d = glam::DVec3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos());
+            v.push(PrimaryRay { org: o, dir: d, rmax: 0.0, index: (i * m + j) as u64 });
+        }}
+        v
+    };
+    let first = fan(glam::DVec3::new(0.0, 0.0, 0.0), 24);
+    let mut o1 = vec![Traced::default(); first.len()];
+    CpuBackend::new(&rd).trace_batch(&first, TraceMode::Value, &mut o1);
+    assert!(rd.ambcache.len() > 50, "cache has {} records", rd.ambcache.len());
+    let prim = fan(glam::DVec3::new(0.01, 0.02, 0.03), 40);
+    let twin = CpuPassTracer::new(&rd);
+    let mut out = vec![Traced::default(); prim.len()];
+    let qs = twin.defer(&prim, TraceMode::Value, &mut out);
+    assert!(qs.len() > 1000, "{} queries", qs.len());
+    let mut g = GpuBackend::new(&rd, AdapterPolicy::AllowSoftware).unwrap_or_else(|e| panic!("GPU backend refused: {e}"));
+    g.gpu_lookup = true;
+    let idx: Vec<usize> = (0..qs.len()).collect();
+    for level in [0, 1] {
+        let dev = g.lookup(&rd, &qs, &idx, level).expect("device lookups");
+        let mut t = candela_render::trace::Tls::new(rd.sources.list.len());
+        let (mut n, mut host, mut cover_diff, mut val_diff, mut covered) = (0, 0, 0, 0, 0);
+        for (q, d) in qs.iter().zip(&dev) {
+            let (hc, hw) = rd.sumambient(&q.ray(), q.nrm, level, &mut t);
+            let Some((dc, dw)) = *d else { host += 1; continue };
+            n += 1;
+            let (hcov, dcov) = (hw > 1e-6, dw > 1e-6);
+            if hcov != dcov { cover_diff += 1; continue; }
+            if !hcov { continue; }
+            covered += 1;
+            let (hv, dv) = (hc / hw, dc / dw);
+            let rel = (hv - dv).abs().max_element() / hv.max_element().max(1e-9);
+            if rel > 1e-3 { val_diff += 1; }
+        }
+        eprintln!("level {level}: {} queries, {host} left to the host, {covered} covered, {cover_diff} differ in coverage, {val_diff} in value > 1e-3", qs.len());
+        assert!(host * 2 < qs.len(), "level {level}: {host} of {} left to the host", qs.len());
+        assert!(covered * 4 > n, "level {level}: only {covered} of {n} covered: the test checks little");
+        assert!(cover_diff * 100 <= n, "level {level}: coverage differs for {cover_diff} of {n}");
+        assert!(val_diff * 100 <= covered, "level {level}: values differ for {val_diff} of {covered}");
+    }
+}

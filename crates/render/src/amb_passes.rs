@@ -74,7 +74,7 @@ impl AmbQuery {
             cext: r.cext, skip: u32::MAX, skip_inst: u32::MAX }
     }
     /// The ray at the query point, as the cache's lookups and records read it.
-    fn ray(&self) -> Ray {
+    pub fn ray(&self) -> Ray {
         let mut r = Ray::blank();
         r.org = self.pos;
         r.rop = self.pos;
@@ -137,6 +137,11 @@ pub trait PassTracer: Sync {
     fn complete_samples(&self, s: &[SampleRay], outs: &mut [SampleOut], queries: &[AmbQuery], amb: &[Color]);
     /// Device description.
     fn describe(&self) -> String;
+    /// Cache lookups of queries `idx` at `level` done by the device, if it
+    /// does them (`None`: the host looks all of them up): per query the
+    /// weighted value sum and weight sum of `sumambient`, or `None` where the
+    /// host must look that one up (a record needing a leak test).
+    fn lookup(&self, _rd: &Renderer, _qs: &[AmbQuery], _idx: &[usize], _level: i32) -> Option<Vec<Option<(Color, f64)>>> { None }
 }
 
 /// A [`Backend`] that runs a [`PassTracer`] with the cache built in passes
@@ -156,6 +161,8 @@ pub struct PassBackend<'a, T: PassTracer> {
     /// Queries, and lookups made (a query is looked up once per pass until covered).
     pub queries: AtomicU64,
     pub lookups: AtomicU64,
+    /// Lookups the device left to the host (leak tests).
+    pub host_lookups: AtomicU64,
 }
 
 /// Adds the time `f` takes to `acc` (diagnostics).
@@ -184,19 +191,30 @@ struct Site {
 
 impl<'a, T: PassTracer> PassBackend<'a, T> {
     pub fn new(rd: &'a Renderer, tracer: T) -> Self {
-        PassBackend { rd, tracer, counter: AtomicU64::new(1 << 40), records: AtomicU64::new(0), sample_rays: AtomicU64::new(0), rounds: Default::default(), nanos: Default::default(), queries: AtomicU64::new(0), lookups: AtomicU64::new(0) }
+        PassBackend { rd, tracer, counter: AtomicU64::new(1 << 40), records: AtomicU64::new(0), sample_rays: AtomicU64::new(0), rounds: Default::default(), nanos: Default::default(), queries: AtomicU64::new(0), lookups: AtomicU64::new(0), host_lookups: AtomicU64::new(0) }
     }
 
-    /// Cache values of queries `idx` at `level` (None: not covered).
+    /// Cache values of queries `idx` at `level` (None: not covered): on the
+    /// device where the tracer looks records up, else (and for the queries it
+    /// leaves to the host) with `sumambient`.
     fn lookup(&self, qs: &[AmbQuery], idx: &[usize], level: i32) -> Vec<Option<Color>> {
         let rd = self.rd;
         let ns = rd.sources.list.len();
         self.lookups.fetch_add(idx.len() as u64, Ordering::Relaxed);
-        timed(&self.nanos[0], || idx.par_iter().map_init(|| Tls::new(ns), |t, &k| {
-            let q = &qs[k];
-            let (acol, w) = rd.sumambient(&q.ray(), q.nrm, level, t);
-            (w > FTINY).then(|| acol / w)
-        }).collect())
+        timed(&self.nanos[0], || {
+            let dev = if rd.ambcache.is_empty() { None } else { self.tracer.lookup(rd, qs, idx, level) };
+            idx.par_iter().enumerate().map_init(|| Tls::new(ns), |t, (n, &k)| {
+                let (acol, w) = match dev.as_ref().and_then(|d| d[n]) {
+                    Some(v) => v,
+                    None => {
+                        if dev.is_some() { self.host_lookups.fetch_add(1, Ordering::Relaxed); }
+                        let q = &qs[k];
+                        rd.sumambient(&q.ray(), q.nrm, level, t)
+                    }
+                };
+                (w > FTINY).then(|| acol / w)
+            }).collect()
+        })
     }
 
     /// Values of level-`level` queries, building records where the cache has none.
@@ -384,8 +402,8 @@ impl<'a, T: PassTracer> Drop for PassBackend<'a, T> {
         if std::env::var_os("CANDELA_AMB_STATS").is_none() { return; }
         let r: Vec<u64> = self.rounds.iter().map(|a| a.load(Ordering::Relaxed)).collect();
         let t: Vec<String> = self.nanos.iter().map(|a| format!("{:.2}", a.load(Ordering::Relaxed) as f64 * 1e-9)).collect();
-        eprintln!("amb passes: {} record sites, {} sample rays, sample batches per level {:?}; seconds lookup/setup/trace/add/record {:?}; {} queries, {} lookups",
-            self.records.load(Ordering::Relaxed), self.sample_rays.load(Ordering::Relaxed), r, t, self.queries.load(Ordering::Relaxed), self.lookups.load(Ordering::Relaxed));
+        eprintln!("amb passes: {} record sites, {} sample rays, sample batches per level {:?}; seconds lookup/setup/trace/add/record {:?}; {} queries, {} lookups ({} of them left to the host by the device)",
+            self.records.load(Ordering::Relaxed), self.sample_rays.load(Ordering::Relaxed), r, t, self.queries.load(Ordering::Relaxed), self.lookups.load(Ordering::Relaxed), self.host_lookups.load(Ordering::Relaxed));
     }
 }
 

@@ -95,6 +95,53 @@ impl AmbCache {
     pub fn is_empty(&self) -> bool { self.len() == 0 }
 }
 
+/// The irradiance cache as flat arrays, for a device that looks records up
+/// itself (the GPU's `amb_lookup`): the same octree and lists as [`AmbCache`],
+/// positions relative to `centre`, in `f32`.
+#[derive(Clone, Debug, Default)]
+pub struct AmbFlat {
+    /// Per node: first child (8 consecutive; `u32::MAX` none), list start, list length, records in and below.
+    pub nodes: Vec<[u32; 4]>,
+    /// Node lists (record indices), sorted by level, then decreasing weight, as the lookup reads them.
+    pub keys: Vec<u32>,
+    /// Per record ([`AmbFlat::REC_WORDS`] words): pos xyz, ndir xyz, udir xyz, val rgb, rad0 rad1,
+    /// gpos0 gpos1, gdir0 gdir1, lvl (i32 bits), weight, corral (u32 bits), 3 unused.
+    pub recs: Vec<f32>,
+    /// The octree cube's corner (relative to `centre`) and size.
+    pub cube_org: [f32; 3],
+    pub cube_size: f32,
+}
+
+impl AmbFlat {
+    pub const REC_WORDS: usize = 24;
+}
+
+impl AmbCache {
+    /// The cache as flat arrays for a device ([`AmbFlat`]), positions relative to `centre`.
+    pub fn flat(&self, cube_org: DVec3, cube_size: f64, centre: DVec3) -> AmbFlat {
+        let tr = self.inner.read();
+        let mut f = AmbFlat { cube_org: (cube_org - centre).as_vec3().to_array(), cube_size: cube_size as f32, ..Default::default() };
+        f.nodes.reserve(tr.nodes.len());
+        for n in &tr.nodes {
+            let start = f.keys.len() as u32;
+            f.keys.extend(n.list.iter().map(|k| k.idx));
+            f.nodes.push([n.kids.map(|k| k as u32).unwrap_or(u32::MAX), start, n.list.len() as u32, n.nrec]);
+        }
+        f.recs.reserve(tr.recs.len() * AmbFlat::REC_WORDS);
+        for a in &tr.recs {
+            let p = (a.pos - centre).as_vec3();
+            let v = |x: DVec3| x.as_vec3().to_array();
+            f.recs.extend_from_slice(&p.to_array());
+            f.recs.extend_from_slice(&v(a.ndir));
+            f.recs.extend_from_slice(&v(a.udir));
+            f.recs.extend_from_slice(&[a.val.x as f32, a.val.y as f32, a.val.z as f32]);
+            f.recs.extend_from_slice(&[a.rad[0] as f32, a.rad[1] as f32, a.gpos[0] as f32, a.gpos[1] as f32, a.gdir[0] as f32, a.gdir[1] as f32]);
+            f.recs.extend_from_slice(&[f32::from_bits(a.lvl as u32), a.weight as f32, f32::from_bits(a.corral), 0.0, 0.0, 0.0]);
+        }
+        f
+    }
+}
+
 #[derive(Clone, Copy, Default)]
 pub(crate) struct Samp {
     p: DVec3,
@@ -273,7 +320,8 @@ impl Renderer {
         tr.nodes[at].nrec += 1;
     }
 
-    pub(crate) fn sumambient(&self, r: &Ray, rn: DVec3, al: i32, t: &mut Tls) -> (Color, f64) {
+    /// The cache's weighted sum of record values and the sum of weights at `r` with shading normal `rn`, level `al` (`sumambient`).
+    pub fn sumambient(&self, r: &Ray, rn: DVec3, al: i32, t: &mut Tls) -> (Color, f64) {
         let tr = self.ambcache.inner.read();
         if tr.recs.is_empty() { return (BLACK, 0.0); }
         let mut acol = BLACK;

@@ -1,0 +1,168 @@
+// Irradiance cache lookups on the GPU: the twin of the CPU's `sumambient`
+// (crates/render/src/ambient.rs, Radiance's ambient.c), one thread per query,
+// over the cache flattened by `AmbCache::flat` (octree nodes, node lists,
+// records; positions relative to the scene centre, f32).
+//
+// Same walk and acceptance tests as the CPU: children before the node's own
+// list, the early return when the children's weight is enough, the level and
+// weight order of each list, the normal, position and Hessian-radius tests,
+// gradient extrapolation (`extambient`). A record with corral flags in the
+// query's direction needs a leak test (a ray cast, `plugaleak`): the thread
+// then stops and flags the query for the host, which looks it up itself.
+
+struct LookParams {
+    n: u32,
+    nnodes: u32,
+    aa: f32,
+    minarad: f32,
+    cube_org: vec3f,
+    cube_size: f32,
+}
+
+struct LookIn {
+    pos: vec3f, weight: f32,
+    ron: vec3f, level: i32,
+    nrm: vec3f, pad: u32,
+}
+
+struct LookOut {
+    acol: vec3f, wsum: f32,
+    host: u32, p0: u32, p1: u32, p2: u32,
+}
+
+@group(0) @binding(0) var<uniform> LP: LookParams;
+@group(0) @binding(1) var<storage, read> ANODES: array<vec4u>;
+@group(0) @binding(2) var<storage, read> AKEYS: array<u32>;
+@group(0) @binding(3) var<storage, read> AREC: array<f32>;
+@group(0) @binding(4) var<storage, read> LIN: array<LookIn>;
+@group(0) @binding(5) var<storage, read_write> LOUT: array<LookOut>;
+
+const REC_WORDS: u32 = 24u;
+const NONE_U: u32 = 0xffffffffu;
+const PI_F: f32 = 3.14159265358979;
+const DEPTH: u32 = 32u;
+
+fn rv3(r: u32, k: u32) -> vec3f { let b = r * REC_WORDS + k; return vec3f(AREC[b], AREC[b + 1u], AREC[b + 2u]); }
+fn rf(r: u32, k: u32) -> f32 { return AREC[r * REC_WORDS + k]; }
+fn ru(r: u32, k: u32) -> u32 { return bitcast<u32>(AREC[r * REC_WORDS + k]); }
+
+// walk frames
+var<private> f_node: array<u32, DEPTH>;
+var<private> f_c0: array<vec3f, DEPTH>;
+var<private> f_s: array<f32, DEPTH>;
+var<private> f_next: array<u32, DEPTH>;
+var<private> f_w: array<f32, DEPTH>;
+
+var<private> acol: vec3f;
+var<private> host: bool;
+
+/// The node's own list (`sumambient`'s loop over a node's records); adds to `acol`, returns the weight.
+fn node_list(node: u32, q: LookIn, sgn: f32, aa: f32) -> f32 {
+    let nd = ANODES[node];
+    if (nd.z == 0u) { return 0.0; }
+    let rop = q.pos;
+    let ron = q.ron;
+    let al = q.level;
+    let wlim = 0.9 * q.weight;
+    let first = AKEYS[nd.y];
+    var maxangle = 10.0 * PI_F / 180.0 + aa;
+    if (bitcast<i32>(ru(first, 18u)) <= al && q.weight < 0.6) {
+        maxangle = (maxangle - PI_F / 2.0) * pow(q.weight, 0.13) + PI_F / 2.0;
+    }
+    let maxa2 = maxangle * maxangle;
+    var w = 0.0;
+    for (var k = 0u; k < nd.z; k++) {
+        let ri = AKEYS[nd.y + k];
+        let lvl = bitcast<i32>(ru(ri, 18u));
+        let wt = rf(ri, 19u);
+        if (lvl > al || (lvl == al && wt < wlim)) { break; }
+        let ndir = rv3(ri, 3u);
+        let d0 = sgn * dot(ndir, ron);
+        if (d0 <= 0.0) { continue; }
+        let delta_r2 = max(2.0 - 2.0 * d0, 0.0);
+        if (delta_r2 >= maxa2) { continue; }
+        let ck0 = rop - rv3(ri, 0u);
+        var d = dot(ck0, ndir);
+        if (d < -LP.minarad * aa) { continue; }
+        let rad0 = rf(ri, 12u);
+        let rad1 = rf(ri, 13u);
+        d = d / rad0;
+        var delta_t2 = d * d;
+        if (delta_t2 >= aa * aa) { continue; }
+        let udir = rv3(ri, 6u);
+        let vdir = cross(ndir, udir);
+        let u = dot(ck0, udir);
+        let v = dot(ck0, vdir);
+        delta_t2 += (u / rad0) * (u / rad0) + (v / rad1) * (v / rad1);
+        if (delta_t2 >= aa * aa) { continue; }
+        let corral = ru(ri, 20u);
+        if (corral != 0u) {
+            var ang = atan2(v, u);
+            if (ang < 0.0) { ang += 2.0 * PI_F; }
+            if (((corral >> min(u32(ang * (16.0 / PI_F)), 31u)) & 1u) != 0u) { host = true; return w; }
+        }
+        // extambient
+        var e = 1.0;
+        e += dot(rop - rv3(ri, 0u), udir * rf(ri, 14u) + vdir * rf(ri, 15u));
+        let v1 = cross(ndir, q.nrm);
+        e += dot(v1, udir * rf(ri, 16u) + vdir * rf(ri, 17u));
+        e = clamp(e, 0.05, 20.0);
+        if (e <= 0.05) { continue; }
+        let ww = (1.0 - sqrt(delta_r2) / maxangle) * (1.0 - sqrt(delta_t2) / aa);
+        acol += rv3(ri, 9u) * e * ww;
+        w += ww;
+    }
+    return w;
+}
+
+@compute @workgroup_size(64)
+fn amb_lookup_main(@builtin(global_invocation_id) gid: vec3u, @builtin(num_workgroups) nwg: vec3u) {
+    let i = gid.x + gid.y * nwg.x * 64u;
+    if (i >= LP.n) { return; }
+    let q = LIN[i];
+    acol = vec3f(0.0);
+    host = false;
+    var out: LookOut;
+    var wsum = 0.0;
+    if (LP.nnodes > 0u && ANODES[0].w > 0u) {
+        let aa = LP.aa;
+        let sgn = select(1.0, -1.0, dot(q.ron, q.nrm) < 0.0);
+        var sp = 1u;
+        f_node[0] = 0u; f_c0[0] = LP.cube_org; f_s[0] = LP.cube_size; f_next[0] = 0u; f_w[0] = 0.0;
+        loop {
+            if (host) { break; }
+            let t = sp - 1u;
+            let nd = ANODES[f_node[t]];
+            if (nd.x != NONE_U && f_next[t] < 8u) {
+                let ci = f_next[t];
+                f_next[t] = ci + 1u;
+                let kid = nd.x + ci;
+                if (ANODES[kid].w == 0u) { continue; }
+                let s2 = f_s[t] * 0.5;
+                var ck0 = f_c0[t];
+                if ((ci & 1u) != 0u) { ck0.x += s2; }
+                if ((ci & 2u) != 0u) { ck0.y += s2; }
+                if ((ci & 4u) != 0u) { ck0.z += s2; }
+                let lo = ck0 - vec3f(s2);
+                let hi = ck0 + vec3f(2.0 * s2);
+                if (any(q.pos < lo) || any(q.pos > hi)) { continue; }
+                if (sp >= DEPTH) { host = true; break; }
+                f_node[sp] = kid; f_c0[sp] = ck0; f_s[sp] = s2; f_next[sp] = 0u; f_w[sp] = 0.0;
+                sp++;
+                continue;
+            }
+            // children done: the node's own list unless they were enough
+            var w = f_w[t];
+            if (!(nd.x != NONE_U && w >= 0.05 && f_s[t] * 0.5 * aa > LP.minarad)) {
+                w += node_list(f_node[t], q, sgn, aa);
+            }
+            sp--;
+            if (sp == 0u) { wsum = w; break; }
+            f_w[sp - 1u] += w;
+        }
+    }
+    out.acol = acol;
+    out.wsum = wsum;
+    out.host = select(0u, 1u, host);
+    LOUT[i] = out;
+}
