@@ -246,6 +246,25 @@ fn parse_summary(line: &str) -> (String, String, String) {
     (bias, scatter, limit)
 }
 
+/// Whether the case's reference was rendered from a frozen octree (`oconv -f`).
+///
+/// Such a case is judged with candela reading that same frozen octree (`radcheck --scene oct`,
+/// made by Radiance's oconv with the case's options), not the `.rad` files: a frozen octree
+/// stores every real argument through `putflt`/`getflt` (31-bit mantissa), and a surface lying
+/// exactly on a `fnoise3` lattice plane (office_classic's desk panels: woodpat.cal `-s .05`
+/// puts the panel at pattern z = 1.0, `fnoise3` argument 0.025 = 50/2000, where its integer
+/// truncation `(long)(2000*x)` flips between 49 and 50) then gets a different grain in
+/// Radiance itself: 6.33 cd/m2 on office view ray 17 from the frozen octree, 6.81 from a
+/// non-frozen one or the `.rad` files. Candela reproduces both exactly
+/// (tests/patterns_vs_radiance.rs); comparing `.rad` input with a frozen-octree reference is
+/// not like with like.
+fn frozen_reference(shared: &Path, case: &str) -> bool {
+    let toml = std::fs::read_to_string(shared.join("corpus").join(case).join("case.toml")).unwrap_or_default();
+    case_field(&toml, "scene", "oconv_options")
+        .map(|v| v.trim_matches('"').split_whitespace().any(|w| w == "-f"))
+        .unwrap_or(false)
+}
+
 fn radcheck(shared: &Path, rad: Option<&Path>, case: &str, set: &str, kind: &str, limit: Duration) -> Check {
     let mut cmd = Command::new("python3");
     cmd.arg(shared.join("tools/radcheck.py"))
@@ -255,6 +274,9 @@ fn radcheck(shared: &Path, rad: Option<&Path>, case: &str, set: &str, kind: &str
         .arg(format!("{} rtrace", candela()))
         .args(["--set", set, "--kind", kind, "--opts=-g-"])
         .env("PATH", path_with_radiance(rad));
+    if frozen_reference(shared, case) {
+        cmd.args(["--scene", "oct"]);
+    }
     let r = run_limited(cmd, None, limit);
     let out = String::from_utf8_lossy(&r.stdout);
     let last = out.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("").to_string();
