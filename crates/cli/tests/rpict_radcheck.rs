@@ -37,8 +37,13 @@ fn radiance_dir() -> Option<PathBuf> {
     if out.status.success() && d.join("bin/rpict").exists() { Some(d) } else { None }
 }
 
-/// Run radcheck on `case`; `None` when it cannot run here (skipped).
-fn radcheck(case: &str) -> Option<(bool, String)> {
+/// Run radcheck on `case` with candela; `None` when it cannot run here (skipped).
+fn radcheck(case: &str) -> Option<(bool, String)> { radcheck_with(case, None) }
+
+/// Run radcheck on `case` with candela, or with Radiance's own `rpict` when
+/// `radiance` (it reads the case's octree): Radiance with a new seed against
+/// its reference is the noise floor candela is measured against.
+fn radcheck_with(case: &str, radiance: Option<()>) -> Option<(bool, String)> {
     let Some(shared) = shared_dir() else {
         eprintln!("radcheck rpict {case}: SKIPPED (shared/corpus not found; set CANDELA_SHARED)");
         return None;
@@ -50,16 +55,22 @@ fn radcheck(case: &str) -> Option<(bool, String)> {
     }
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let path = format!("{}:{}", rad.as_ref().unwrap().join("bin").display(), std::env::var("PATH").unwrap_or_default());
-    let bin = format!("{} rpict", env!("CARGO_BIN_EXE_candela"));
+    let (bin, extra): (String, &[&str]) = match radiance {
+        None => (format!("{} rpict", env!("CARGO_BIN_EXE_candela")), &["--opts=-g-"]),
+        // -u+ spelled out: this rpict build otherwise repeats the reference run exactly
+        Some(()) => (rad.as_ref().unwrap().join("bin/rpict").display().to_string(), &["--scene", "oct", "--opts=-u+"]),
+    };
     let t0 = std::time::Instant::now();
     let o = Command::new("python3")
         .arg(shared.join("tools/radcheck.py"))
-        .args(["rpict", &shared.join("corpus").join(case).to_string_lossy(), "--bin", &bin, "--opts=-g-"])
+        .args(["rpict", &shared.join("corpus").join(case).to_string_lossy(), "--bin", &bin])
+        .args(extra)
         .env("PATH", path)
         .output()
         .expect("python3");
     let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
-    eprintln!("radcheck rpict {case} ({:.1}s): {}", t0.elapsed().as_secs_f64(), text.trim_end());
+    let who = if radiance.is_some() { "Radiance rpict, new seed" } else { "candela" };
+    eprintln!("radcheck rpict {case}, {who} ({:.1}s): {}", t0.elapsed().as_secs_f64(), text.trim_end());
     Some((o.status.success(), text))
 }
 
@@ -92,5 +103,41 @@ fn radcheck_full_corpus_when_asked() {
     }
     for case in ["cornell_box", "rt_mesh", "manhattan"] {
         check(case);
+    }
+}
+
+/// The `rel RMS` figure of a radcheck rpict line.
+fn rel_rms(text: &str) -> Option<f64> {
+    let t = text.split("rel RMS ").nth(1)?;
+    t.split_whitespace().next()?.parse().ok()
+}
+
+/// Candela's rel RMS against the reference next to Radiance's own with a new
+/// seed (`-u+`), the ratio reported (goal: no more than 1.2); the test fails if
+/// candela is more than 1.5x Radiance's own noise or fails radcheck where
+/// Radiance passes.
+fn seed_noise(case: &str) {
+    let Some((rok, rtext)) = radcheck_with(case, Some(())) else { return };
+    let Some((ok, text)) = radcheck(case) else { return };
+    let (Some(r), Some(c)) = (rel_rms(&rtext), rel_rms(&text)) else { panic!("no rel RMS in radcheck output:\n{rtext}\n{text}") };
+    let ratio = c / r.max(1e-9);
+    eprintln!("rpict {case}: rel RMS against Radiance's reference: candela {c:.4}, Radiance with a new seed {r:.4}, ratio {ratio:.2} (goal <= 1.2)");
+    assert!(ok || !rok, "candela fails radcheck where Radiance with a new seed passes:\n{text}");
+    assert!(ratio <= 1.5, "rpict {case}: candela's rel RMS {c:.4} is {ratio:.2}x Radiance's own {r:.4}");
+}
+
+#[test]
+fn seed_noise_tutorial_room() {
+    seed_noise("tutorial_room");
+}
+
+#[test]
+fn seed_noise_full_corpus_when_asked() {
+    if !full() {
+        eprintln!("rpict seed noise cornell_box, rt_mesh, manhattan: SKIPPED (set CANDELA_FULL_CORPUS=1)");
+        return;
+    }
+    for case in ["cornell_box", "rt_mesh", "manhattan"] {
+        seed_noise(case);
     }
 }
