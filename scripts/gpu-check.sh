@@ -6,6 +6,7 @@
 #   3. raybench: traversal Grays/s (primary and diffuse rays) on the largest corpus scene.
 set -uo pipefail
 ROOT=$(pwd)
+[ -f .gpu/bin.tar.xz ] && [ ! -d .gpu/bin ] && tar -xJf .gpu/bin.tar.xz -C .gpu
 OUTD=${OUT:-/tmp/gpu-check}; mkdir -p "$OUTD"
 [ -n "${SKIP_GL:-}" ] || { for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; }
 if [ -f /usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json ] && [ -z "${VK_DRIVER_FILES:-}" ]; then
@@ -16,7 +17,7 @@ export CANDELA_GPU_ADAPTER=${CANDELA_GPU_ADAPTER:-nvidia}
 OPTS=${OPTS:-"-ab 3 -ad 1024 -as 0 -aa 0 -lw 1e-4"}
 CASES=${CASES:-"cornell_box tutorial_room room_jugs manhattan"}
 REPS=${REPS:-16}
-STAGES=${STAGES:-"tests bench acc ray rad"}   # a subset runs only those parts (e.g. STAGES=acc)
+STAGES=${STAGES:-"tests bench acc ray rad seq"}   # a subset runs only those parts (e.g. STAGES=acc)
 on() { case " $STAGES " in *" $1 "*) return 0;; *) return 1;; esac; }
 RAYBENCH_OPTS=${RAYBENCH_OPTS:-}   # e.g. "--size 1024 --per-thread 64 --reps 5" (the hardware defaults)
 HAVE_RAD=0
@@ -88,6 +89,9 @@ fi
 echo "== raybench (${RAYBENCH_CASE:-rt_mesh})"
 on ray && timeout 120 .gpu/bin/raybench --corpus "$CANDELA_CORPUS" --case "${RAYBENCH_CASE:-rt_mesh}" $RAYBENCH_OPTS 2>"$OUTD/raybench.err" | tee "$OUTD/raybench.txt" \
   || echo "raybench failed or timed out (exit ${PIPESTATUS[0]}), see raybench.err" | tee -a "$OUTD/raybench.txt"
+# the glare workload: 120 fisheye views in one rpict -S run (GPU, CPU, Radiance)
+SEQT="$OUTD/seq.txt"; : > "$SEQT"
+on seq && CANDELA=$ROOT/.gpu/bin/candela BACKENDS="-g+ -g-" OUTD=/tmp/seq timeout 300 bash scripts/seq-bench.sh "$CANDELA_CORPUS/tutorial_room" > "$SEQT" 2>&1
 RADT="$OUTD/radiance.txt"; : > "$RADT"
 if [ $HAVE_RAD = 1 ] && on rad; then
   for c in $CASES; do
@@ -109,6 +113,7 @@ echo "-- error against a converged reference (GPU, mc options, sensors x $REF_RE
 grep -h "amb passes" "$OUTD/bench.err" 2>/dev/null || true
 echo "Radiance: case rays seconds mean_lux"
 cat "$RADT"
+echo "-- rpict -S, 120 fisheye views of tutorial_room (scripts/seq-bench.sh)"; cat "$SEQT"
 echo
 echo "== raybench: traversal throughput (GPU bench_main vs World::intersect on all cores; estimate 2-4 Grays/s primary, 1-2 diffuse)"
 cat "$OUTD/raybench.txt"
