@@ -13,15 +13,20 @@ pub fn renderer(prog: &str, scene: &[String], params: RenderParams) -> Result<Re
     let s = candela_scene::load_scene(scene).map_err(|e| format!("{prog}: fatal - {e}"))?;
     let world = World::build(s, &raypath).map_err(|e| format!("{prog}: fatal - {e}"))?;
     let warn = params.warnings;
-    if warn && params.af.is_some() {
-        eprintln!("{prog}: warning - ambient files (-af) are not supported yet; the irradiance cache is kept in memory only");
-    }
     let r = Renderer::new(world, params, &raypath).map_err(|e| format!("{prog}: fatal - {e}"))?;
     if warn {
         for w in &r.warnings { eprintln!("{prog}: warning - {w}"); }
     }
+    // -af: records of an existing file are loaded before anything is traced (setambient)
+    let aw = r.open_ambfile(prog, &scene.join(" ")).map_err(|e| e.message(prog))?;
+    if warn {
+        for w in &aw { eprintln!("{prog}: warning - {w}"); }
+    }
     Ok(r)
 }
+
+/// Exit status for an error message: 2 for Radiance's system errors, else 1.
+pub fn exit_code(msg: &str) -> i32 { if msg.contains(": system - ") { 2 } else { 1 } }
 
 /// Seed for the random streams: the clock with `-u+`, 0 with `-u-`.
 pub fn seed(uncorrelated: bool) -> u64 {

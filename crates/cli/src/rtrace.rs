@@ -28,12 +28,13 @@ pub fn main(argv: &[String]) -> i32 {
             match run(a, argv) {
                 Ok(()) => 0,
                 Err(e) => {
+                    let code = load::exit_code(&e);
                     // -e file: messages are appended there (with Radiance's banner)
                     match efile.as_deref().and_then(|f| std::fs::OpenOptions::new().create(true).append(true).open(f).ok()) {
                         Some(mut f) => { let _ = write!(f, "{banner}{e}\n"); }
                         None => eprintln!("{e}"),
                     }
-                    1
+                    code
                 }
             }
         }
@@ -155,8 +156,10 @@ fn run(mut a: RtraceArgs, argv: &[String]) -> Result<(), String> {
     emit(&mut batch, &mut inputs, &mut results, &mut buf);
     out.write_all(&buf).map_err(|e| format!("rtrace: system error - write error: {e}"))?;
     out.flush().map_err(|e| format!("rtrace: system error - {e}"))?;
+    rd.ambcache.sync().map_err(|e| e.message("rtrace"))?;
     if std::env::var_os("CANDELA_STATS").is_some() {
-        eprintln!("rtrace: stats - {} ambient records, {} sources", rd.ambcache.len(), rd.sources.list.len());
+        eprintln!("rtrace: stats - {} ambient records, {} sources, {} records loaded from and {} written to the ambient file",
+            rd.ambcache.len(), rd.sources.list.len(), rd.ambcache.loaded(), rd.ambcache.written());
         if let Some(p) = std::env::var_os("CANDELA_AMBDUMP") { let _ = std::fs::write(p, rd.ambcache.dump()); }
     }
     let nf = rd.failures.load(std::sync::atomic::Ordering::Relaxed);

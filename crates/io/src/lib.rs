@@ -2,6 +2,7 @@
 //! value output formats, views (rpict `-v*` options, view files, ray generation),
 //! and tone-mapped PNG export.
 
+pub mod ambfile;
 pub mod header;
 pub mod picture;
 pub mod png;

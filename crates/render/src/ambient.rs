@@ -63,6 +63,12 @@ struct Look<'a> {
 /// The irradiance cache: records in an octree over the scene cube.
 pub struct AmbCache {
     inner: RwLock<Tree>,
+    /// The `-af` file new records are appended to (`ambstore`).
+    pub(crate) sink: parking_lot::Mutex<Option<crate::ambstore::AmbSink>>,
+    /// True while `sink` holds a file (checked without locking).
+    pub(crate) saving: std::sync::atomic::AtomicBool,
+    /// Records loaded from the `-af` file.
+    pub(crate) loaded: std::sync::atomic::AtomicUsize,
 }
 
 struct Tree {
@@ -74,7 +80,10 @@ struct Tree {
 }
 
 impl Default for AmbCache {
-    fn default() -> Self { AmbCache { inner: RwLock::new(Tree { nodes: vec![Node::default()], recs: Vec::new(), avsum: 0.0, navsum: 0 }) } }
+    fn default() -> Self {
+        AmbCache { inner: RwLock::new(Tree { nodes: vec![Node::default()], recs: Vec::new(), avsum: 0.0, navsum: 0 }),
+            sink: parking_lot::Mutex::new(None), saving: Default::default(), loaded: Default::default() }
+    }
 }
 
 impl AmbCache {
@@ -281,11 +290,15 @@ impl Renderer {
         if n.dot(rn) < 0.9999 {
             if let Some(c) = extambient(&rec, r.rop, rn) { out = c; }
         }
-        self.avinsert(rec);
+        self.avinsert(rec, true);
         out
     }
 
-    fn avinsert(&self, rec: AmbRecord) {
+    /// Insert a record in the cache's octree (and in the `-af` file if
+    /// `save` and one is open: the records computed by this run).
+    pub(crate) fn avinsert(&self, rec: AmbRecord, save: bool) {
+        let bytes = (save && self.ambcache.saving.load(std::sync::atomic::Ordering::Relaxed))
+            .then(|| crate::ambstore::to_file(&rec).encode());
         let aa = self.params.aa;
         let mut tr = self.ambcache.inner.write();
         let ri = tr.recs.len();
@@ -318,6 +331,10 @@ impl Renderer {
         tr.recs.push(rec);
         tr.nodes[at].list.insert(pos, key);
         tr.nodes[at].nrec += 1;
+        drop(tr);
+        if let Some(b) = bytes {
+            if let Some(s) = self.ambcache.sink.lock().as_mut() { s.push(&b); }
+        }
     }
 
     /// The cache's weighted sum of record values and the sum of weights at `r` with shading normal `rn`, level `al` (`sumambient`).

@@ -8,6 +8,7 @@
 
 pub mod amb_passes;
 pub mod ambient;
+pub mod ambstore;
 pub mod color;
 pub mod func;
 pub mod m_aniso;

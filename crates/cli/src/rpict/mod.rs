@@ -235,7 +235,7 @@ impl Run {
         self.conv = Some(conv);
         a.params.seed = load::seed(a.params.uncorrelated);
         a.params.nproc = load::threads(argv, a.params.nproc);
-        let rd = load::renderer("rpict", &a.scene, a.params.clone()).map_err(|e| Fail { msg: e, code: 1 })?;
+        let rd = load::renderer("rpict", &a.scene, a.params.clone()).map_err(|e| Fail { code: load::exit_code(&e), msg: e })?;
         let backend_box = load::backend("rpict", &rd, a.params.gpu).map_err(|e| Fail { msg: e, code: 1 })?;
         let backend: &dyn Backend = backend_box.as_ref();
         // the header common to all frames
@@ -331,6 +331,7 @@ impl Run {
             seq += 1;
         }
         so.flush().map_err(|e| system(format!("write error in render: {}", util::strerror(&e))))?;
+        rd.ambcache.sync().map_err(|e| Fail { msg: e.message("rpict"), code: e.exit_code() })?;
         if npicts == 0 {
             warn(self.warnings, "no output produced");
         }
