@@ -26,7 +26,7 @@ fn radiance_bin() -> Option<Option<PathBuf>> {
     if let Ok(d) = std::env::var("CANDELA_RADIANCE_BIN") {
         let d = PathBuf::from(d);
         let b = if d.join("bin/rtrace").exists() { d.join("bin") } else { d };
-        return Some(Some(b));
+        return b.join("rtrace").exists().then_some(Some(b));
     }
     if let Ok(out) = Command::new("python3").args(["-c", "import pyradiance,os;print(os.path.dirname(pyradiance.__file__))"]).output() {
         let d = PathBuf::from(String::from_utf8_lossy(&out.stdout).trim());
@@ -106,7 +106,8 @@ fn parse_records(s: &str) -> Vec<Vec<f64>> {
 
 fn run(cmd: &mut Command, input: &str) -> Output {
     let mut ch = cmd.stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawn");
-    ch.stdin.take().unwrap().write_all(input.as_bytes()).unwrap();
+    // a program that fails at start-up may close its input unread
+    let _ = ch.stdin.take().unwrap().write_all(input.as_bytes());
     ch.wait_with_output().unwrap()
 }
 
