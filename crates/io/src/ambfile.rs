@@ -112,14 +112,13 @@ pub fn encode_dir(v: [f64; 3]) -> i32 {
         }
     }
     if cd[0] | cd[1] | cd[2] == 0 { return 0; }
-    let cm;
-    if cd[0] <= cd[1] {
+    let cm = if cd[0] <= cd[1] {
         dc |= F1X | cd[0] << F1SFT;
-        cm = cd[1];
+        cd[1]
     } else {
         dc |= cd[1] << F1SFT;
-        cm = cd[0];
-    }
+        cd[0]
+    };
     if cd[2] <= cm { dc |= F2Z | cd[2] << F2SFT; } else { dc |= cm << F2SFT; }
     if dc == 0 { dc = F1X; }
     dc
@@ -188,7 +187,7 @@ impl AmbVal {
         let w = self.weight as f64;
         if !(w > 0.0 && w <= 1.0) { return false; }
         let (r0, r1) = (self.rad[0] as f64, self.rad[1] as f64);
-        if !(r0 > 0.0 && r0 < FHUGE) || !(r1 > 0.0 && r1 < FHUGE) { return false; }
+        if !(r0 > 0.0 && r0 < FHUGE && r1 > 0.0 && r1 < FHUGE) { return false; }
         if r0 > r1 + FTINY { return false; }
         if self.gpos.iter().chain(&self.gdir).any(|&x| bad(x)) { return false; }
         self.val.iter().all(|&v| { let v = v as f64; (0.0..FHUGE).contains(&v) })
