@@ -157,9 +157,10 @@ fn run(mut a: RtraceArgs, argv: &[String]) -> Result<(), String> {
     out.write_all(&buf).map_err(|e| format!("rtrace: system error - write error: {e}"))?;
     out.flush().map_err(|e| format!("rtrace: system error - {e}"))?;
     rd.ambcache.sync().map_err(|e| e.message("rtrace"))?;
+    if a.params.warnings { for w in rd.ambcache.take_warnings() { eprintln!("rtrace: warning - {w}"); } }
     if std::env::var_os("CANDELA_STATS").is_some() {
-        eprintln!("rtrace: stats - {} ambient records, {} sources, {} records loaded from and {} written to the ambient file",
-            rd.ambcache.len(), rd.sources.list.len(), rd.ambcache.loaded(), rd.ambcache.written());
+        eprintln!("rtrace: stats - {} ambient records, {} sources, {} records loaded from and {} written to the ambient file, {} added there by other processes",
+            rd.ambcache.len(), rd.sources.list.len(), rd.ambcache.loaded(), rd.ambcache.written(), rd.ambcache.foreign());
         if let Some(p) = std::env::var_os("CANDELA_AMBDUMP") { let _ = std::fs::write(p, rd.ambcache.dump()); }
     }
     let nf = rd.failures.load(std::sync::atomic::Ordering::Relaxed);

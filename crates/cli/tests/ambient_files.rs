@@ -120,14 +120,18 @@ fn ok(cmd: &mut Command, input: &str) -> Output {
 fn values(o: &Output) -> Vec<f64> { String::from_utf8_lossy(&o.stdout).split_whitespace().map(|w| w.parse().unwrap()).collect() }
 
 /// candela's stats line: (records in the cache, loaded from the file, written to it).
-fn stats(o: &Output) -> (usize, usize, usize) {
+fn stats(o: &Output) -> (usize, usize, usize) { let s = stats4(o); (s.0, s.1, s.2) }
+
+/// As [`stats`], and the records other processes added to the file.
+fn stats4(o: &Output) -> (usize, usize, usize, usize) {
     let e = String::from_utf8_lossy(&o.stderr);
     let l = e.lines().find(|l| l.contains("stats - ")).unwrap_or_else(|| panic!("no stats line in {e}"));
     let num = |after: &str, before: &str| -> usize {
         let s = &l[l.find(after).map(|i| i + after.len()).unwrap_or(0)..];
         s[..s.find(before).unwrap()].trim().parse().unwrap()
     };
-    (num("stats - ", " ambient records"), num("sources, ", " records loaded"), num("loaded from and ", " written"))
+    (num("stats - ", " ambient records"), num("sources, ", " records loaded"), num("loaded from and ", " written"),
+        num("ambient file, ", " added there"))
 }
 
 fn max_rel_diff(a: &[f64], b: &[f64]) -> f64 {
@@ -289,4 +293,44 @@ fn rpict_ambient_file() {
     assert!(pic2.status.success());
     let added = ((e.len("p.amb") - before) / RECORD) as usize;
     assert!(added * 10 <= n, "{added} records added to {n}");
+}
+
+/// Two candela processes and Radiance's rtrace share one file at the same
+/// time: under the file locks no record is lost or torn, and each candela
+/// process sees records the others made.
+#[test]
+fn processes_share_one_file() {
+    let Some(e) = setup("shared") else { return };
+    let pts = e.sensors();
+    // more points than the corpus gives, two different halves
+    let mut a = String::new();
+    let mut b = String::new();
+    for k in 0..6 {
+        for (i, l) in pts.lines().enumerate() {
+            let v: Vec<f64> = l.split_whitespace().map(|w| w.parse().unwrap()).collect();
+            let x = v[0] + 0.017 * k as f64;
+            let line = format!("{x} {} {} {} {} {}\n", v[1], v[2], v[3], v[4], v[5]);
+            if i % 2 == 0 { a.push_str(&line) } else { b.push_str(&line) }
+        }
+    }
+    let spawn = |mut c: Command, input: String| std::thread::spawn(move || run(&mut c, &input));
+    let mut ca = e.candela("rtrace");
+    ca.args(OPTS).args(["-af", "sh.amb", "cornell.rad"]);
+    let ta = spawn(ca, a);
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let mut cb = e.candela("rtrace");
+    cb.args(OPTS).args(["-af", "sh.amb", "cornell.rad"]);
+    let tb = spawn(cb, b);
+    let mut cr = e.rad("rtrace");
+    cr.args(OPTS).args(["-af", "sh.amb", "c.oct"]);
+    let tr = spawn(cr, pts.clone());
+    let (oa, ob, or) = (ta.join().unwrap(), tb.join().unwrap(), tr.join().unwrap());
+    for o in [&oa, &ob, &or] { assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr)); }
+    let (sa, sb) = (stats4(&oa), stats4(&ob));
+    let n = e.lookamb("sh.amb").len();
+    let check = ok(e.candela("rtrace").args(["-h", "-I", "-ab", "0", "-af", "sh.amb", "cornell.rad"]), "0 0 -0.45 0 0 1\n");
+    assert!(!String::from_utf8_lossy(&check.stderr).contains("warning"), "{}", String::from_utf8_lossy(&check.stderr));
+    assert_eq!(stats(&check).1, n, "every record whole and loaded");
+    assert!(n > sa.2 + sb.2, "{n} records: candela wrote {} and {}, Radiance some more", sa.2, sb.2);
+    assert!(sa.1 + sa.3 > 0 && sb.1 + sb.3 > 0, "each candela process saw others' records: {sa:?} {sb:?}");
 }

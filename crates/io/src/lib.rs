@@ -3,6 +3,7 @@
 //! and tone-mapped PNG export.
 
 pub mod ambfile;
+pub mod flock;
 pub mod header;
 pub mod picture;
 pub mod png;

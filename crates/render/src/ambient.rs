@@ -333,7 +333,9 @@ impl Renderer {
         tr.nodes[at].nrec += 1;
         drop(tr);
         if let Some(b) = bytes {
-            if let Some(s) = self.ambcache.sink.lock().as_mut() { s.push(&b); }
+            // records other processes added to the file come back from the sync
+            let others = self.ambcache.sink.lock().as_mut().map(|s| s.push(&b)).unwrap_or_default();
+            for v in &others { self.avinsert(crate::ambstore::from_file(v), false); }
         }
     }
 

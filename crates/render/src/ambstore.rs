@@ -7,13 +7,15 @@
 //! cache is dropped). The byte format is [`candela_io::ambfile`]; this module
 //! converts between it and [`AmbRecord`].
 //!
-//! Not done (Radiance does them with `fcntl` locks): reading records that
-//! other processes append to the same file while we run.
+//! Several processes may share one file, as Radiance's do: it is read and
+//! written under `fcntl` locks ([`candela_io::flock`]), and each sync first
+//! reads the records others appended since the last one (they join the cache).
 
 use crate::ambient::{AmbCache, AmbRecord};
 use crate::color::Color;
 use crate::Renderer;
 use candela_io::ambfile::{self, AmbVal, AMBFLUSH, RECORD_SIZE};
+use candela_io::flock::{self, Lock};
 use glam::DVec3;
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, SeekFrom, Write};
@@ -77,31 +79,72 @@ pub fn from_file(v: &AmbVal) -> AmbRecord {
 /// The open ambient file new records go to.
 pub struct AmbSink {
     file: File,
+    path: String,
     pending: Vec<u8>,
     npending: usize,
+    /// Where the file ended at the last sync (our records and others' up to there are in the cache).
+    lastpos: u64,
     written: usize,
+    /// Records other processes appended, read at syncs.
+    foreign: usize,
+    warnings: Vec<String>,
     error: Option<String>,
 }
 
 impl AmbSink {
-    /// Queue one record; write the queue when [`AMBFLUSH`] are waiting.
-    pub(crate) fn push(&mut self, bytes: &[u8; RECORD_SIZE]) {
+    /// Queue one record; sync when [`AMBFLUSH`] are waiting. Returns the
+    /// records other processes added to the file meanwhile.
+    pub(crate) fn push(&mut self, bytes: &[u8; RECORD_SIZE]) -> Vec<AmbVal> {
         self.pending.extend_from_slice(bytes);
         self.npending += 1;
-        if self.npending >= AMBFLUSH { self.flush(); }
+        if self.npending >= AMBFLUSH { self.flush() } else { Vec::new() }
     }
 
-    /// Write queued records (whole records in one `write_all`).
-    pub(crate) fn flush(&mut self) {
-        if self.npending == 0 { return; }
-        if self.error.is_none() {
-            match self.file.write_all(&self.pending).and_then(|_| self.file.flush()) {
-                Ok(()) => self.written += self.npending,
-                Err(e) => self.error = Some(strerror(&e)),
-            }
+    /// Synchronise with the file (`ambsync`): under a lock, read the whole
+    /// records other processes appended since the last sync (returned), then
+    /// append ours (whole records, one `write_all`).
+    pub(crate) fn flush(&mut self) -> Vec<AmbVal> {
+        let mut foreign = Vec::new();
+        if self.error.is_some() { self.pending.clear(); self.npending = 0; return foreign; }
+        let kind = if self.npending > 0 { Lock::Write } else { Lock::Read };
+        if let Err(e) = flock::lock(&self.file, kind) {
+            self.error = Some(format!("cannot (un)lock ambient file: {}", strerror(&e)));
+            return foreign;
         }
+        let res = (|| -> std::io::Result<()> {
+            let flen = self.file.seek(SeekFrom::End(0))?;
+            if flen > self.lastpos {
+                let mut buf = vec![0u8; (flen - self.lastpos) as usize];
+                self.file.seek(SeekFrom::Start(self.lastpos))?;
+                self.file.read_exact(&mut buf)?;
+                let mut used = 0;
+                for chunk in buf.chunks_exact(RECORD_SIZE) {
+                    let v = AmbVal::decode(chunk.try_into().expect("chunk"));
+                    if !v.is_ok() {
+                        self.warnings.push(format!("ambient file \"{}\" corrupted near character {}", self.path, self.lastpos + used as u64));
+                        break;
+                    }
+                    foreign.push(v);
+                    used += RECORD_SIZE;
+                }
+                // anything after the last good record is written over (Radiance's alignment)
+                self.lastpos += used as u64;
+                self.file.seek(SeekFrom::Start(self.lastpos))?;
+            }
+            if self.npending > 0 {
+                self.file.write_all(&self.pending)?;
+                self.file.flush()?;
+                self.lastpos += (self.npending * RECORD_SIZE) as u64;
+                self.written += self.npending;
+            }
+            Ok(())
+        })();
+        if let Err(e) = res { self.error = Some(strerror(&e)); }
+        let _ = flock::lock(&self.file, Lock::Unlock);
+        self.foreign += foreign.len();
         self.pending.clear();
         self.npending = 0;
+        foreign
     }
 }
 
@@ -115,8 +158,9 @@ fn strerror(e: &std::io::Error) -> String {
 }
 
 impl AmbCache {
-    fn set_sink(&self, file: File) {
-        *self.sink.lock() = Some(AmbSink { file, pending: Vec::new(), npending: 0, written: 0, error: None });
+    fn set_sink(&self, file: File, path: &str, lastpos: u64) {
+        *self.sink.lock() = Some(AmbSink { file, path: path.to_string(), pending: Vec::new(), npending: 0, lastpos,
+            written: 0, foreign: 0, warnings: Vec::new(), error: None });
         self.saving.store(true, std::sync::atomic::Ordering::Relaxed);
     }
     /// Write out the records not yet written (`ambsync`); the error is
@@ -124,12 +168,16 @@ impl AmbCache {
     pub fn sync(&self) -> Result<(), AmbFileError> {
         let mut s = self.sink.lock();
         let Some(s) = s.as_mut() else { return Ok(()) };
-        s.flush();
+        s.flush(); // what others added is not needed any more
         match &s.error {
             Some(e) => Err(AmbFileError::System(format!("error writing to ambient file: {e}"))),
             None => Ok(()),
         }
     }
+    /// Warnings from syncs since the last call (a corrupted file).
+    pub fn take_warnings(&self) -> Vec<String> { self.sink.lock().as_mut().map(|s| std::mem::take(&mut s.warnings)).unwrap_or_default() }
+    /// Records other processes added to the ambient file, read at syncs.
+    pub fn foreign(&self) -> usize { self.sink.lock().as_ref().map(|s| s.foreign).unwrap_or(0) }
     /// Records written to the ambient file by this run so far.
     pub fn written(&self) -> usize { self.sink.lock().as_ref().map(|s| s.written).unwrap_or(0) }
     /// Records loaded from the ambient file.
@@ -167,14 +215,28 @@ impl Renderer {
             Ok(f) => (Some(f), false),
             Err(_) => match File::open(&path) { Ok(f) => (Some(f), true), Err(_) => (None, false) },
         };
+        let lk_err = |e: std::io::Error| AmbFileError::System(format!("cannot (un)lock ambient file: {}", strerror(&e)));
         let Some(mut file) = file else {
             let mut f = OpenOptions::new().read(true).write(true).create(true).truncate(true).open(&path)
                 .map_err(|e| AmbFileError::System(format!("cannot open ambient file \"{path}\": {}", strerror(&e))))?;
+            flock::lock(&f, Lock::Write).map_err(lk_err)?;
             let h = ambfile::header_bytes(&self.ambfile_command(prog, scene), "RADIANCE 6.0a", candela_io::header::now_secs());
             f.write_all(&h).and_then(|_| f.flush()).map_err(|e| AmbFileError::System(format!("error writing to ambient file: {}", strerror(&e))))?;
-            self.ambcache.set_sink(f);
+            flock::lock(&f, Lock::Unlock).map_err(lk_err)?;
+            self.ambcache.set_sink(f, &path, h.len() as u64);
             return Ok(warnings);
         };
+        // loaded under a lock, so that no other process writes meanwhile
+        flock::lock(&file, if readonly { Lock::Read } else { Lock::Write }).map_err(lk_err)?;
+        let res = self.load_ambfile(&mut file, &path, readonly, &mut warnings);
+        flock::lock(&file, Lock::Unlock).map_err(lk_err)?;
+        if let Some(lastpos) = res? { self.ambcache.set_sink(file, &path, lastpos); }
+        Ok(warnings)
+    }
+
+    /// Load an open ambient file's records into the cache; returns where new
+    /// records go (None for a read-only file).
+    fn load_ambfile(&self, file: &mut File, path: &str, readonly: bool, warnings: &mut Vec<String>) -> Result<Option<u64>, AmbFileError> {
         let rd_err = |e: std::io::Error| AmbFileError::System(format!("cannot read ambient file \"{path}\": {}", strerror(&e)));
         let mut data = Vec::new();
         // a file another process has just created may not have its header yet: Radiance retries twice
@@ -183,7 +245,9 @@ impl Renderer {
             file.seek(SeekFrom::Start(0)).map_err(rd_err)?;
             file.read_to_end(&mut data).map_err(rd_err)?;
             if !data.is_empty() || attempt == 2 { break; }
+            let _ = flock::lock(file, Lock::Unlock);
             std::thread::sleep(std::time::Duration::from_secs(2));
+            let _ = flock::lock(file, if readonly { Lock::Read } else { Lock::Write });
         }
         let bad = || AmbFileError::Fatal("bad/incompatible ambient file".into());
         let mut cur = std::io::Cursor::new(&data[..]);
@@ -191,6 +255,11 @@ impl Renderer {
         let hc = ambfile::check_header(&hdr.lines).map_err(|_| bad())?;
         if hc.ncomp != ambfile::NCOMP {
             return Err(AmbFileError::Fatal(format!("ambient file \"{path}\" has {} colour samples; candela reads only {}", hc.ncomp, ambfile::NCOMP)));
+        }
+        if let Some(w) = hc.wlsplit {
+            if w.iter().zip(&ambfile::WLPART).any(|(a, b)| (a - b).abs() > 1e-6) {
+                warnings.push("different ambient file wavelength sampling (values taken as RGB)".into());
+            }
         }
         let start = cur.position() as usize + 2;
         if data.len() < start || u16::from_be_bytes([data[start - 2], data[start - 1]]) != ambfile::AMBMAGIC { return Err(bad()); }
@@ -204,7 +273,7 @@ impl Renderer {
         self.ambcache.loaded.store(n, std::sync::atomic::Ordering::Relaxed);
         if readonly {
             warnings.push(format!("loaded {n} values from read-only ambient file"));
-            return Ok(warnings);
+            return Ok(None);
         }
         let lastpos = start + n * RECORD_SIZE;
         if data.len() != lastpos {
@@ -212,8 +281,7 @@ impl Renderer {
             file.set_len(lastpos as u64).map_err(rd_err)?;
         }
         file.seek(SeekFrom::Start(lastpos as u64)).map_err(rd_err)?;
-        self.ambcache.set_sink(file);
-        Ok(warnings)
+        Ok(Some(lastpos as u64))
     }
 }
 

@@ -332,6 +332,7 @@ impl Run {
         }
         so.flush().map_err(|e| system(format!("write error in render: {}", util::strerror(&e))))?;
         rd.ambcache.sync().map_err(|e| Fail { msg: e.message("rpict"), code: e.exit_code() })?;
+        for w in rd.ambcache.take_warnings() { warn(self.warnings, w); }
         if npicts == 0 {
             warn(self.warnings, "no output produced");
         }
