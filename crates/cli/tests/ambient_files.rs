@@ -160,6 +160,14 @@ fn radiance_file_is_reused_by_candela() {
     assert_eq!(e.len("reuse.amb"), before + written as u64 * RECORD, "new records appended to the file");
     let d = max_rel_diff(&values(&ours), &values(&rad));
     assert!(d < 0.01, "candela with Radiance's cache differs from Radiance by {d}");
+    // Radiance run again on its own file: both use exactly the same records
+    // (neither makes new ones), so both give the same values
+    e.copy("rad.amb", "again.amb");
+    let rad2 = ok(e.rad("rtrace").args(OPTS).args(["-af", "again.amb", "c.oct"]), &pts);
+    assert_eq!(e.len("again.amb"), before, "Radiance made new records on its own file");
+    assert_eq!(written, 0);
+    let d = max_rel_diff(&values(&ours), &values(&rad2));
+    assert!(d < 1e-5, "same cache, different values: candela vs Radiance {d}");
 }
 
 /// (2) candela's file: `getinfo` shows its header, `lookamb -d` decodes the
@@ -195,6 +203,13 @@ fn candela_file_is_read_by_radiance() {
     assert!(grown as usize * 100 <= total, "Radiance made {grown} new records beside candela's {total}");
     let d = max_rel_diff(&values(&rad), &values(&ours));
     assert!(d < 0.01, "Radiance with candela's cache differs from candela by {d}");
+    // candela run again on its file: the same records on both sides, the same values
+    e.copy("cand.amb", "cand3.amb");
+    let ours2 = ok(e.candela("rtrace").args(OPTS).args(["-af", "cand3.amb", "cornell.rad"]), &pts);
+    assert_eq!(stats(&ours2), (total, total, 0));
+    assert_eq!(grown, 0, "Radiance made new records on candela's file");
+    let d = max_rel_diff(&values(&ours2), &values(&rad));
+    assert!(d < 1e-5, "same cache, different values: candela vs Radiance {d}");
     // a second candela run appends to its own file
     let more = "0.1 0.2 -0.3 0 0 1\n-0.2 0.35 0.1 1 0 0\n0.3 -0.3 0.49 0 0 -1\n";
     let again = ok(e.candela("rtrace").args(OPTS).args(["-af", "cand.amb", "cornell.rad"]), more);
