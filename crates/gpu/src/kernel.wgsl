@@ -611,62 +611,100 @@ fn mtype(mi: u32) -> u32 { if (mi == NONE) { return M_VOID; } return D[OFF_MAT +
 fn mcol(mi: u32) -> vec3f { return dv3(OFF_MAT + 16u * mi + 4u); }
 fn mp(mi: u32, k: u32) -> f32 { return df(OFF_MAT + 16u * mi + 7u + k); }
 
-fn wmean(a: f32, x: f32, b: f32, y: f32) -> f32 { return (a * x + b * y) / (a + b); }
-fn Acos(x: f32) -> f32 { return acos(clamp(x, -1.0, 1.0)); }
-fn Exp(x: f32) -> f32 { if (-x - 100.0 > 0.0) { return 0.0; } return exp(x); }
+//#if CALPAT
+// The scene's brightfunc/colorfunc functions, generated at scene load by
+// candela_cal::wgsl (pack.rs PatFuncs): CalEnv, the cal run time, one function
+// per expression and `pat_call(fi, env)`.
+//{{CALPAT}}
 
-/// Pattern value for direction `d` (function space): hand-ported brightfuncs.
-fn pattern(pi: u32, dir: vec3f) -> f32 {
-    let b = OFF_PAT + 24u * pi;
-    let kind = D[b];
-    var d = dir;
-    if (D[b + 1u] != 0u) { d = vec3f(dot(dv3(b + 12u), dir), dot(dv3(b + 15u), dir), dot(dv3(b + 18u), dir)); }
-    let a1 = df(b + 2u); let a2 = df(b + 3u); let a3 = df(b + 4u); let a4 = df(b + 5u); let a5 = df(b + 6u);
-    let a6 = df(b + 7u); let a7 = df(b + 8u); let a8 = df(b + 9u); let a9 = df(b + 10u); let a10 = df(b + 11u);
-    let dz = d.z;
-    let wa = pow(dz + 1.01, 10.0);
-    let wb = pow(dz + 1.01, -10.0);
-//#if SKYBR
-    if (kind == 1u) {
-        // skybright.cal: skybr
-        let cosgamma = d.x * a5 + d.y * a6 + dz * a7;
-        let gamma = Acos(cosgamma);
-        let zt = Acos(a7);
-        let eta = Acos(dz);
-        let sel = i32(a1 + 0.5);
-        var sky: f32;
-        if (sel == 1) {
-            sky = a2 * (0.91 + 10.0 * exp(-3.0 * gamma) + 0.45 * cosgamma * cosgamma) * select(1.0, 1.0 - exp(-0.32 / dz), dz - 0.01 > 0.0) / a4;
-        } else if (sel == 2) {
-            sky = a2 * (1.0 + 2.0 * dz) / 3.0;
-        } else if (sel == 3) {
-            sky = a2;
-        } else {
-            sky = a2 * ((1.35 * sin(5.631 - 3.59 * eta) + 3.12) * sin(4.396 - 2.6 * zt) + 6.37 - eta) / 2.326
-                * exp(gamma * -0.563 * ((2.629 - eta) * (1.562 - zt) + 0.812)) / a4;
-        }
-        return wmean(wa, sky, wb, a3);
-    }
+const PATW: u32 = 24u;
+
+/// The channels function-file pattern `pi` sees for node `r` (func.rs `RayEnv::new`
+/// and `channel`): D, N, P, T, Rdot, S, Tx.., I.., J.., K.., Ts in function space
+/// (the instance's local frame first, then the pattern's transform), real arguments.
+fn pat_env(pi: u32, r: Node) -> CalEnv {
+    var env: CalEnv;
+    let b = OFF_PAT + PATW * pi;
+    // m[i][*] (row i of the world-to-function matrix) at b+8+3i; as the columns
+    // of `a`, a * v = v·m (row-vector convention, as Xform)
+    let r0 = dv3(b + 8u); let r1 = dv3(b + 11u); let r2 = dv3(b + 14u);
+    let a = mat3x3f(r0, r1, r2);
+    var sca = df(b + 6u);
+    var p: vec3f; var d: vec3f; var n: vec3f; var t: vec3f;
+    var mi = r0; var mj = r1; var mk = r2;
+    if (r.inst == NONE) {
+        p = a * r.rop + dv3(b + 17u);
+        d = a * r.dir;
+        n = a * r.ron;
+        t = dv3(b + 20u);
+    } else {
+//#if INST
+        // world -> instance local (rows at ib, p·m + t, C absorbed) -> function space
+        let ib = OFF_INST + 28u * r.inst;
+        p = a * xf_point(ib, r.rop) + dv3(b + 20u);
+        d = a * xf_vec(ib, r.dir);
+        n = a * xf_vec(ib, r.ron);
+        t = a * xf_point(ib, -CENTRE) + dv3(b + 20u);
+        let li = vec3f(df(ib), df(ib + 4u), df(ib + 8u));
+        let lj = vec3f(df(ib + 1u), df(ib + 5u), df(ib + 9u));
+        let lk = vec3f(df(ib + 2u), df(ib + 6u), df(ib + 10u));
+        mi = a * li; mj = a * lj; mk = a * lk;
+        sca *= length(dv3(ib));
 //#endif
-//#if PEREZ
-    if (kind == 2u) {
-        // perezlum.cal: skybright
-        let cosgamma = d.x * a8 + d.y * a9 + dz * a10;
-        let gamma = Acos(cosgamma);
-        let dd = select(0.01, dz, dz - 0.01 > 0.0);
-        let inter = a1 * (1.0 + a3 * Exp(a4 / dd)) * (1.0 + a5 * Exp(a6 * gamma) + a7 * cosgamma * cosgamma);
-        return wmean(wa, inter, wb, a2);
     }
-//#endif
-    return 1.0;
+    env.chan[0] = d.x / sca; env.chan[1] = d.y / sca; env.chan[2] = d.z / sca;
+    env.chan[3] = n.x / sca; env.chan[4] = n.y / sca; env.chan[5] = n.z / sca;
+    env.chan[6] = p.x; env.chan[7] = p.y; env.chan[8] = p.z;
+    env.chan[9] = (r.dist_before + r.rot) * sca;
+    env.chan[10] = clamp(r.rod, -1.0, 1.0);
+    env.chan[11] = sca;
+    env.chan[12] = t.x; env.chan[13] = t.y; env.chan[14] = t.z;
+    env.chan[15] = mi.x / sca; env.chan[16] = mi.y / sca; env.chan[17] = mi.z / sca;
+    env.chan[18] = mj.x / sca; env.chan[19] = mj.y / sca; env.chan[20] = mj.z / sca;
+    env.chan[21] = mk.x / sca; env.chan[22] = mk.y / sca; env.chan[23] = mk.z / sca;
+    env.chan[24] = (r.rot + r.sdb) * sca;
+    let na = min(D[b + 4u], CAL_MAX_ARGS);
+    env.nargs = D[b + 4u];
+    for (var k = 0u; k < na; k++) { work++; env.arg[k] = df(OFF_PARG + D[b + 5u] + k); }
+    return env;
 }
 
-fn mat_pcol(mi: u32, dir: vec3f) -> f32 {
-    let p = D[OFF_MAT + 16u * mi + 1u];
-    if (p == NONE) { return 1.0; }
-    let v = pattern(p, dir);
-    if (!(abs(v) < 1e30)) { return 1.0; }  // evaluation error: Radiance keeps pcol
-    return v;
+/// One pattern's factor for node `r` (`shade_one`, Brightfunc / Colorfunc arms):
+/// 1 where the evaluation fails, as the CPU keeps pcol (and counts an error).
+fn pattern(pi: u32, r: Node) -> vec3f {
+    var env = pat_env(pi, r);
+    let b = OFF_PAT + PATW * pi;
+    let nf = D[b];
+    var c = vec3f(1.0);
+    for (var k = 0u; k < nf; k++) {
+        work++;
+        let v = pat_call(D[b + 1u + k], &env);
+        if (env.err != 0u || cal_bad(v)) { return vec3f(1.0); }
+        c[k] = v;
+    }
+    if (nf == 1u) { c = vec3f(c.x); }
+    return c;
+}
+//#endif
+
+/// `raytexture` of a material's patterns: the product of their factors (pcol).
+fn mat_pcol(mi: u32, r: Node) -> vec3f {
+    var pc = vec3f(1.0);
+//#if CALPAT
+    let first = D[OFF_MAT + 16u * mi + 1u];
+    let np = D[OFF_MAT + 16u * mi + 3u];
+    for (var k = 0u; k < np; k++) { work++; pc *= pattern(first + k, r); }
+//#endif
+    return pc;
+}
+
+/// A node for a pattern evaluated off the ray tree (source potential, shadow chain).
+fn pat_node(org: vec3f, dir: vec3f, rop: vec3f, ron: vec3f, rod: f32, rot: f32, dist_before: f32, sdb: f32, inst: u32) -> Node {
+    var r: Node;
+    r.org = org; r.dir = dir; r.rop = rop; r.ron = ron; r.rod = rod; r.rot = rot; r.dist_before = dist_before;
+    r.sdb = sdb; r.inst = inst; r.surf = NONE; r.kind = 0u; r.flat = false; r.weight = 1.0; r.rlvl = 0; r.crtype = SHADOW;
+    r.rmax = 0.0; r.cext = vec3f(0.0); r.amb_depth = 0; r.cp = vec3f(1.0);
+    return r;
 }
 
 // ---------------------------------------------------------------- sources
@@ -785,6 +823,7 @@ struct Node {
     cext: vec3f,
     amb_depth: i32,
     dist_before: f32,
+    sdb: f32,        // shadow_dist_before (Ray): distance along the shadow chain before this node
     cp: vec3f,       // multiplier of this node's value (coefficients x extinction)
     surf: u32,
     inst: u32,
@@ -930,23 +969,29 @@ fn dirnorm(np: NormDat, ldir: vec3f, omega: f32) -> vec3f {
 
 /// Potential of source `sn` in direction `dir` from `org` (`srcvalue`): the
 /// emitted radiance, or zero if the source's own surface is not hit.
-fn srcvalue(sn: u32, org: vec3f, dir: vec3f) -> vec3f {
+/// `db`: the shadow ray's dist_before (the shaded node's dist_before + rot).
+fn srcvalue(sn: u32, org: vec3f, dir: vec3f, db: f32) -> vec3f {
     let b = sb(sn);
     let f = D[b];
     let mi = D[b + 3u];
+    // the shadow ray as the CPU shades it: a distant source keeps rayclear's
+    // fields (rop = org, ron = -dir, rod = 1, rot = FHUGE), a local one its hit
+    var sr = pat_node(org, dir, org, -dir, 1.0, FHUGE, db, 0.0, NONE);
     if ((f & SDISTANT) != 0u) {
         if (2.0 * PI * (1.0 - dot(dv3(b + 4u), dir)) > df(b + 19u)) { return vec3f(0.0); }
     } else {
         let h = hit_prim(D[b + 2u], org, dir, FHUGE, P.eps);
         if (!h.ok) { return vec3f(0.0); }
         if (-dot(dir, h.n) < 0.0) { return vec3f(0.0); }   // back of the emitter
+        sr.rop = org + dir * h.t; sr.ron = h.n; sr.rod = -dot(dir, h.n); sr.rot = h.t;
     }
-    return mcol(mi) * mat_pcol(mi, dir);
+    return mcol(mi) * mat_pcol(mi, sr);
 }
 
 /// Transmission along a shadow ray toward source `sn` (the shadow branch of
 /// `raycont` through trans, glass, dielectric, void and illum); zero if blocked.
-fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32) -> vec3f {
+/// `db`: the shadow ray's dist_before (for the T and Ts channels of patterns).
+fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, db: f32) -> vec3f {
     let b = sb(sn);
     let sobj = D[b + 1u];
     let distant = (D[b] & SDISTANT) != 0u;
@@ -954,6 +999,7 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32) 
     var tr = vec3f(1.0);
     var bent = false;
     var cext = vec3f(0.0);
+    var sd = 0.0;   // shadow distance before this segment
     for (var it = 0; it < 32; it++) {
         work++;
         let h = world_intersect(org, dir, FHUGE, skip, skip_inst);
@@ -971,11 +1017,15 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32) 
         var ron = h.normal; var rod = h.rod;
         let p = org + dir * h.t;
         let planar = h.kind == K_POLY || h.kind == K_RING || h.kind == K_MESHTRI;
+        // this segment's hit as the CPU's shadow child sees it (before any flip)
+        let hn = pat_node(org, dir, p, h.normal, h.rod, h.t, db + sd, sd, h.inst);
+        sd += h.t;
         if (mt == M_VOID) {
         } else if (mt == M_NORMAL) {
             let mf = D[OFF_MAT + 16u * mi + 2u];
             if ((mf & 2u) == 0u) { return vec3f(0.0); }
             if (rod < 0.0) { if ((P.flags & 2u) == 0u) { skip = select(NONE, h.surf, planar); skip_inst = h.inst; org = p; continue; } ron = -ron; rod = -rod; }
+            let pcn = mat_pcol(mi, hn);
             // shade_normal, shadow branch: pure specular transmission only
             let alpha2 = mp(mi, 1u) * mp(mi, 1u);
             if (alpha2 > FTINY) { return vec3f(0.0); }
@@ -985,12 +1035,13 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32) 
             let trans = mp(mi, 2u) * (1.0 - rspec);
             let tspec = trans * mp(mi, 3u);
             if (tspec <= FTINY) { return vec3f(0.0); }
-            tr *= mcol(mi) * mat_pcol(mi, dir) * tspec;
+            tr *= mcol(mi) * pcn * tspec;
         } else if (mt == M_GLASS) {
             if ((P.flags & 2u) == 0u && rod <= 0.0) { skip = select(NONE, h.surf, planar); skip_inst = h.inst; org = p; continue; }
             var mc = mcol(mi);
             if (intens(mc) <= 1e-15) { return vec3f(0.0); }
             mc = max(mc, vec3f(1e-15));
+            let pcg = mat_pcol(mi, hn);
             if (rod < 0.0) { rod = -rod; }
             let rindex = mp(mi, 0u);
             let n2 = rindex * rindex;
@@ -1000,13 +1051,13 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32) 
             let r1m = pow((1.0 / rod - rindex / cos2) / (1.0 / rod + rindex / cos2), 2.0);
             let tc = 0.5 * (1.0 - r1e) * (1.0 - r1e) * mc / (1.0 - r1e * r1e * mc * mc)
                 + 0.5 * (1.0 - r1m) * (1.0 - r1m) * mc / (1.0 - r1m * r1m * mc * mc);
-            tr *= tc * mat_pcol(mi, dir);
+            tr *= tc * pcg;
         } else if (mt == M_DIELECTRIC) {
             // refracted shadow ray, absorbed inside
             var cos1 = rod;
             var dnorm = ron;
             var nratio = mp(mi, 0u);
-            let pcd = mat_pcol(mi, dir);
+            let pcd = mat_pcol(mi, hn);
             if (cos1 < 0.0) { cos1 = -cos1; dnorm = -dnorm; cext = vec3f(0.0); } else { nratio = 1.0 / nratio; cext = extinction(mcol(mi), pcd); }
             let d2 = 1.0 - nratio * nratio * (1.0 - cos1 * cos1);
             if (d2 < FTINY) { return vec3f(0.0); }
@@ -1091,11 +1142,12 @@ fn direct_sample(r: Node, np: NormDat, sn: u32, ct: vec3i, sz: vec3i, nparts: u3
     if ((f & SDISTANT) == 0u && (f & SPROX) != 0u && d > df(b + 21u)) { return; }
     let coef = dirnorm(np, dir, dom);
     if (intens(coef) <= 0.0) { return; }
-    let srccol = srcvalue(sn, r.rop, dir);
+    let db = r.dist_before + r.rot;
+    let srccol = srcvalue(sn, r.rop, dir, db);
     let val = srccol * coef;
     if (bright(val) <= 0.0) { return; }
     let skip = select(NONE, r.surf, r.flat || r.kind == K_MESHTRI);
-    let tr = shadow_trans(sn, r.rop, dir, skip, r.inst);
+    let tr = shadow_trans(sn, r.rop, dir, skip, r.inst, db);
     if (cmean(srccol * tr) <= FTINY) { return; }
     gather(r.cp * val * tr);
 }
@@ -1300,11 +1352,9 @@ fn m_normal(rin: Node, mi: u32) {
     var r = rin;
     let mf = D[OFF_MAT + 16u * mi + 2u];
     let has_trans = (mf & 2u) != 0u;
-    if (r.rod < 0.0) {
-        if ((P.flags & 2u) == 0u) { raytrans(r); return; }
-        r.ron = -r.ron; r.rod = -r.rod;
-    }
-    let pc = mat_pcol(mi, r.dir);
+    if (r.rod < 0.0 && (P.flags & 2u) == 0u) { raytrans(r); return; }
+    let pc = mat_pcol(mi, r);   // raytexture, before the flip
+    if (r.rod < 0.0) { r.ron = -r.ron; r.rod = -r.rod; }
     shade_normal(r, mcol(mi) * pc, mp(mi, 0u), mp(mi, 1u), (mf & 1u) != 0u, has_trans, mp(mi, 2u), mp(mi, 3u));
 }
 
@@ -1421,7 +1471,7 @@ fn m_glass(rin: Node, mi: u32) {
     var mc = mcol(mi);
     let hastrans = intens(mc) > 1e-15;
     if (hastrans) { mc = max(mc, vec3f(1e-15)); }
-    let pc = mat_pcol(mi, r.dir);
+    let pc = mat_pcol(mi, r);
     if (r.rod < 0.0) { r.ron = -r.ron; r.rod = -r.rod; }
     let pdot = r.rod;
     let rindex = mp(mi, 0u);
@@ -1444,14 +1494,14 @@ fn m_glass(rin: Node, mi: u32) {
 }
 
 fn mylog(x: f32) -> f32 { if (x < 1e-38) { return -100.0; } if (x >= 1.0) { return 0.0; } return log(x); }
-fn extinction(c: vec3f, pc: f32) -> vec3f { return -vec3f(mylog(c.x * pc), mylog(c.y * pc), mylog(c.z * pc)); }
+fn extinction(c: vec3f, pc: vec3f) -> vec3f { return -vec3f(mylog(c.x * pc.x), mylog(c.y * pc.y), mylog(c.z * pc.z)); }
 
 /// dielectric (`m_dielectric`): may change this ray's extinction, so it
 /// returns the node with `cp` updated by the caller afterwards.
 fn m_dielectric(rin: Node, mi: u32) {
     var r = rin;
     let c1 = mcol(mi);
-    let pc = mat_pcol(mi, r.dir);
+    let pc = mat_pcol(mi, r);
     var cos1 = r.rod;
     var dnorm = r.ron;
     var nratio = mp(mi, 0u);
@@ -1499,7 +1549,7 @@ fn m_light(r: Node, mi: u32) {
     if (mt == M_ILLUM) { raytrans(r); return; }
     if (!((P.flags & 1u) != 0u || distglow(mi, r.dist_before + r.rot))) { return; }
     if (r.rod < 0.0) { if ((P.flags & 2u) == 0u) { raytrans(r); } return; }
-    gather(r.cp * mcol(mi) * mat_pcol(mi, r.dir));
+    gather(r.cp * mcol(mi) * mat_pcol(mi, r));
 }
 
 /// Shade one node with the material of its modifier (`rayshade` / `raycont`).
@@ -1526,7 +1576,7 @@ fn node_from(c: Item) -> Node {
     var r: Node;
     r.org = c.org; r.dir = c.dir; r.weight = c.weight; r.rlvl = c.rlvl; r.crtype = c.crtype; r.rmax = c.rmax;
     r.cext = c.cext; r.amb_depth = c.amb_depth; r.dist_before = c.dist_before; r.cp = c.cp;
-    r.rop = c.org; r.ron = -c.dir; r.rod = 1.0; r.rot = FHUGE; r.surf = NONE; r.inst = NONE; r.kind = 0u; r.flat = false;
+    r.rop = c.org; r.ron = -c.dir; r.rod = 1.0; r.rot = FHUGE; r.sdb = 0.0; r.surf = NONE; r.inst = NONE; r.kind = 0u; r.flat = false;
     return r;
 }
 
