@@ -614,7 +614,8 @@ fn mp(mi: u32, k: u32) -> f32 { return df(OFF_MAT + 16u * mi + 7u + k); }
 //#if CALPAT
 // The scene's brightfunc/colorfunc functions, generated at scene load by
 // candela_cal::wgsl (pack.rs PatFuncs): CalEnv, the cal run time, one function
-// per expression and `pat_call(fi, env)`.
+// per expression, `pat_args` and `pat_value(set, env)`. No loops on this path
+// (lavapipe's loop limiter counts loops that masked-off lanes pass, see PatFuncs).
 //{{CALPAT}}
 
 const PATW: u32 = 24u;
@@ -663,37 +664,25 @@ fn pat_env(pi: u32, r: Node) -> CalEnv {
     env.chan[18] = mj.x / sca; env.chan[19] = mj.y / sca; env.chan[20] = mj.z / sca;
     env.chan[21] = mk.x / sca; env.chan[22] = mk.y / sca; env.chan[23] = mk.z / sca;
     env.chan[24] = (r.rot + r.sdb) * sca;
-    let na = min(D[b + 4u], CAL_MAX_ARGS);
-    env.nargs = D[b + 4u];
-    for (var k = 0u; k < na; k++) { work++; env.arg[k] = df(OFF_PARG + D[b + 5u] + k); }
+    pat_args(&env, D[b + 5u], D[b + 4u]);
     return env;
 }
 
-/// One pattern's factor for node `r` (`shade_one`, Brightfunc / Colorfunc arms):
-/// 1 where the evaluation fails, as the CPU keeps pcol (and counts an error).
+/// One pattern's factor for node `r` (`shade_one`, Brightfunc / Colorfunc arms).
 fn pattern(pi: u32, r: Node) -> vec3f {
     var env = pat_env(pi, r);
-    let b = OFF_PAT + PATW * pi;
-    let nf = D[b];
-    var c = vec3f(1.0);
-    for (var k = 0u; k < nf; k++) {
-        work++;
-        let v = pat_call(D[b + 1u + k], &env);
-        if (env.err != 0u || cal_bad(v)) { return vec3f(1.0); }
-        c[k] = v;
-    }
-    if (nf == 1u) { c = vec3f(c.x); }
-    return c;
+    return pat_value(D[OFF_PAT + PATW * pi], &env);
 }
 //#endif
 
-/// `raytexture` of a material's patterns: the product of their factors (pcol).
+/// `raytexture` of a material's pattern (pcol). Called from three places only
+/// (`rayshade_mat`, `srcvalue`, `shadow_trans`): each call site inlines every
+/// generated function.
 fn mat_pcol(mi: u32, r: Node) -> vec3f {
     var pc = vec3f(1.0);
 //#if CALPAT
-    let first = D[OFF_MAT + 16u * mi + 1u];
-    let np = D[OFF_MAT + 16u * mi + 3u];
-    for (var k = 0u; k < np; k++) { work++; pc *= pattern(first + k, r); }
+    let pi = D[OFF_MAT + 16u * mi + 1u];
+    if (pi != NONE) { pc = pattern(pi, r); }
 //#endif
     return pc;
 }
@@ -1020,12 +1009,15 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, 
         // this segment's hit as the CPU's shadow child sees it (before any flip)
         let hn = pat_node(org, dir, p, h.normal, h.rod, h.t, db + sd, sd, h.inst);
         sd += h.t;
+        // the pattern of a material that may transmit (one call site: see mat_pcol);
+        // evaluated even where the CPU returns before raytexture (no side effects)
+        var pcs = vec3f(1.0);
+        if (mt == M_NORMAL || mt == M_GLASS || mt == M_DIELECTRIC) { pcs = mat_pcol(mi, hn); }
         if (mt == M_VOID) {
         } else if (mt == M_NORMAL) {
             let mf = D[OFF_MAT + 16u * mi + 2u];
             if ((mf & 2u) == 0u) { return vec3f(0.0); }
             if (rod < 0.0) { if ((P.flags & 2u) == 0u) { skip = select(NONE, h.surf, planar); skip_inst = h.inst; org = p; continue; } ron = -ron; rod = -rod; }
-            let pcn = mat_pcol(mi, hn);
             // shade_normal, shadow branch: pure specular transmission only
             let alpha2 = mp(mi, 1u) * mp(mi, 1u);
             if (alpha2 > FTINY) { return vec3f(0.0); }
@@ -1035,13 +1027,12 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, 
             let trans = mp(mi, 2u) * (1.0 - rspec);
             let tspec = trans * mp(mi, 3u);
             if (tspec <= FTINY) { return vec3f(0.0); }
-            tr *= mcol(mi) * pcn * tspec;
+            tr *= mcol(mi) * pcs * tspec;
         } else if (mt == M_GLASS) {
             if ((P.flags & 2u) == 0u && rod <= 0.0) { skip = select(NONE, h.surf, planar); skip_inst = h.inst; org = p; continue; }
             var mc = mcol(mi);
             if (intens(mc) <= 1e-15) { return vec3f(0.0); }
             mc = max(mc, vec3f(1e-15));
-            let pcg = mat_pcol(mi, hn);
             if (rod < 0.0) { rod = -rod; }
             let rindex = mp(mi, 0u);
             let n2 = rindex * rindex;
@@ -1051,13 +1042,13 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, 
             let r1m = pow((1.0 / rod - rindex / cos2) / (1.0 / rod + rindex / cos2), 2.0);
             let tc = 0.5 * (1.0 - r1e) * (1.0 - r1e) * mc / (1.0 - r1e * r1e * mc * mc)
                 + 0.5 * (1.0 - r1m) * (1.0 - r1m) * mc / (1.0 - r1m * r1m * mc * mc);
-            tr *= tc * pcg;
+            tr *= tc * pcs;
         } else if (mt == M_DIELECTRIC) {
             // refracted shadow ray, absorbed inside
             var cos1 = rod;
             var dnorm = ron;
             var nratio = mp(mi, 0u);
-            let pcd = mat_pcol(mi, hn);
+            let pcd = pcs;
             if (cos1 < 0.0) { cos1 = -cos1; dnorm = -dnorm; cext = vec3f(0.0); } else { nratio = 1.0 / nratio; cext = extinction(mcol(mi), pcd); }
             let d2 = 1.0 - nratio * nratio * (1.0 - cos1 * cos1);
             if (d2 < FTINY) { return vec3f(0.0); }
@@ -1348,12 +1339,12 @@ fn gausst_step(g: Item) {
 }
 
 // -------- materials
-fn m_normal(rin: Node, mi: u32) {
+fn m_normal(rin: Node, mi: u32, pc: vec3f) {
     var r = rin;
     let mf = D[OFF_MAT + 16u * mi + 2u];
     let has_trans = (mf & 2u) != 0u;
     if (r.rod < 0.0 && (P.flags & 2u) == 0u) { raytrans(r); return; }
-    let pc = mat_pcol(mi, r);   // raytexture, before the flip
+    // pc: raytexture, before the flip (rayshade_mat)
     if (r.rod < 0.0) { r.ron = -r.ron; r.rod = -r.rod; }
     shade_normal(r, mcol(mi) * pc, mp(mi, 0u), mp(mi, 1u), (mf & 1u) != 0u, has_trans, mp(mi, 2u), mp(mi, 3u));
 }
@@ -1465,13 +1456,12 @@ fn gaussamp(r: Node, np: NormDat) {
     }
 }
 
-fn m_glass(rin: Node, mi: u32) {
+fn m_glass(rin: Node, mi: u32, pc: vec3f) {
     var r = rin;
     if ((P.flags & 2u) == 0u && r.rod <= 0.0) { raytrans(r); return; }
     var mc = mcol(mi);
     let hastrans = intens(mc) > 1e-15;
     if (hastrans) { mc = max(mc, vec3f(1e-15)); }
-    let pc = mat_pcol(mi, r);
     if (r.rod < 0.0) { r.ron = -r.ron; r.rod = -r.rod; }
     let pdot = r.rod;
     let rindex = mp(mi, 0u);
@@ -1498,10 +1488,9 @@ fn extinction(c: vec3f, pc: vec3f) -> vec3f { return -vec3f(mylog(c.x * pc.x), m
 
 /// dielectric (`m_dielectric`): may change this ray's extinction, so it
 /// returns the node with `cp` updated by the caller afterwards.
-fn m_dielectric(rin: Node, mi: u32) {
+fn m_dielectric(rin: Node, mi: u32, pc: vec3f) {
     var r = rin;
     let c1 = mcol(mi);
-    let pc = mat_pcol(mi, r);
     var cos1 = r.rod;
     var dnorm = r.ron;
     var nratio = mp(mi, 0u);
@@ -1543,31 +1532,38 @@ fn distglow(mi: u32, d: f32) -> bool {
 }
 
 /// Emitters (`m_light`) for rays that are not shadow rays.
-fn m_light(r: Node, mi: u32) {
+fn m_light(r: Node, mi: u32, pc: vec3f) {
     let mt = mtype(mi);
     if ((r.crtype & (AMBIENT | SPECULAR)) != 0u && !(r.rod < 0.0 || distglow(mi, r.rot))) { return; }
     if (mt == M_ILLUM) { raytrans(r); return; }
     if (!((P.flags & 1u) != 0u || distglow(mi, r.dist_before + r.rot))) { return; }
     if (r.rod < 0.0) { if ((P.flags & 2u) == 0u) { raytrans(r); } return; }
-    gather(r.cp * mcol(mi) * mat_pcol(mi, r));
+    gather(r.cp * mcol(mi) * pc);
 }
 
 /// Shade one node with the material of its modifier (`rayshade` / `raycont`).
-fn rayshade(r: Node, m: u32) {
-    let mi = mat_of(m);
+fn rayshade(r: Node, m: u32) { rayshade_mat(r, mat_of(m)); }
+
+/// `rayshade` with the GPU material `mi` (also the miss path's distant source).
+/// The material's pattern is evaluated here, once, before the material (the CPU's
+/// materials call `raytexture` before flipping the surface; where they return
+/// before it the value is unused).
+fn rayshade_mat(r: Node, mi: u32) {
     let mt = mtype(mi);
+    var pc = vec3f(1.0);
+    if (mt != M_VOID) { pc = mat_pcol(mi, r); }
     switch mt {
         case 0u: { raytrans(r); }
 //#if NORMAL
-        case 1u: { m_normal(r, mi); }
+        case 1u: { m_normal(r, mi, pc); }
 //#endif
 //#if GLASS
-        case 2u: { m_glass(r, mi); }
+        case 2u: { m_glass(r, mi, pc); }
 //#endif
 //#if DIELECTRIC
-        case 3u: { m_dielectric(r, mi); }
+        case 3u: { m_dielectric(r, mi, pc); }
 //#endif
-        case 4u, 5u, 6u: { m_light(r, mi); }
+        case 4u, 5u, 6u: { m_light(r, mi, pc); }
         default: { raytrans(r); }
     }
 }
@@ -1606,7 +1602,7 @@ fn raytrace(c: Item, primary: bool, o: ptr<function, RayOut>) {
     if (sn == NONE) { return; }
     let sbase = sb(sn);
     if (primary) { (*o).obj = D[sbase + 1u]; (*o).modifier = D[sbase + 24u]; }
-    m_light(r, D[sbase + 3u]);
+    rayshade_mat(r, D[sbase + 3u]);
 }
 
 // Per-thread state between dispatches (the kernel is resumable: each dispatch

@@ -268,6 +268,10 @@ struct PatFuncs {
     ix: HashMap<(String, String), u32>,
     /// Capacity of `CalEnv.arg`: the most real arguments a pattern passes (at least 32).
     max_args: u32,
+    /// The most real arguments a pattern passes (what `pat_args` copies).
+    most_args: usize,
+    /// Function sets `[n, f0, f1, f2]` (n = 1 brightfunc, 3 colorfunc), one `pat_value` case each.
+    sets: Vec<[u32; 4]>,
 }
 
 fn cal_opts(max_args: u32) -> candela_cal::wgsl::WgslOptions {
@@ -277,19 +281,36 @@ fn cal_opts(max_args: u32) -> candela_cal::wgsl::WgslOptions {
 }
 
 impl PatFuncs {
-    /// The module of every function plus `pat_call(fi, env)`, the dispatcher.
+    /// The module of every function plus `pat_args` (copies a pattern's real
+    /// arguments into the env) and `pat_value(set, env)`, one case per function set.
+    ///
+    /// Both are straight-line code: lavapipe runs every loop a SIMD group reaches at
+    /// least once even where no lane takes its branch, and counts those iterations
+    /// against its 65535-iteration limit (docs/gpu.md), so the pattern code,
+    /// reached from the shadow chain and the materials, has no loops.
     fn module(&self, rd: &Renderer) -> Result<String, GpuError> {
         if self.items.is_empty() { return Ok(String::new()); }
         let items: Vec<(&str, &candela_cal::Expr)> = self.items.iter().map(|(n, e)| (n.as_str(), e)).collect();
         let code = candela_cal::wgsl::generate_with(&rd.cal, &items, &cal_opts(self.max_args))
             .map_err(|e| GpuError::Unsupported(format!("pattern functions: {e}")))?;
         let mut s = code.source;
-        s.push_str("\n/// Pattern function number `fi` (pack.rs PatFuncs) for `env`.\n");
-        s.push_str("fn pat_call(fi: u32, env: ptr<function, CalEnv>) -> f32 {\n    switch fi {\n");
-        for (i, (n, _)) in self.items.iter().enumerate() {
-            s.push_str(&format!("        case {i}u: {{ return {n}(env); }}\n"));
+        s.push_str("\n/// Real arguments `base..base+na` of the OFF_PARG section into `env` (func.rs `RayEnv::arg`).\n");
+        s.push_str("fn pat_args(env: ptr<function, CalEnv>, base: u32, na: u32) {\n    (*env).nargs = na;\n");
+        for k in 0..self.most_args {
+            s.push_str(&format!("    if (na > {k}u) {{ (*env).arg[{k}] = bitcast<f32>(D[OFF_PARG + base + {k}u]); }}\n"));
         }
-        s.push_str("        default: { return 0.0; }\n    }\n}\n");
+        s.push_str("}\n\n/// The value of function set `ps` for `env`: a brightfunc's grey or a colorfunc's\n");
+        s.push_str("/// colour; 1 if an evaluation fails (the CPU keeps pcol, `shade_one`).\n");
+        s.push_str("fn pat_value(ps: u32, env: ptr<function, CalEnv>) -> vec3f {\n    switch ps {\n");
+        for (i, st) in self.sets.iter().enumerate() {
+            let f = |k: usize| &self.items[st[1 + k] as usize].0;
+            if st[0] == 1 {
+                s.push_str(&format!("        case {i}u: {{\n            let v = {}(env);\n            if ((*env).err != 0u || cal_bad(v)) {{ return vec3f(1.0); }}\n            return vec3f(v);\n        }}\n", f(0)));
+            } else {
+                s.push_str(&format!("        case {i}u: {{\n            let c = vec3f({}(env), {}(env), {}(env));\n            if ((*env).err != 0u || cal_bad(c.x) || cal_bad(c.y) || cal_bad(c.z)) {{ return vec3f(1.0); }}\n            return c;\n        }}\n", f(0), f(1), f(2)));
+            }
+        }
+        s.push_str("        default: { return vec3f(1.0); }\n    }\n}\n");
         Ok(s)
     }
 }
@@ -337,7 +358,7 @@ impl<'a> MatBuilder<'a> {
     }
 
     /// The pattern record of modifier `p` (brightfunc or colorfunc), `PATW` words:
-    /// 0 number of functions (1 or 3), 1..3 function numbers, 4 real arguments,
+    /// 0 function set (`pat_value` case), 1..3 function numbers, 4 real arguments,
     /// 5 their first word in the OFF_PARG section, 6 scale `sca`, 8..16 the
     /// world-to-function matrix `m[i][j]` at 8+3i+j, 17..19 its translation for
     /// rebased points (`C·m + t`), 20..22 the translation `t` itself. The
@@ -352,11 +373,17 @@ impl<'a> MatBuilder<'a> {
         };
         let file = o.sargs.get(ff).cloned().unwrap_or_default();
         let mut r = [0u32; PATW];
-        r[0] = nfun as u32;
+        let mut set = [nfun as u32, 0, 0, 0];
         for k in 0..nfun {
             let src = o.sargs.get(k).cloned().unwrap_or_default();
             r[1 + k] = self.function(p, &file, &src, &f.exprs[k], f.fargs.len())?;
+            set[1 + k] = r[1 + k];
         }
+        r[0] = match self.funcs.sets.iter().position(|s| *s == set) {
+            Some(i) => i as u32,
+            None => { self.funcs.sets.push(set); self.funcs.sets.len() as u32 - 1 }
+        };
+        self.funcs.most_args = self.funcs.most_args.max(f.fargs.len());
         r[4] = f.fargs.len() as u32;
         r[5] = self.pargs.len() as u32;
         for &a in &f.fargs { self.pargs.push(fb(a)); }
@@ -373,8 +400,7 @@ impl<'a> MatBuilder<'a> {
     }
 
     /// Resolve a surface modifier into a GPU material (NONE = void): the first
-    /// material of the chain and every pattern before and after it (their values
-    /// multiply, `raytexture`).
+    /// material of the chain and the pattern before or after it (`raytexture`).
     fn resolve(&mut self, m0: u32) -> Result<u32, GpuError> {
         if m0 == NONE { return Ok(NONE); }
         let mut pats = Vec::new();
@@ -387,6 +413,8 @@ impl<'a> MatBuilder<'a> {
             if md.is_material() {
                 if mat == NONE { mat = m; } else { break; }
             } else {
+                // one pattern per material (the kernel evaluates one, straight-line)
+                if !pats.is_empty() { return Err(GpuError::Unsupported(format!("more than one pattern on {} ({} and {})", self.name(m0), self.name(pats[0]), self.name(m)))); }
                 pats.push(m);
             }
             m = md.omod;

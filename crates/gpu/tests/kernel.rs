@@ -2,14 +2,16 @@
 use candela_gpu::pack::{Features, Packed};
 use candela_gpu::shader::{generate, KernelOpts};
 
-/// A `pat_call` module as pack.rs builds it, for two expressions of a cal library.
+/// A pattern module as pack.rs builds it (generated functions, `pat_args`,
+/// `pat_value` with a brightfunc and a colorfunc set).
 fn pattern_module() -> String {
     let mut lib = candela_cal::CalLibrary::new();
     let a = lib.compile("if(sin(Px*3)-.2, arg(1), Dz*.5)", None).expect("compile");
     let b = lib.compile("select(floor(Py)+1, 0.2, 0.9, 0.4)", None).expect("compile");
     let code = candela_cal::wgsl::generate(&lib, &[("patf0", &a), ("patf1", &b)]).expect("generate");
     let mut s = code.source;
-    s.push_str("fn pat_call(fi: u32, env: ptr<function, CalEnv>) -> f32 {\n    switch fi {\n        case 0u: { return patf0(env); }\n        case 1u: { return patf1(env); }\n        default: { return 0.0; }\n    }\n}\n");
+    s.push_str("fn pat_args(env: ptr<function, CalEnv>, base: u32, na: u32) {\n    (*env).nargs = na;\n    if (na > 0u) { (*env).arg[0] = bitcast<f32>(D[OFF_PARG + base]); }\n}\n");
+    s.push_str("fn pat_value(ps: u32, env: ptr<function, CalEnv>) -> vec3f {\n    switch ps {\n        case 0u: { return vec3f(patf0(env)); }\n        case 1u: { return vec3f(patf0(env), patf1(env), patf1(env)); }\n        default: { return vec3f(1.0); }\n    }\n}\n");
     s
 }
 
@@ -24,7 +26,7 @@ fn compiles_with_all_features() {
         glass: true, dielectric: true, calpat: true };
     pk.calpat = pattern_module();
     let src = generate(&pk, &KernelOpts { bench: true, ..KernelOpts::default() });
-    assert!(src.contains("fn pat_call(") && src.contains("fn pat_env("), "pattern functions missing from the kernel");
+    assert!(src.contains("fn pat_value(") && src.contains("fn pat_env("), "pattern functions missing from the kernel");
     let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
     let _m = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("all"), source: wgpu::ShaderSource::Wgsl(src.into()) });
     if let Some(e) = pollster::block_on(scope.pop()) { panic!("{e}"); }
