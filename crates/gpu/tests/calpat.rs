@@ -150,7 +150,8 @@ fn floor_points() -> Vec<(f64, f64, usize)> {
             let (fx, fy) = stripe_space(x, y);
             let t = fx / 0.5;
             let fr = t - t.floor();
-            if !(0.2..=0.8).contains(&fr) || (fy - 1.0).abs() < 0.1 { continue; }
+            // (x = 0.3: below the lamp's centre, where dirbr's if(Dx, ..) jumps)
+            if !(0.2..=0.8).contains(&fr) || (fy - 1.0).abs() < 0.1 || (x - 0.3).abs() < 0.05 { continue; }
             let b = t.floor();
             let sel = (b - 3.0 * (b / 3.0).floor()) as usize + 1;
             v.push((x, y, sel));
@@ -187,8 +188,9 @@ fn calpat_gpu_vs_cpu() {
     let Some(g) = gpu(&rd) else { return };
     let cpu = CpuBackend::new(&rd);
 
-    // irradiance sensors on the floor (-I): the lamp's and the sky's brightfuncs
-    let sensors: Vec<(DVec3, DVec3)> = (0..12).map(|k| (DVec3::new(-2.7 + 0.5 * k as f64, 0.3 - 0.2 * k as f64, 0.01), DVec3::Z)).collect();
+    // irradiance sensors on the floor (-I): the lamp's brightfunc (sensors kept off x = 0.3,
+    // below the lamp's centre, where Dx = 0 and dirbr's if() jumps)
+    let sensors: Vec<(DVec3, DVec3)> = (0..12).map(|k| (DVec3::new(-2.65 + 0.5 * k as f64, 0.3 - 0.2 * k as f64, 0.01), DVec3::Z)).collect();
     let sr = prim(&sensors);
     let (gi, ci) = (run(&g, &sr, TraceMode::IrradianceAtOrigin), run(&cpu, &sr, TraceMode::IrradianceAtOrigin));
     compare("irradiance sensors", &gi, &ci);
@@ -219,7 +221,8 @@ fn calpat_gpu_vs_cpu() {
 
     // the lamp seen from several directions: 10 * dirbr(D)
     let lamp = DVec3::new(0.3, -0.2, 3.0);
-    let dirs = [DVec3::new(-1.0, 0.0, 0.0), DVec3::new(0.0, 1.0, 0.0), DVec3::new(0.6, -0.8, 0.0), DVec3::new(0.0, -1.0, 0.0),
+    // (away from Dx = 0, where dirbr's if() jumps)
+    let dirs = [DVec3::new(-1.0, 0.0, 0.0), DVec3::new(-0.1, 1.0, 0.0), DVec3::new(0.6, -0.8, 0.0), DVec3::new(-0.1, -1.0, 0.1),
         DVec3::new(1.0, 0.2, -0.7), DVec3::new(-0.3, 0.4, -1.0)];
     let lr = prim(&dirs.iter().map(|&d| (lamp - d.normalize() * 2.0, d)).collect::<Vec<_>>());
     let (gl, cl) = (run(&g, &lr, TraceMode::Value), run(&cpu, &lr, TraceMode::Value));
