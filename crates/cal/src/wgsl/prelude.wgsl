@@ -151,16 +151,21 @@ fn cal_m_erfc(x: f32) -> f32 {
     return cal_m_erfc_pos(x);
 }
 
+/// x^n for |n| <= 64 (cal_pow's integer case): square-and-multiply over 7 bits,
+/// unrolled (the products are those of the loop form, in the same order). No loop:
+/// llvmpipe runs every loop a SIMD group reaches at least once, masked lanes or not,
+/// and counts it against its 65535-iteration limit per invocation.
 fn cal_ipow(x: f32, n: i32) -> f32 {
+    let e = abs(n);
     var b = x;
-    var e = abs(n);
     var r = 1.0;
-    loop {
-        if ((e & 1) != 0) { r = r * b; }
-        e = e >> 1u;
-        if (e == 0) { break; }
-        b = b * b;
-    }
+    if ((e & 1) != 0) { r = r * b; }
+    if (e >= 2) { b = b * b; if ((e & 2) != 0) { r = r * b; } }
+    if (e >= 4) { b = b * b; if ((e & 4) != 0) { r = r * b; } }
+    if (e >= 8) { b = b * b; if ((e & 8) != 0) { r = r * b; } }
+    if (e >= 16) { b = b * b; if ((e & 16) != 0) { r = r * b; } }
+    if (e >= 32) { b = b * b; if ((e & 32) != 0) { r = r * b; } }
+    if (e >= 64) { b = b * b; if ((e & 64) != 0) { r = r * b; } }
     if (n < 0) { return 1.0 / r; }
     return r;
 }
