@@ -33,6 +33,8 @@ dirbr = arg(1) + arg(2) * Dz * Dz + arg(3) * if(Dx, Dx, -Dy);
 skybr2 = arg(1) + arg(2) * if(Dx, Dx, 0) + if(Dz, Dz, 0);
 fact(n) = if(n - 1, n * fact(n - 1), 1);
 recpat = fact(floor(Px) + 3) / 6;
+chk = 1 + 0.01*T + 0.2*Nz + 0.05*Rdot + 0.1*S + 0.01*Tx + 0.02*Ty + 0.03*Tz + 0.1*Ix + 0.05*Jy + 0.07*Kz
+    + 0.04*Iy + 0.03*Kx + 0.01*Ts + 0.02*Dx + 0.01*Py;
 ";
 
 const SCENE: &str = "
@@ -109,11 +111,71 @@ sun source sunsrc
 4 0 0 1 1
 ";
 
-/// Write the scene and stripes.cal into a fresh directory; a renderer for it.
-fn renderer(tag: &str, scene: &str) -> Renderer {
+/// The instanced octree of [`INSTANCED`] (`oconv -f`): a floor whose plastic is
+/// modified by `chk` (every channel) under `-rx 20 -s 0.7 -t 0.1 0.2 0.3`.
+const INNER: &str = "
+void brightfunc chb
+10 chk stripes.cal -rx 20 -s 0.7 -t 0.1 0.2 0.3
+0
+0
+
+chb plastic floormat
+0
+0
+5 0.8 0.8 0.8 0 0
+
+floormat polygon floor
+0
+0
+12 -5 -5 0  5 -5 0  5 5 0  -5 5 0
+";
+
+/// The floor of [`INNER`] instanced under `-rz 30 -t 1 0.5 0.2`, a lamp modified by
+/// `chk` under `-rz 50` (source potentials), a plain wall.
+const INSTANCED: &str = "
+void instance inst
+7 inner.oct -rz 30 -t 1 0.5 0.2
+0
+0
+
+void brightfunc lchk
+4 chk stripes.cal -rz 50
+0
+0
+
+lchk light lamp
+0
+0
+3 10 10 10
+
+lamp sphere bulb
+0
+0
+4 0.3 -0.2 3 0.25
+
+void plastic grey
+0
+0
+5 .5 .5 .5 0 0
+
+grey polygon wall
+0
+0
+12 -5 4 0  5 4 0  5 4 4  -5 4 4
+";
+
+fn scene_dir(tag: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("candela-calpat-{}-{tag}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(dir.join("stripes.cal"), CAL).unwrap();
+    dir
+}
+
+/// Write the scene and stripes.cal into a fresh directory; a renderer for it.
+fn renderer(tag: &str, scene: &str) -> Renderer { renderer_in(&scene_dir(tag), scene) }
+
+/// A renderer for `scene` written into `dir`.
+fn renderer_in(dir: &std::path::Path, scene: &str) -> Renderer {
     let file = dir.join("scene.rad");
     std::fs::write(&file, scene).unwrap();
     let radlib = common::corpus().join("radlib");
@@ -264,5 +326,51 @@ fn calpat_recursion_refused() {
         Err(e) => panic!("wrong error: {e}"),
         Ok(_) => panic!("a recursive pattern function was packed for the GPU"),
     }
-    let _ = PathBuf::new();
+}
+
+/// Radiance's oconv (PATH, or the pyradiance install named in /work/radenv.sh).
+fn oconv() -> Option<PathBuf> {
+    let mut dirs: Vec<PathBuf> = std::env::var("PATH").unwrap_or_default().split(':').map(PathBuf::from).collect();
+    if let Ok(env) = std::fs::read_to_string("/work/radenv.sh") {
+        for part in env.split_whitespace() {
+            if let Some(p) = part.strip_prefix("PATH=") { dirs.extend(p.split(':').map(PathBuf::from)); }
+        }
+    }
+    dirs.into_iter().map(|d| d.join("oconv")).find(|p| p.is_file())
+}
+
+/// Patterns inside an instance (the instance's inverse transform, then the
+/// pattern's) and on a light source, with every channel of func.rs: GPU vs CPU
+/// at -ab 0 within 1e-4, and the pattern changes the values.
+#[test]
+fn calpat_instance_all_channels() {
+    let Some(oc) = oconv() else { eprintln!("skipped: no oconv"); println!("skipped: no oconv"); return; };
+    if !common::gpu_ok() { return; }
+    let build = |tag: &str, chk_one: bool| {
+        let dir = scene_dir(tag);
+        if chk_one {
+            std::fs::write(dir.join("stripes.cal"), CAL.replace("chk = 1 + 0.01*T", "chk = 1 + 0*T")).unwrap();
+        }
+        std::fs::write(dir.join("inner.rad"), INNER).unwrap();
+        let oct = std::process::Command::new(&oc).arg("-f").arg("inner.rad").current_dir(&dir).output().expect("oconv");
+        assert!(oct.status.success(), "oconv: {}", String::from_utf8_lossy(&oct.stderr));
+        std::fs::write(dir.join("inner.oct"), oct.stdout).unwrap();
+        renderer_in(&dir, INSTANCED)
+    };
+    let rd = build("inst", false);
+    let g = gpu(&rd).unwrap();
+    let cpu = CpuBackend::new(&rd);
+    let mut rng = candela_render::rng::Rng::for_ray(3, 0);
+    let mut rays = Vec::new();
+    for _ in 0..30 { rays.push((DVec3::new(6.0 * rng.f64() - 3.0, 6.0 * rng.f64() - 3.0, 2.5), -DVec3::Z)); }
+    for _ in 0..10 { rays.push((DVec3::new(6.0 * rng.f64() - 3.0, 0.0, 1.5), DVec3::new(0.0, 1.0, 0.1))); }
+    let pr = prim(&rays);
+    let (gv, cv) = (run(&g, &pr, TraceMode::Value), run(&cpu, &pr, TraceMode::Value));
+    compare("instance + lamp, all channels", &gv, &cv);
+    // the same scene with the channel terms multiplied by 0 (chk = 1 + 0*T + ... is not 1:
+    // only the T term goes; enough to see that the pattern's value reaches the result)
+    let rd1 = build("inst1", true);
+    let c1 = run(&CpuBackend::new(&rd1), &pr, TraceMode::Value);
+    let moved = cv.iter().zip(&c1).filter(|(a, b)| rel(a.value, b.value) > 1e-3).count();
+    assert!(moved >= 30, "the T term changed only {moved} of {} values", cv.len());
 }
