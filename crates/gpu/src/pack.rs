@@ -72,8 +72,8 @@ pub struct Packed {
     pub nsrc: u32,
     /// Global surface index of each geometry's first surface.
     pub surf_base: Vec<u32>,
-    /// The scene's pattern functions in WGSL (candela_cal::wgsl) plus `pat_call`, the
-    /// dispatcher by function number; empty without patterns. See [`PatFuncs`].
+    /// The scene's pattern functions in WGSL (candela_cal::wgsl) plus `pat_args` and
+    /// `pat_value` (by function set); empty without patterns. See `PatFuncs`.
     pub calpat: String,
 }
 
@@ -252,7 +252,7 @@ pub fn pack_geometry(world: &World) -> Result<Packed, GpuError> {
     Ok(Packed { nodes, data: b.d, off, feat, centre: c, size, nsrc: 0, surf_base, calpat: String::new() })
 }
 
-/// Key of a GPU material: the material modifier and the patterns applied with it.
+/// Key of a GPU material: the material modifier and the pattern applied with it (none or one).
 type MatKey = (u32, Vec<u32>);
 
 /// Words per pattern record (see [`MatBuilder::pattern`]).
@@ -341,12 +341,12 @@ impl<'a> MatBuilder<'a> {
         let i = self.funcs.items.len() as u32;
         let wname = format!("patf{i}");
         let max_args = (nargs as u32).max(32);
-        candela_cal::wgsl::generate_with(&self.rd.cal, &[(wname.as_str(), e)], &cal_opts(max_args)).map_err(|err| {
+        // generated alone first, so that a refusal names this modifier, function and file
+        let code = candela_cal::wgsl::generate_with(&self.rd.cal, &[(wname.as_str(), e)], &cal_opts(max_args)).map_err(|err| {
             GpuError::Unsupported(format!("{}: function \"{src}\" of {file}: cannot be compiled for the GPU ({err})", self.name(p)))
         })?;
         if self.rd.world.geoms.iter().any(|g| g.smooth) {
             // Lu/Lv ($26, $27) are mesh uv coordinates, which the GPU does not interpolate
-            let code = candela_cal::wgsl::generate_with(&self.rd.cal, &[(wname.as_str(), e)], &cal_opts(max_args)).unwrap_or_default();
             if code.source.contains("(*env).chan[25]") || code.source.contains("(*env).chan[26]") {
                 return Err(GpuError::Unsupported(format!("{}: function \"{src}\" of {file} uses Lu/Lv (mesh uv) on a scene with uv meshes", self.name(p))));
             }
@@ -413,6 +413,9 @@ impl<'a> MatBuilder<'a> {
             if md.is_material() {
                 if mat == NONE { mat = m; } else { break; }
             } else {
+                if !matches!(md.kind, ModKind::Brightfunc(_) | ModKind::Colorfunc(_)) {
+                    return Err(GpuError::Unsupported(format!("{} (patterns on the GPU: brightfunc, colorfunc)", self.name(m))));
+                }
                 // one pattern per material (the kernel evaluates one, straight-line)
                 if !pats.is_empty() { return Err(GpuError::Unsupported(format!("more than one pattern on {} ({} and {})", self.name(m0), self.name(pats[0]), self.name(m)))); }
                 pats.push(m);

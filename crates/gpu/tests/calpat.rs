@@ -130,11 +130,11 @@ floormat polygon floor
 12 -5 -5 0  5 -5 0  5 5 0  -5 5 0
 ";
 
-/// The floor of [`INNER`] instanced under `-rz 30 -t 1 0.5 0.2`, a lamp modified by
+/// The floor of [`INNER`] instanced under `-rz 30 -s 1.2 -t 1 0.5 0.2`, a lamp modified by
 /// `chk` under `-rz 50` (source potentials), a plain wall.
 const INSTANCED: &str = "
 void instance inst
-7 inner.oct -rz 30 -t 1 0.5 0.2
+9 inner.oct -rz 30 -s 1.2 -t 1 0.5 0.2
 0
 0
 
