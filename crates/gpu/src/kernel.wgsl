@@ -623,7 +623,7 @@ const PATW: u32 = 24u;
 /// The channels function-file pattern `pi` sees for node `r` (func.rs `RayEnv::new`
 /// and `channel`): D, N, P, T, Rdot, S, Tx.., I.., J.., K.., Ts in function space
 /// (the instance's local frame first, then the pattern's transform), real arguments.
-fn pat_env(pi: u32, r: Node) -> CalEnv {
+fn ray_env(pi: u32, r: Node) -> CalEnv {
     var env: CalEnv;
     let b = OFF_PAT + PATW * pi;
     // m[i][*] (row i of the world-to-function matrix) at b+8+3i; as the columns
@@ -670,15 +670,15 @@ fn pat_env(pi: u32, r: Node) -> CalEnv {
 
 /// One pattern's factor for node `r` (`shade_one`, Brightfunc / Colorfunc arms).
 fn pattern(pi: u32, r: Node) -> vec3f {
-    var env = pat_env(pi, r);
+    var env = ray_env(pi, r);
     return pat_value(D[OFF_PAT + PATW * pi], &env);
 }
 //#endif
 
-/// `raytexture` of a material's pattern (pcol). Called from three places only
+/// `raytexture` (trace.rs): the factor (pcol) of material `mi`'s pattern for node `r`. Called from three places only
 /// (`rayshade_mat`, `srcvalue`, `shadow_trans`): each call site inlines every
 /// generated function.
-fn mat_pcol(mi: u32, r: Node) -> vec3f {
+fn raytexture(mi: u32, r: Node) -> vec3f {
     var pc = vec3f(1.0);
 //#if CALPAT
     let pi = D[OFF_MAT + 16u * mi + 1u];
@@ -974,7 +974,7 @@ fn srcvalue(sn: u32, org: vec3f, dir: vec3f, db: f32) -> vec3f {
         if (-dot(dir, h.n) < 0.0) { return vec3f(0.0); }   // back of the emitter
         sr.rop = org + dir * h.t; sr.ron = h.n; sr.rod = -dot(dir, h.n); sr.rot = h.t;
     }
-    return mcol(mi) * mat_pcol(mi, sr);
+    return mcol(mi) * raytexture(mi, sr);
 }
 
 /// Transmission along a shadow ray toward source `sn` (the shadow branch of
@@ -1009,10 +1009,10 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, 
         // this segment's hit as the CPU's shadow child sees it (before any flip)
         let hn = pat_node(org, dir, p, h.normal, h.rod, h.t, db + sd, sd, h.inst);
         sd += h.t;
-        // the pattern of a material that may transmit (one call site: see mat_pcol);
+        // the pattern of a material that may transmit (one call site: see raytexture);
         // evaluated even where the CPU returns before raytexture (no side effects)
         var pcs = vec3f(1.0);
-        if (mt == M_NORMAL || mt == M_GLASS || mt == M_DIELECTRIC) { pcs = mat_pcol(mi, hn); }
+        if (mt == M_NORMAL || mt == M_GLASS || mt == M_DIELECTRIC) { pcs = raytexture(mi, hn); }
         if (mt == M_VOID) {
         } else if (mt == M_NORMAL) {
             let mf = D[OFF_MAT + 16u * mi + 2u];
@@ -1551,7 +1551,7 @@ fn rayshade(r: Node, m: u32) { rayshade_mat(r, mat_of(m)); }
 fn rayshade_mat(r: Node, mi: u32) {
     let mt = mtype(mi);
     var pc = vec3f(1.0);
-    if (mt != M_VOID) { pc = mat_pcol(mi, r); }
+    if (mt != M_VOID) { pc = raytexture(mi, r); }
     switch mt {
         case 0u: { raytrans(r); }
 //#if NORMAL

@@ -26,7 +26,7 @@ fn compiles_with_all_features() {
         glass: true, dielectric: true, calpat: true };
     pk.calpat = pattern_module();
     let src = generate(&pk, &KernelOpts { bench: true, ..KernelOpts::default() });
-    assert!(src.contains("fn pat_value(") && src.contains("fn pat_env("), "pattern functions missing from the kernel");
+    assert!(src.contains("fn pat_value(") && src.contains("fn ray_env("), "pattern functions missing from the kernel");
     let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
     let _m = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("all"), source: wgpu::ShaderSource::Wgsl(src.into()) });
     if let Some(e) = pollster::block_on(scope.pop()) { panic!("{e}"); }
