@@ -677,7 +677,8 @@ fn pattern(pi: u32, r: Node) -> vec3f {
 
 /// `raytexture` (trace.rs): the factor (pcol) of material `mi`'s pattern for node `r`. Called from three places only
 /// (`rayshade_mat`, `srcvalue`, `shadow_trans`): each call site inlines every
-/// generated function.
+/// generated function, so the last two are compiled only where the scene needs them
+/// (CALPAT_SRC: a sampled source has a pattern; CALPAT_SHADOW: a patterned material transmits).
 fn raytexture(mi: u32, r: Node) -> vec3f {
     var pc = vec3f(1.0);
 //#if CALPAT
@@ -974,7 +975,10 @@ fn srcvalue(sn: u32, org: vec3f, dir: vec3f, db: f32) -> vec3f {
         if (-dot(dir, h.n) < 0.0) { return vec3f(0.0); }   // back of the emitter
         sr.rop = org + dir * h.t; sr.ron = h.n; sr.rod = -dot(dir, h.n); sr.rot = h.t;
     }
+//#if CALPAT_SRC
     return mcol(mi) * raytexture(mi, sr);
+//#endif
+    return mcol(mi);
 }
 
 /// Transmission along a shadow ray toward source `sn` (the shadow branch of
@@ -1012,7 +1016,9 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, 
         // the pattern of a material that may transmit (one call site: see raytexture);
         // evaluated even where the CPU returns before raytexture (no side effects)
         var pcs = vec3f(1.0);
+//#if CALPAT_SHADOW
         if (mt == M_NORMAL || mt == M_GLASS || mt == M_DIELECTRIC) { pcs = raytexture(mi, hn); }
+//#endif
         if (mt == M_VOID) {
         } else if (mt == M_NORMAL) {
             let mf = D[OFF_MAT + 16u * mi + 2u];

@@ -12,7 +12,7 @@
 
 use candela_geom::{SurfKind, World, FLAG_MATERIAL, FLAG_TRANSPARENT, NONE};
 use candela_render::modifiers::{Alt, ModKind};
-use candela_render::source::{SCYL, SDISTANT, SSPOT, SVIRTUAL};
+use candela_render::source::{SCYL, SDISTANT, SSKIP, SSPOT, SVIRTUAL};
 use candela_render::Renderer;
 use candela_scene::{ObjType, Xform};
 use glam::DVec3;
@@ -55,6 +55,11 @@ pub struct Features {
     pub dielectric: bool,
     /// Function-file patterns (brightfunc/colorfunc): generated WGSL in [`Packed::calpat`].
     pub calpat: bool,
+    /// A patterned material may transmit shadow rays (plastic/metal with trans, glass,
+    /// dielectric): `shadow_trans` evaluates patterns.
+    pub calpat_shadow: bool,
+    /// A directly sampled source (not SSKIP) has a pattern: `srcvalue` evaluates patterns.
+    pub calpat_src: bool,
 }
 
 /// Everything the kernels read.
@@ -529,6 +534,8 @@ pub fn pack_render(rd: &Renderer) -> Result<Packed, GpuError> {
         r[22] = match mk { Some(ModKind::Illum { alt, .. }) => !matches!(alt, Alt::Mod(_)) as u32, Some(_) => 0, None => 1 };
         r[23] = matches!(rd.mods.get(s.mat).map(|m| m.otype), Some(ObjType::Illum) | Some(ObjType::Glow)) as u32;
         r[24] = om;
+        // each raytexture call site inlines every generated function: keep only those needed
+        if gm != NONE && mb.mats[gm as usize][1] != NONE && s.flags & SSKIP == 0 { mb.feat.calpat_src = true; }
         src.push(r);
     }
     let mut d = std::mem::take(&mut pk.data);
@@ -544,6 +551,7 @@ pub fn pack_render(rd: &Renderer) -> Result<Packed, GpuError> {
     pk.calpat = mb.funcs.module(rd)?;
     pk.data = d;
     pk.nsrc = src.len() as u32;
+    mb.feat.calpat_shadow = mb.mats.iter().any(|m| m[1] != NONE && match m[0] { 1 => m[2] & 2 != 0, 2 | 3 => true, _ => false });
     pk.feat = mb.feat;
     Ok(pk)
 }

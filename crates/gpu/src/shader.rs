@@ -51,7 +51,7 @@ pub fn generate(pk: &Packed, o: &KernelOpts) -> String {
     let on = |n: &str| match n {
         "POLY" => f.poly, "SPHERE" => f.sphere, "CONE" => f.cone, "RING" => f.ring, "MESH" => f.mesh,
         "INST" => f.inst, "NORMAL" => f.normal, "GLASS" => f.glass, "DIELECTRIC" => f.dielectric,
-        "CALPAT" => f.calpat, "RENDER" => o.render, "BENCH" => o.bench,
+        "CALPAT" => f.calpat, "CALPAT_SHADOW" => f.calpat && f.calpat_shadow, "CALPAT_SRC" => f.calpat && f.calpat_src, "RENDER" => o.render, "BENCH" => o.bench,
         _ => false,
     };
     let off = &pk.off;

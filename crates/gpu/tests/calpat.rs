@@ -3,6 +3,8 @@
 //! A small scene written here with its own `stripes.cal`:
 //! * a floor of plastic modified by a `colorfunc` of stripes in Px with a
 //!   `floor`/`select` band index and an `if` on Py, under a `-rz 20 -s 1.5` transform;
+//! * a glass pane with the same colorfunc between the lamp and some sensors (shadow rays
+//!   through a patterned material);
 //! * a spherical `light` modified by a `brightfunc` of Dx/Dy/Dz and arg(1..3);
 //! * a sky: `glow` + `source` modified by a `brightfunc` of Dx/Dz under `-rz 30`
 //!   (the miss path and distant-source potentials).
@@ -52,6 +54,16 @@ floormat polygon floor
 0
 0
 12 -5 -5 0  5 -5 0  5 5 0  -5 5 0
+
+stripes glass panemat
+0
+0
+3 0.9 0.9 0.9
+
+panemat polygon pane
+0
+0
+12 0.5 -3 1  3.5 -3 1  3.5 -0.8 1  0.5 -0.8 1
 
 void brightfunc lampbr
 2 dirbr stripes.cal
@@ -257,6 +269,9 @@ fn calpat_gpu_vs_cpu() {
     let (gi, ci) = (run(&g, &sr, TraceMode::IrradianceAtOrigin), run(&cpu, &sr, TraceMode::IrradianceAtOrigin));
     compare("irradiance sensors", &gi, &ci);
     assert!(ci.iter().all(|t| t.value.x > 0.0), "sensors see no light");
+    // the lamp is grey: colour comes only through the striped glass pane
+    let tinted = gi.iter().filter(|t| (t.value.x / t.value.y - 1.0).abs() > 0.05).count();
+    assert!(tinted >= 2, "only {tinted} sensors see the lamp through the striped pane");
 
     // radiance of the floor seen from above: the colorfunc
     let pts = floor_points();

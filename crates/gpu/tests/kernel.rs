@@ -23,7 +23,7 @@ fn compiles_with_all_features() {
     };
     let mut pk = Packed::default();
     pk.feat = Features { poly: true, sphere: true, cone: true, ring: true, mesh: true, inst: true, normal: true,
-        glass: true, dielectric: true, calpat: true };
+        glass: true, dielectric: true, calpat: true, calpat_shadow: true, calpat_src: true };
     pk.calpat = pattern_module();
     let src = generate(&pk, &KernelOpts { bench: true, ..KernelOpts::default() });
     assert!(src.contains("fn pat_value(") && src.contains("fn ray_env("), "pattern functions missing from the kernel");
