@@ -359,6 +359,8 @@ fn oconv() -> Option<PathBuf> {
 /// at -ab 0 within 1e-4, and the pattern changes the values.
 #[test]
 fn calpat_instance_all_channels() {
+    // ~105 s of lavapipe kernel compile with a cold shader cache: not in the default set
+    if !common::gate("calpat_instance_all_channels", true) { return; }
     let Some(oc) = oconv() else { eprintln!("skipped: no oconv"); println!("skipped: no oconv"); return; };
     if !common::gpu_ok() { return; }
     let build = |tag: &str, chk_one: bool| {
