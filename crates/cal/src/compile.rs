@@ -89,6 +89,8 @@ pub(crate) struct Program {
     pub msgs: Vec<String>,
     pub checked: bool,
     pub rt: bool,
+    /// Evaluation form of `nodes` (see [`lower`]).
+    pub code: Vec<E>,
 }
 
 pub(crate) const EDOM: u8 = 1;
@@ -261,6 +263,7 @@ impl<'a> Compiler<'a> {
             let b = self.prog.funcs[f].body;
             self.prog.funcs[f].depth = self.prog.depth.get(b as usize).copied().unwrap_or(1);
         }
+        self.prog.code = lower(&self.prog);
         self.prog
     }
 
@@ -586,30 +589,228 @@ impl<'a> Compiler<'a> {
     }
 }
 
+// ---------------------------------------------------------------- lowering
+
+/// Evaluation form of a node, at the same index as in [`Program::nodes`]:
+/// cached variables and inlined arguments that are evaluated at most once per
+/// evaluation are replaced by (a copy of) their body, and common shapes with
+/// constant operands are specialised. Evaluation order, values and `errno`
+/// effects are exactly those of the [`Node`] tree.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum E {
+    Num(f64),
+    RNum(f64),
+    Chan(u32),
+    Var(u32, NodeId),
+    Local(u32, NodeId),
+    Param(u32),
+    Input(u32),
+    /// `arg(k)` with a constant argument, already converted like `c_int(k + .5)`.
+    ArgK(i32),
+    Neg(NodeId),
+    Add(NodeId, NodeId),
+    /// `a + k`
+    AddK(NodeId, f64),
+    /// `k + b`
+    KAdd(f64, NodeId),
+    Sub(NodeId, NodeId),
+    SubK(NodeId, f64),
+    KSub(f64, NodeId),
+    Mul(NodeId, NodeId),
+    MulK(NodeId, f64),
+    KMul(f64, NodeId),
+    /// `$c * b`
+    CMul(u32, NodeId),
+    Div(NodeId, NodeId),
+    /// `a / k` with `k` neither zero nor NaN.
+    DivK(NodeId, f64),
+    Pow(NodeId, NodeId),
+    /// `a ^ k`
+    PowK(NodeId, f64),
+    Un(LibFn, NodeId),
+    If(NodeId, NodeId, NodeId),
+    Atan2(NodeId, NodeId),
+    Wrap(NodeId),
+    Select(u32, u32),
+    Min(u32, u32),
+    Max(u32, u32),
+    Noise(LibFn, u32),
+    Arg(NodeId),
+    SourceCorr(NodeId, NodeId),
+    SourceAngle(bool, NodeId),
+    In(NodeId),
+    Call(u32, u32),
+    Fatal(u32),
+}
+
+/// Upper bound (0, 1 or 2 = many) of how often each node can be evaluated in
+/// one evaluation of all roots.
+fn multiplicity(prog: &Program) -> Vec<u8> {
+    let mut m = vec![0u8; prog.nodes.len()];
+    let mut work: Vec<(NodeId, u8)> = prog.roots.iter().map(|&r| (r, 1)).collect();
+    while let Some((id, add)) = work.pop() {
+        let Some(&old) = m.get(id as usize) else { continue };
+        let new = (old + add).min(2);
+        if new == old {
+            continue;
+        }
+        m[id as usize] = new;
+        let delta = new - old;
+        let pool = |s: u32, n: u32| prog.pool.get(s as usize..(s + n) as usize).unwrap_or(&[]);
+        match prog.nodes[id as usize] {
+            Node::Num(_) | Node::RNum(_) | Node::Chan(_) | Node::Param(_) | Node::Input(_) | Node::Fatal(_) => {}
+            // the body of a cached global runs at most once per evaluation
+            Node::Var(_, body) => {
+                if old == 0 {
+                    work.push((body, 1));
+                }
+            }
+            // frame-local caches: conservatively as often as the reference
+            Node::Local(_, a) | Node::Neg(a) | Node::Un(_, a) | Node::Wrap(a) | Node::Arg(a) | Node::In(a) => {
+                work.push((a, delta))
+            }
+            Node::SourceAngle(_, a) => work.push((a, delta)),
+            Node::Add(a, b)
+            | Node::Sub(a, b)
+            | Node::Mul(a, b)
+            | Node::Div(a, b)
+            | Node::Pow(a, b)
+            | Node::Atan2(a, b)
+            | Node::SourceCorr(a, b) => {
+                work.push((a, delta));
+                work.push((b, delta));
+            }
+            Node::If(a, b, c) => {
+                work.push((a, delta));
+                work.push((b, delta));
+                work.push((c, delta));
+            }
+            Node::Select(s, n) | Node::Min(s, n) | Node::Max(s, n) => {
+                work.extend(pool(s, n).iter().map(|&a| (a, delta)))
+            }
+            Node::Noise(_, s) => work.extend(pool(s, 3).iter().map(|&a| (a, delta))),
+            // anything below an out-of-line call may run many times
+            Node::Call(f, s) => {
+                if let Some(fun) = prog.funcs.get(f as usize) {
+                    work.extend(pool(s, fun.nparams).iter().map(|&a| (a, 2)));
+                    work.push((fun.body, 2));
+                }
+            }
+        }
+    }
+    m
+}
+
+/// Build [`Program::code`] from [`Program::nodes`].
+pub(crate) fn lower(prog: &Program) -> Vec<E> {
+    let m = multiplicity(prog);
+    let n = prog.nodes.len();
+    // follow single-use caches to the node that does the work
+    let resolve = |mut id: NodeId| -> NodeId {
+        for _ in 0..n {
+            match prog.nodes.get(id as usize) {
+                Some(Node::Var(_, b)) | Some(Node::Local(_, b)) if m[id as usize] <= 1 => id = *b,
+                _ => break,
+            }
+        }
+        id
+    };
+    let num = |id: NodeId| match prog.nodes.get(resolve(id) as usize) {
+        Some(Node::Num(v)) => Some(*v),
+        _ => None,
+    };
+    let chan = |id: NodeId| match prog.nodes.get(resolve(id) as usize) {
+        Some(Node::Chan(c)) => Some(*c),
+        _ => None,
+    };
+    let mut code = Vec::with_capacity(n);
+    for id in 0..n as NodeId {
+        let r = resolve(id);
+        let e = match prog.nodes[r as usize] {
+            Node::Num(v) => E::Num(v),
+            Node::RNum(v) => E::RNum(v),
+            Node::Chan(c) => E::Chan(c),
+            Node::Var(k, b) => E::Var(k, resolve(b)),
+            Node::Local(k, b) => E::Local(k, resolve(b)),
+            Node::Param(i) => E::Param(i),
+            Node::Input(i) => E::Input(i),
+            Node::Neg(a) => E::Neg(resolve(a)),
+            Node::Add(a, b) => match (num(a), num(b)) {
+                (_, Some(k)) => E::AddK(resolve(a), k),
+                (Some(k), _) => E::KAdd(k, resolve(b)),
+                _ => E::Add(resolve(a), resolve(b)),
+            },
+            Node::Sub(a, b) => match (num(a), num(b)) {
+                (_, Some(k)) => E::SubK(resolve(a), k),
+                (Some(k), _) => E::KSub(k, resolve(b)),
+                _ => E::Sub(resolve(a), resolve(b)),
+            },
+            Node::Mul(a, b) => match (num(a), num(b), chan(a)) {
+                (_, Some(k), _) => E::MulK(resolve(a), k),
+                (Some(k), _, _) => E::KMul(k, resolve(b)),
+                (_, _, Some(c)) => E::CMul(c, resolve(b)),
+                _ => E::Mul(resolve(a), resolve(b)),
+            },
+            Node::Div(a, b) => match num(b) {
+                Some(k) if k != 0.0 && !k.is_nan() => E::DivK(resolve(a), k),
+                _ => E::Div(resolve(a), resolve(b)),
+            },
+            Node::Pow(a, b) => match num(b) {
+                Some(k) => E::PowK(resolve(a), k),
+                _ => E::Pow(resolve(a), resolve(b)),
+            },
+            Node::Un(l, a) => E::Un(l, resolve(a)),
+            Node::Atan2(a, b) => E::Atan2(resolve(a), resolve(b)),
+            Node::If(a, b, c) => E::If(resolve(a), resolve(b), resolve(c)),
+            Node::Wrap(a) => E::Wrap(resolve(a)),
+            Node::Select(s, k) => E::Select(s, k),
+            Node::Min(s, k) => E::Min(s, k),
+            Node::Max(s, k) => E::Max(s, k),
+            Node::Noise(l, s) => E::Noise(l, s),
+            Node::Arg(a) => match prog.nodes.get(resolve(a) as usize) {
+                // evaluating the constant has no effect (an RNum's errno reset
+                // is redone by arg() itself)
+                Some(Node::Num(v)) | Some(Node::RNum(v)) => E::ArgK(lib_fns::c_int(*v + 0.5)),
+                _ => E::Arg(resolve(a)),
+            },
+            Node::SourceCorr(a, b) => E::SourceCorr(resolve(a), resolve(b)),
+            Node::SourceAngle(p, a) => E::SourceAngle(p, resolve(a)),
+            Node::In(a) => E::In(resolve(a)),
+            Node::Call(f, s) => E::Call(f, s),
+            Node::Fatal(i) => E::Fatal(i),
+        };
+        code.push(e);
+    }
+    code
+}
+
 // ---------------------------------------------------------------- evaluation
 
-/// Reusable evaluation storage (variable caches and call frames).
+/// Reusable evaluation storage (variable caches and call frames): per slot the
+/// epoch it was computed in and its value.
 #[derive(Default, Debug)]
 pub(crate) struct EvalState {
-    vals: Vec<f64>,
-    marks: Vec<u32>,
+    slots: Vec<(u32, f64)>,
     epoch: u32,
 }
 
 impl EvalState {
+    pub(crate) const fn new() -> Self {
+        EvalState { slots: Vec::new(), epoch: 0 }
+    }
+
     /// Start a new evaluation (all cached variables become stale).
+    #[inline]
     pub(crate) fn begin(&mut self, prog: &Program) {
         self.epoch = self.epoch.wrapping_add(1);
         if self.epoch == 0 {
-            self.marks.iter_mut().for_each(|m| *m = 0);
+            self.slots.iter_mut().for_each(|m| m.0 = 0);
             self.epoch = 1;
         }
         let n = prog.nglobal as usize;
-        self.vals.truncate(n);
-        self.marks.truncate(n);
-        if self.vals.len() < n {
-            self.vals.resize(n, 0.0);
-            self.marks.resize(n, 0);
+        if self.slots.len() != n {
+            self.slots.truncate(n);
+            self.slots.resize(n, (0, 0.0));
         }
     }
 }
@@ -623,18 +824,14 @@ struct FrameRef<'f> {
 
 const GLOBAL: FrameRef<'static> = FrameRef { parent: None, args: &[], base: 0 };
 
-/// Outcome flags of an evaluation.
-pub(crate) struct Outcome {
-    pub errno: u8,
-    pub fatal: Option<String>,
-}
-
 pub(crate) struct Ctx<'a> {
     prog: &'a Program,
+    code: &'a [E],
     env: &'a dyn Env,
     inputs: &'a [f64],
     st: &'a mut EvalState,
     pub errno: u8,
+    checked: bool,
     fatal: u32,
     fatal_msg: Option<String>,
     depth: u32,
@@ -642,39 +839,63 @@ pub(crate) struct Ctx<'a> {
 }
 
 impl<'a> Ctx<'a> {
+    #[inline]
     pub(crate) fn new(prog: &'a Program, env: &'a dyn Env, inputs: &'a [f64], st: &'a mut EvalState) -> Self {
-        Ctx { prog, env, inputs, st, errno: 0, fatal: 0, fatal_msg: None, depth: 0, calls: 0 }
+        Ctx {
+            prog,
+            code: &prog.code,
+            env,
+            inputs,
+            st,
+            errno: 0,
+            checked: prog.checked,
+            fatal: 0,
+            fatal_msg: None,
+            depth: 0,
+            calls: 0,
+        }
     }
 
+    #[inline]
     pub(crate) fn root(&mut self, r: NodeId) -> f64 {
         let d = self.prog.depth.get(r as usize).copied().unwrap_or(0);
         self.depth = d;
-        // static depth bounds the stack needed by this root (variables included)
-        let need = (d as usize) * FRAME_BYTES + RED_ZONE;
         if d < 2000 {
             return self.ev(&GLOBAL, r);
         }
+        // static depth bounds the stack needed by this root (variables included)
+        let need = (d as usize) * FRAME_BYTES + RED_ZONE;
         stacker::maybe_grow(need, need.max(STACK_SEGMENT), || self.ev(&GLOBAL, r))
     }
 
-    pub(crate) fn outcome(&self) -> Outcome {
-        let fatal = if self.fatal != 0 {
+    /// The fatal error of the evaluation so far, if any.
+    #[inline]
+    pub(crate) fn fatal(&self) -> Option<String> {
+        if self.fatal == 0 && self.fatal_msg.is_none() {
+            return None;
+        }
+        self.fatal_slow()
+    }
+
+    #[cold]
+    fn fatal_slow(&self) -> Option<String> {
+        if self.fatal != 0 {
             Some(self.prog.msgs.get(self.fatal as usize - 1).cloned().unwrap_or_default())
         } else {
             self.fatal_msg.clone()
-        };
-        Outcome { errno: self.errno, fatal }
+        }
     }
 
+    #[cold]
     fn set_fatal(&mut self, m: &str) {
         if self.fatal == 0 && self.fatal_msg.is_none() {
             self.fatal_msg = Some(m.to_string());
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn lib_end(&mut self, v: f64) -> f64 {
-        if self.errno == 0 && self.prog.checked && !v.is_finite() {
+        if self.errno == 0 && self.checked && !v.is_finite() {
             self.errno = if v.is_nan() { EDOM } else { ERANGE };
         }
         if self.errno != 0 {
@@ -685,54 +906,61 @@ impl<'a> Ctx<'a> {
     }
 
     fn ev(&mut self, f: &FrameRef, id: NodeId) -> f64 {
-        let prog = self.prog;
-        match prog.nodes[id as usize] {
-            Node::Num(v) => v,
-            Node::RNum(v) => {
+        match self.code[id as usize] {
+            E::Num(v) => v,
+            E::RNum(v) => {
                 self.errno = 0;
                 v
             }
-            Node::Chan(c) => self.env.channel(c as usize),
-            Node::Var(k, body) => {
+            E::Chan(c) => self.env.channel(c as usize),
+            E::Var(k, body) => {
                 let k = k as usize;
-                if self.st.marks[k] == self.st.epoch {
-                    return self.st.vals[k];
+                let ep = self.st.epoch;
+                let s = self.st.slots[k];
+                if s.0 == ep {
+                    return s.1;
                 }
-                self.st.marks[k] = self.st.epoch;
+                self.st.slots[k].0 = ep;
                 let v = self.ev(&GLOBAL, body);
-                self.st.vals[k] = v;
+                self.st.slots[k].1 = v;
                 v
             }
-            Node::Local(k, def) => {
+            E::Local(k, def) => {
                 let k = f.base + k as usize;
-                if self.st.marks[k] == self.st.epoch {
-                    return self.st.vals[k];
+                let ep = self.st.epoch;
+                let s = self.st.slots[k];
+                if s.0 == ep {
+                    return s.1;
                 }
                 let v = self.ev(f, def);
-                self.st.vals[k] = v;
-                self.st.marks[k] = self.st.epoch;
+                self.st.slots[k] = (ep, v);
                 v
             }
-            Node::Param(i) => {
-                let k = f.base + i as usize;
-                if self.st.marks[k] == self.st.epoch {
-                    return self.st.vals[k];
-                }
-                let a = f.args[i as usize];
-                let v = match f.parent {
-                    Some(p) => self.ev(p, a),
-                    None => self.ev(&GLOBAL, a),
+            E::ArgK(n) => {
+                self.errno = 0;
+                let na = self.env.nargs();
+                let v = if n < 1 {
+                    na as f64
+                } else if n as usize > na {
+                    self.set_fatal(&format!("missing real argument {n}"));
+                    0.0
+                } else {
+                    self.env.arg(n as usize)
                 };
-                self.st.vals[k] = v;
-                self.st.marks[k] = self.st.epoch;
-                v
+                self.lib_end(v)
             }
-            Node::Input(i) => self.inputs.get(i as usize).copied().unwrap_or(0.0),
-            Node::Neg(a) => -self.ev(f, a),
-            Node::Add(a, b) => self.ev(f, a) + self.ev(f, b),
-            Node::Sub(a, b) => self.ev(f, a) - self.ev(f, b),
-            Node::Mul(a, b) => self.ev(f, a) * self.ev(f, b),
-            Node::Div(a, b) => {
+            E::Neg(a) => -self.ev(f, a),
+            E::Add(a, b) => self.ev(f, a) + self.ev(f, b),
+            E::AddK(a, k) => self.ev(f, a) + k,
+            E::KAdd(k, b) => k + self.ev(f, b),
+            E::Sub(a, b) => self.ev(f, a) - self.ev(f, b),
+            E::SubK(a, k) => self.ev(f, a) - k,
+            E::KSub(k, b) => k - self.ev(f, b),
+            E::Mul(a, b) => self.ev(f, a) * self.ev(f, b),
+            E::MulK(a, k) => self.ev(f, a) * k,
+            E::KMul(k, b) => k * self.ev(f, b),
+            E::CMul(c, b) => self.env.channel(c as usize) * self.ev(f, b),
+            E::Div(a, b) => {
                 // Radiance 6.0a (as built, fast-math): a zero or NaN denominator
                 // is a division by zero, and the denominator itself (0, -0 or
                 // NaN) is returned.
@@ -743,15 +971,14 @@ impl<'a> Ctx<'a> {
                 }
                 self.ev(f, a) / den
             }
-            Node::Pow(a, b) => {
-                // C evaluates pow()'s arguments right to left here
+            E::DivK(a, k) => self.ev(f, a) / k,
+            E::PowK(a, y) => {
                 self.errno = 0;
-                let y = self.ev(f, b);
                 let x = self.ev(f, a);
                 let d = x.powf(y);
                 self.lib_end(d)
             }
-            Node::Un(lib, a) => {
+            E::Un(lib, a) => {
                 self.errno = 0;
                 let x = self.ev(f, a);
                 let r = match lib {
@@ -768,6 +995,11 @@ impl<'a> Ctx<'a> {
                 };
                 self.lib_end(r)
             }
+            E::If(c, a, b) => {
+                self.errno = 0;
+                let v = if self.ev(f, c) > 0.0 { self.ev(f, a) } else { self.ev(f, b) };
+                self.lib_end(v)
+            }
             _ => self.ev_rare(f, id),
         }
     }
@@ -775,24 +1007,43 @@ impl<'a> Ctx<'a> {
     #[inline(never)]
     fn ev_rare(&mut self, f: &FrameRef, id: NodeId) -> f64 {
         let prog = self.prog;
-        match prog.nodes[id as usize] {
-            Node::Atan2(a, b) => {
+        match self.code[id as usize] {
+            E::Param(i) => {
+                let k = f.base + i as usize;
+                let ep = self.st.epoch;
+                let s = self.st.slots[k];
+                if s.0 == ep {
+                    return s.1;
+                }
+                let a = f.args[i as usize];
+                let v = match f.parent {
+                    Some(p) => self.ev(p, a),
+                    None => self.ev(&GLOBAL, a),
+                };
+                self.st.slots[k] = (ep, v);
+                v
+            }
+            E::Input(i) => self.inputs.get(i as usize).copied().unwrap_or(0.0),
+            E::Pow(a, b) => {
+                // C evaluates pow()'s arguments right to left here
+                self.errno = 0;
+                let y = self.ev(f, b);
+                let x = self.ev(f, a);
+                let d = x.powf(y);
+                self.lib_end(d)
+            }
+            E::Atan2(a, b) => {
                 self.errno = 0;
                 let x = self.ev(f, b);
                 let y = self.ev(f, a);
                 self.lib_end(y.atan2(x))
             }
-            Node::If(c, a, b) => {
-                self.errno = 0;
-                let v = if self.ev(f, c) > 0.0 { self.ev(f, a) } else { self.ev(f, b) };
-                self.lib_end(v)
-            }
-            Node::Wrap(a) => {
+            E::Wrap(a) => {
                 self.errno = 0;
                 let v = self.ev(f, a);
                 self.lib_end(v)
             }
-            Node::Select(s, n) => {
+            E::Select(s, n) => {
                 self.errno = 0;
                 let args = &prog.pool[s as usize..(s + n) as usize];
                 let a1 = self.ev(f, args[0]);
@@ -810,9 +1061,9 @@ impl<'a> Ctx<'a> {
                 };
                 self.lib_end(v)
             }
-            Node::Min(s, n) | Node::Max(s, n) => {
+            E::Min(s, n) | E::Max(s, n) => {
                 self.errno = 0;
-                let is_max = matches!(prog.nodes[id as usize], Node::Max(..));
+                let is_max = matches!(self.code[id as usize], E::Max(..));
                 let args = &prog.pool[s as usize..(s + n) as usize];
                 let mut m = self.ev(f, args[0]);
                 for &a in args[1..].iter().rev() {
@@ -821,7 +1072,7 @@ impl<'a> Ctx<'a> {
                 }
                 self.lib_end(m)
             }
-            Node::Noise(lib, s) => {
+            E::Noise(lib, s) => {
                 self.errno = 0;
                 let args = &prog.pool[s as usize..s as usize + 3];
                 let x = self.ev(f, args[0]);
@@ -830,7 +1081,7 @@ impl<'a> Ctx<'a> {
                 let v = lib_fns::noise_value(lib, x, y, z);
                 self.lib_end(v)
             }
-            Node::Arg(a) => {
+            E::Arg(a) => {
                 self.errno = 0;
                 let n = lib_fns::c_int(self.ev(f, a) + 0.5) as i64;
                 let na = self.env.nargs();
@@ -844,7 +1095,7 @@ impl<'a> Ctx<'a> {
                 };
                 self.lib_end(v)
             }
-            Node::In(a) => {
+            E::In(a) => {
                 self.errno = 0;
                 let n = lib_fns::c_int(self.ev(f, a) + 0.5) as i64;
                 let v = if n == 0 {
@@ -857,17 +1108,17 @@ impl<'a> Ctx<'a> {
                 };
                 self.lib_end(v)
             }
-            Node::SourceCorr(a, b) => {
+            E::SourceCorr(a, b) => {
                 self.errno = 0;
                 let v = self.source_corr(f, a, b);
                 self.lib_end(v)
             }
-            Node::SourceAngle(phi, a) => {
+            E::SourceAngle(phi, a) => {
                 self.errno = 0;
                 let v = self.source_angle(f, phi, a);
                 self.lib_end(v)
             }
-            Node::Call(fid, start) => {
+            E::Call(fid, start) => {
                 let fun = &prog.funcs[fid as usize];
                 let charge = fun.depth + prog.depth[id as usize];
                 self.calls += 1;
@@ -880,20 +1131,18 @@ impl<'a> Ctx<'a> {
                     return 0.0;
                 }
                 self.depth += charge;
-                let base = self.st.vals.len();
+                let base = self.st.slots.len();
                 let ns = fun.nslots as usize;
-                self.st.vals.resize(base + ns, 0.0);
-                self.st.marks.resize(base + ns, 0);
+                self.st.slots.resize(base + ns, (0, 0.0));
                 let args = &prog.pool[start as usize..(start + fun.nparams) as usize];
                 let child = FrameRef { parent: Some(f), args, base };
                 let need = charge as usize * FRAME_BYTES + RED_ZONE;
                 let v = stacker::maybe_grow(need, need.max(STACK_SEGMENT), || self.ev(&child, fun.body));
-                self.st.vals.truncate(base);
-                self.st.marks.truncate(base);
+                self.st.slots.truncate(base);
                 self.depth -= charge;
                 v
             }
-            Node::Fatal(m) => {
+            E::Fatal(m) => {
                 if self.fatal == 0 && self.fatal_msg.is_none() {
                     self.fatal = m + 1;
                 }

@@ -132,7 +132,7 @@ impl Default for CalLibrary {
 }
 
 thread_local! {
-    static STATE: RefCell<EvalState> = RefCell::new(EvalState::default());
+    static STATE: RefCell<EvalState> = const { RefCell::new(EvalState::new()) };
 }
 
 /// Context name Radiance gives a function file (`getfunc`): suffix `.cal`
@@ -314,9 +314,10 @@ impl CalLibrary {
 
     /// Evaluate with call arguments (for expressions from [`CalLibrary::compile_function`]).
     pub fn eval_fn(&self, e: &Expr, env: &dyn Env, args: &[f64]) -> Result<f64, CalError> {
-        let mut out = [0.0];
-        self.eval_many_with(std::slice::from_ref(e), env, args, &mut out)?;
-        Ok(out[0])
+        STATE.with(|cell| match cell.try_borrow_mut() {
+            Ok(mut st) => eval_one(e, env, args, &mut st),
+            Err(_) => eval_one(e, env, args, &mut EvalState::default()),
+        })
     }
 
     /// Evaluate several expressions for the same ray, like Radiance evaluates a
@@ -334,22 +335,15 @@ impl CalLibrary {
                 let mut ctx = Ctx::new(&e.prog, env, args, st);
                 ctx.errno = errno;
                 let v = ctx.root(e.root);
-                let o = ctx.outcome();
-                if let Some(m) = o.fatal {
+                if let Some(m) = ctx.fatal() {
                     return Err(CalError(m));
                 }
-                errno = o.errno;
+                errno = ctx.errno;
                 if let Some(slot) = out.get_mut(i) {
                     *slot = v;
                 }
             }
-            if errno != 0 {
-                return Err(CalError(
-                    if errno == compile::EDOM { "compute error (domain error)" } else { "compute error (range error)" }
-                        .into(),
-                ));
-            }
-            Ok(())
+            errno_result(errno)
         };
         STATE.with(|cell| match cell.try_borrow_mut() {
             Ok(mut st) => run(&mut st),
@@ -374,6 +368,32 @@ impl CalLibrary {
         }
         false
     }
+}
+
+/// One expression, as [`CalLibrary::eval_many`] does it for a single one.
+#[inline]
+fn eval_one(e: &Expr, env: &dyn Env, args: &[f64], st: &mut EvalState) -> Result<f64, CalError> {
+    st.begin(&e.prog);
+    let mut ctx = Ctx::new(&e.prog, env, args, st);
+    let v = ctx.root(e.root);
+    if let Some(m) = ctx.fatal() {
+        return Err(CalError(m));
+    }
+    errno_result(ctx.errno)?;
+    Ok(v)
+}
+
+#[inline]
+fn errno_result(errno: u8) -> Result<(), CalError> {
+    if errno != 0 {
+        return Err(errno_error(errno));
+    }
+    Ok(())
+}
+
+#[cold]
+fn errno_error(errno: u8) -> CalError {
+    CalError(if errno == compile::EDOM { "compute error (domain error)" } else { "compute error (range error)" }.into())
 }
 
 impl Names {

@@ -348,7 +348,7 @@ pub fn main(args: &[String], input: &mut dyn BufRead, output: &mut dyn Write) ->
         if !noc {
             if let Some(c) = cond_root {
                 let v = ctx.root(c);
-                if let Some(m) = ctx.outcome().fatal {
+                if let Some(m) = ctx.fatal() {
                     let _ = writeln!(std::io::stderr(), "{m}");
                     return Err(1);
                 }
@@ -361,7 +361,7 @@ pub fn main(args: &[String], input: &mut dyn BufRead, output: &mut dyn Write) ->
         let mut colpos = 0usize;
         for &(ch, r) in &outs {
             let v = ctx.root(r);
-            if let Some(m) = ctx.outcome().fatal {
+            if let Some(m) = ctx.fatal() {
                 let _ = output.write_all(line_out.as_bytes());
                 let _ = output.flush();
                 let _ = writeln!(std::io::stderr(), "{m}");

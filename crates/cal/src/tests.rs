@@ -33,3 +33,21 @@ fn basics() {
     assert!(ev("inf(n) = inf(n+1)+1;", "inf(Dx)").is_err());
     assert_eq!(ev("d(i)=select(i,1,2,3); dot(v1,v2) = v1(1)*v2(1)+v1(2)*v2(2)+v1(3)*v2(3);", "dot(d,d)").unwrap(), 14.0);
 }
+
+#[test]
+#[ignore]
+fn dump_sky() {
+    let raypath = crate::env_raypath();
+    let find = |n: &str| crate::find_on_path(n, &raypath).unwrap();
+    let mut lib = CalLibrary::new();
+    lib.load_file(&find("rayinit.cal")).unwrap();
+    for (v, f) in [("skybr", "skybright.cal"), ("skybright", "perezlum.cal")] {
+        let e = lib.compile(v, Some(std::path::Path::new(f))).unwrap();
+        let p = e.program();
+        println!("== {v} root {}", e.root_id());
+        for (i, n) in p.nodes.iter().enumerate() {
+            println!("{i:4} {n:?}");
+        }
+        println!("pool {:?}", p.pool);
+    }
+}
