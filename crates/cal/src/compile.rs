@@ -91,6 +91,8 @@ pub(crate) struct Program {
     pub rt: bool,
     /// Evaluation form of `nodes` (see [`lower`]).
     pub code: Vec<E>,
+    /// `code` with a handler per node (see [`Inst`]).
+    pub insts: Vec<Inst>,
 }
 
 pub(crate) const EDOM: u8 = 1;
@@ -264,6 +266,7 @@ impl<'a> Compiler<'a> {
             self.prog.funcs[f].depth = self.prog.depth.get(b as usize).copied().unwrap_or(1);
         }
         self.prog.code = lower(&self.prog);
+        self.prog.insts = self.prog.code.iter().enumerate().map(|(i, e)| inst(i as NodeId, e)).collect();
         self.prog
     }
 
@@ -784,6 +787,187 @@ pub(crate) fn lower(prog: &Program) -> Vec<E> {
     code
 }
 
+/// A node as the evaluator dispatches it: a handler and its operands
+/// (child node ids `a`, `b`, `c`, constant `k`, library function `l`).
+/// Each handler is a small function, so a node costs one indirect call.
+#[derive(Clone, Copy)]
+pub(crate) struct Inst {
+    h: Handler,
+    k: f64,
+    a: u32,
+    b: u32,
+    c: u32,
+    l: LibFn,
+}
+
+pub(crate) type Handler = fn(&mut Ctx<'_>, &FrameRef<'_>, &Inst) -> f64;
+
+impl std::fmt::Debug for Inst {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Inst({:?}, {}, {}, {}, {:?})", self.k, self.a, self.b, self.c, self.l)
+    }
+}
+
+fn inst(id: NodeId, e: &E) -> Inst {
+    let mk = |h: Handler, a: u32, b: u32, c: u32, k: f64| Inst { h, k, a, b, c, l: LibFn::If };
+    match *e {
+        E::Num(v) => mk(h_num, 0, 0, 0, v),
+        E::RNum(v) => mk(h_rnum, 0, 0, 0, v),
+        E::Chan(c) => mk(h_chan, c, 0, 0, 0.0),
+        E::Var(k, b) => mk(h_var, k, b, 0, 0.0),
+        E::Local(k, b) => mk(h_local, k, b, 0, 0.0),
+        E::ArgK(n) => mk(h_argk, n as u32, 0, 0, 0.0),
+        E::Neg(a) => mk(h_neg, a, 0, 0, 0.0),
+        E::Add(a, b) => mk(h_add, a, b, 0, 0.0),
+        E::AddK(a, k) => mk(h_addk, a, 0, 0, k),
+        E::KAdd(k, b) => mk(h_kadd, b, 0, 0, k),
+        E::Sub(a, b) => mk(h_sub, a, b, 0, 0.0),
+        E::SubK(a, k) => mk(h_subk, a, 0, 0, k),
+        E::KSub(k, b) => mk(h_ksub, b, 0, 0, k),
+        E::Mul(a, b) => mk(h_mul, a, b, 0, 0.0),
+        E::MulK(a, k) => mk(h_mulk, a, 0, 0, k),
+        E::KMul(k, b) => mk(h_kmul, b, 0, 0, k),
+        E::CMul(c, b) => mk(h_cmul, c, b, 0, 0.0),
+        E::Div(a, b) => mk(h_div, a, b, 0, 0.0),
+        E::DivK(a, k) => mk(h_divk, a, 0, 0, k),
+        E::PowK(a, k) => mk(h_powk, a, 0, 0, k),
+        E::Un(l, a) => {
+            let h: Handler = match l {
+                LibFn::Sqrt => h_sqrt,
+                LibFn::Exp => h_exp,
+                LibFn::Sin => h_sin,
+                LibFn::Cos => h_cos,
+                LibFn::Acos => h_acos,
+                _ => h_un,
+            };
+            Inst { h, k: 0.0, a, b: 0, c: 0, l }
+        }
+        E::If(a, b, c) => mk(h_if, a, b, c, 0.0),
+        _ => mk(h_rare, id, 0, 0, 0.0),
+    }
+}
+
+fn h_num(_: &mut Ctx<'_>, _: &FrameRef<'_>, n: &Inst) -> f64 {
+    n.k
+}
+fn h_rnum(cx: &mut Ctx<'_>, _: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.errno = 0;
+    n.k
+}
+fn h_chan(cx: &mut Ctx<'_>, _: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.env.channel(n.a as usize)
+}
+fn h_var(cx: &mut Ctx<'_>, _: &FrameRef<'_>, n: &Inst) -> f64 {
+    let k = n.a as usize;
+    let ep = cx.st.epoch;
+    let s = cx.st.slots[k];
+    if s.0 == ep {
+        return s.1;
+    }
+    cx.st.slots[k].0 = ep;
+    let v = cx.ev(&GLOBAL, n.b);
+    cx.st.slots[k].1 = v;
+    v
+}
+fn h_local(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    let k = f.base + n.a as usize;
+    let ep = cx.st.epoch;
+    let s = cx.st.slots[k];
+    if s.0 == ep {
+        return s.1;
+    }
+    let v = cx.ev(f, n.b);
+    cx.st.slots[k] = (ep, v);
+    v
+}
+fn h_argk(cx: &mut Ctx<'_>, _: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.errno = 0;
+    let v = cx.arg_value(n.a as i32 as i64);
+    cx.lib_end(v)
+}
+fn h_neg(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    -cx.ev(f, n.a)
+}
+fn h_add(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.ev(f, n.a) + cx.ev(f, n.b)
+}
+fn h_addk(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.ev(f, n.a) + n.k
+}
+fn h_kadd(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    n.k + cx.ev(f, n.a)
+}
+fn h_sub(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.ev(f, n.a) - cx.ev(f, n.b)
+}
+fn h_subk(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.ev(f, n.a) - n.k
+}
+fn h_ksub(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    n.k - cx.ev(f, n.a)
+}
+fn h_mul(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.ev(f, n.a) * cx.ev(f, n.b)
+}
+fn h_mulk(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.ev(f, n.a) * n.k
+}
+fn h_kmul(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    n.k * cx.ev(f, n.a)
+}
+fn h_cmul(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.env.channel(n.a as usize) * cx.ev(f, n.b)
+}
+fn h_div(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    // Radiance 6.0a (as built, fast-math): a zero or NaN denominator is a
+    // division by zero, and the denominator itself (0, -0 or NaN) is returned.
+    let den = cx.ev(f, n.b);
+    if den == 0.0 || den.is_nan() {
+        cx.errno = ERANGE;
+        return den;
+    }
+    cx.ev(f, n.a) / den
+}
+fn h_divk(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.ev(f, n.a) / n.k
+}
+fn h_powk(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.errno = 0;
+    let x = cx.ev(f, n.a);
+    cx.lib_end(x.powf(n.k))
+}
+macro_rules! unary_handler {
+    ($name:ident, $f:expr) => {
+        fn $name(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+            cx.errno = 0;
+            let x = cx.ev(f, n.a);
+            cx.lib_end($f(x))
+        }
+    };
+}
+unary_handler!(h_sqrt, f64::sqrt);
+unary_handler!(h_exp, f64::exp);
+unary_handler!(h_sin, f64::sin);
+unary_handler!(h_cos, f64::cos);
+unary_handler!(h_acos, f64::acos);
+fn h_un(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.errno = 0;
+    let x = cx.ev(f, n.a);
+    let r = match n.l.unary() {
+        Some(u) => u(x),
+        None => 0.0,
+    };
+    cx.lib_end(r)
+}
+fn h_if(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.errno = 0;
+    let v = if cx.ev(f, n.a) > 0.0 { cx.ev(f, n.b) } else { cx.ev(f, n.c) };
+    cx.lib_end(v)
+}
+fn h_rare(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.ev_rare(f, n.a)
+}
+
 // ---------------------------------------------------------------- evaluation
 
 /// Reusable evaluation storage (variable caches and call frames): per slot the
@@ -816,7 +1000,7 @@ impl EvalState {
 }
 
 #[derive(Clone, Copy)]
-struct FrameRef<'f> {
+pub(crate) struct FrameRef<'f> {
     parent: Option<&'f FrameRef<'f>>,
     args: &'f [NodeId],
     base: usize,
@@ -827,6 +1011,7 @@ const GLOBAL: FrameRef<'static> = FrameRef { parent: None, args: &[], base: 0 };
 pub(crate) struct Ctx<'a> {
     prog: &'a Program,
     code: &'a [E],
+    insts: &'a [Inst],
     env: &'a dyn Env,
     inputs: &'a [f64],
     st: &'a mut EvalState,
@@ -844,6 +1029,7 @@ impl<'a> Ctx<'a> {
         Ctx {
             prog,
             code: &prog.code,
+            insts: &prog.insts,
             env,
             inputs,
             st,
@@ -905,102 +1091,24 @@ impl<'a> Ctx<'a> {
         }
     }
 
+    #[inline(always)]
     fn ev(&mut self, f: &FrameRef, id: NodeId) -> f64 {
-        match self.code[id as usize] {
-            E::Num(v) => v,
-            E::RNum(v) => {
-                self.errno = 0;
-                v
-            }
-            E::Chan(c) => self.env.channel(c as usize),
-            E::Var(k, body) => {
-                let k = k as usize;
-                let ep = self.st.epoch;
-                let s = self.st.slots[k];
-                if s.0 == ep {
-                    return s.1;
-                }
-                self.st.slots[k].0 = ep;
-                let v = self.ev(&GLOBAL, body);
-                self.st.slots[k].1 = v;
-                v
-            }
-            E::Local(k, def) => {
-                let k = f.base + k as usize;
-                let ep = self.st.epoch;
-                let s = self.st.slots[k];
-                if s.0 == ep {
-                    return s.1;
-                }
-                let v = self.ev(f, def);
-                self.st.slots[k] = (ep, v);
-                v
-            }
-            E::ArgK(n) => {
-                self.errno = 0;
-                let na = self.env.nargs();
-                let v = if n < 1 {
-                    na as f64
-                } else if n as usize > na {
-                    self.set_fatal(&format!("missing real argument {n}"));
-                    0.0
-                } else {
-                    self.env.arg(n as usize)
-                };
-                self.lib_end(v)
-            }
-            E::Neg(a) => -self.ev(f, a),
-            E::Add(a, b) => self.ev(f, a) + self.ev(f, b),
-            E::AddK(a, k) => self.ev(f, a) + k,
-            E::KAdd(k, b) => k + self.ev(f, b),
-            E::Sub(a, b) => self.ev(f, a) - self.ev(f, b),
-            E::SubK(a, k) => self.ev(f, a) - k,
-            E::KSub(k, b) => k - self.ev(f, b),
-            E::Mul(a, b) => self.ev(f, a) * self.ev(f, b),
-            E::MulK(a, k) => self.ev(f, a) * k,
-            E::KMul(k, b) => k * self.ev(f, b),
-            E::CMul(c, b) => self.env.channel(c as usize) * self.ev(f, b),
-            E::Div(a, b) => {
-                // Radiance 6.0a (as built, fast-math): a zero or NaN denominator
-                // is a division by zero, and the denominator itself (0, -0 or
-                // NaN) is returned.
-                let den = self.ev(f, b);
-                if den == 0.0 || den.is_nan() {
-                    self.errno = ERANGE;
-                    return den;
-                }
-                self.ev(f, a) / den
-            }
-            E::DivK(a, k) => self.ev(f, a) / k,
-            E::PowK(a, y) => {
-                self.errno = 0;
-                let x = self.ev(f, a);
-                let d = x.powf(y);
-                self.lib_end(d)
-            }
-            E::Un(lib, a) => {
-                self.errno = 0;
-                let x = self.ev(f, a);
-                let r = match lib {
-                    LibFn::Sqrt => x.sqrt(),
-                    LibFn::Exp => x.exp(),
-                    LibFn::Sin => x.sin(),
-                    LibFn::Cos => x.cos(),
-                    LibFn::Acos => x.acos(),
-                    LibFn::Floor => x.floor(),
-                    _ => match lib.unary() {
-                        Some(u) => u(x),
-                        None => 0.0,
-                    },
-                };
-                self.lib_end(r)
-            }
-            E::If(c, a, b) => {
-                self.errno = 0;
-                let v = if self.ev(f, c) > 0.0 { self.ev(f, a) } else { self.ev(f, b) };
-                self.lib_end(v)
-            }
-            _ => self.ev_rare(f, id),
+        let insts = self.insts;
+        let n = &insts[id as usize];
+        (n.h)(self, f, n)
+    }
+
+    /// `arg(n)` (after the errno reset).
+    #[inline(always)]
+    fn arg_value(&mut self, n: i64) -> f64 {
+        let na = self.env.nargs();
+        if n < 1 {
+            na as f64
+        } else if n as usize > na {
+            self.set_fatal(&format!("missing real argument {n}"));
+            0.0
+        } else {
+            self.env.arg(n as usize)
         }
     }
 
@@ -1084,15 +1192,7 @@ impl<'a> Ctx<'a> {
             E::Arg(a) => {
                 self.errno = 0;
                 let n = lib_fns::c_int(self.ev(f, a) + 0.5) as i64;
-                let na = self.env.nargs();
-                let v = if n < 1 {
-                    na as f64
-                } else if n as usize > na {
-                    self.set_fatal(&format!("missing real argument {n}"));
-                    0.0
-                } else {
-                    self.env.arg(n as usize)
-                };
+                let v = self.arg_value(n);
                 self.lib_end(v)
             }
             E::In(a) => {
@@ -1148,7 +1248,8 @@ impl<'a> Ctx<'a> {
                 }
                 0.0
             }
-            _ => self.ev(f, id),
+            // handled by their own handlers (see `inst`)
+            _ => 0.0,
         }
     }
 
