@@ -95,6 +95,14 @@ pub(crate) struct Program {
     pub insts: Vec<Inst>,
 }
 
+impl Program {
+    /// (Re)build the evaluation form (`opt` off: unoptimised reference form).
+    pub(crate) fn set_code(&mut self, opt: bool) {
+        self.code = lower(self, opt);
+        self.insts = self.code.iter().enumerate().map(|(i, e)| inst(i as NodeId, e)).collect();
+    }
+}
+
 pub(crate) const EDOM: u8 = 1;
 pub(crate) const ERANGE: u8 = 2;
 
@@ -265,8 +273,7 @@ impl<'a> Compiler<'a> {
             let b = self.prog.funcs[f].body;
             self.prog.funcs[f].depth = self.prog.depth.get(b as usize).copied().unwrap_or(1);
         }
-        self.prog.code = lower(&self.prog);
-        self.prog.insts = self.prog.code.iter().enumerate().map(|(i, e)| inst(i as NodeId, e)).collect();
+        self.prog.set_code(true);
         self.prog
     }
 
@@ -704,9 +711,10 @@ fn multiplicity(prog: &Program) -> Vec<u8> {
     m
 }
 
-/// Build [`Program::code`] from [`Program::nodes`].
-pub(crate) fn lower(prog: &Program) -> Vec<E> {
-    let m = multiplicity(prog);
+/// Build [`Program::code`] from [`Program::nodes`]; `opt` off gives the plain
+/// one-to-one form (the reference the optimised form is tested against).
+pub(crate) fn lower(prog: &Program, opt: bool) -> Vec<E> {
+    let m = if opt { multiplicity(prog) } else { vec![2; prog.nodes.len()] };
     let n = prog.nodes.len();
     // follow single-use caches to the node that does the work
     let resolve = |mut id: NodeId| -> NodeId {
@@ -719,11 +727,11 @@ pub(crate) fn lower(prog: &Program) -> Vec<E> {
         id
     };
     let num = |id: NodeId| match prog.nodes.get(resolve(id) as usize) {
-        Some(Node::Num(v)) => Some(*v),
+        Some(Node::Num(v)) if opt => Some(*v),
         _ => None,
     };
     let chan = |id: NodeId| match prog.nodes.get(resolve(id) as usize) {
-        Some(Node::Chan(c)) => Some(*c),
+        Some(Node::Chan(c)) if opt => Some(*c),
         _ => None,
     };
     let mut code = Vec::with_capacity(n);
@@ -770,7 +778,7 @@ pub(crate) fn lower(prog: &Program) -> Vec<E> {
             Node::Min(s, k) => E::Min(s, k),
             Node::Max(s, k) => E::Max(s, k),
             Node::Noise(l, s) => E::Noise(l, s),
-            Node::Arg(a) => match prog.nodes.get(resolve(a) as usize) {
+            Node::Arg(a) => match prog.nodes.get(resolve(a) as usize).filter(|_| opt) {
                 // evaluating the constant has no effect (an RNum's errno reset
                 // is redone by arg() itself)
                 Some(Node::Num(v)) | Some(Node::RNum(v)) => E::ArgK(lib_fns::c_int(*v + 0.5)),
