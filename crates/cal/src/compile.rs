@@ -99,7 +99,7 @@ impl Program {
     /// (Re)build the evaluation form (`opt` off: unoptimised reference form).
     pub(crate) fn set_code(&mut self, opt: bool) {
         self.code = lower(self, opt);
-        self.insts = self.code.iter().enumerate().map(|(i, e)| inst(i as NodeId, e)).collect();
+        self.insts = self.code.iter().enumerate().map(|(i, e)| inst(i as NodeId, e, &self.code, opt)).collect();
     }
 }
 
@@ -816,8 +816,36 @@ impl std::fmt::Debug for Inst {
     }
 }
 
-fn inst(id: NodeId, e: &E) -> Inst {
+fn inst(id: NodeId, e: &E, code: &[E], opt: bool) -> Inst {
     let mk = |h: Handler, a: u32, b: u32, c: u32, k: f64| Inst { h, k, a, b, c, l: LibFn::If };
+    if opt {
+        match *e {
+            // a cached `arg(k)`
+            E::Var(k, b) => {
+                if let Some(&E::ArgK(n)) = code.get(b as usize) {
+                    return mk(h_var_argk, k, n as u32, 0, 0.0);
+                }
+            }
+            // `if` on a difference with a constant: the condition without a call
+            E::If(c, a, b) => match code.get(c as usize) {
+                Some(&E::KSub(k, x)) => return mk(h_if_ksub, x, a, b, k),
+                Some(&E::SubK(x, k)) => return mk(h_if_subk, x, a, b, k),
+                Some(&E::AddK(x, k)) => return mk(h_if_addk, x, a, b, k),
+                _ => {}
+            },
+            E::Div(a, b) => {
+                if let Some(&E::Num(k)) = code.get(a as usize) {
+                    return mk(h_kdiv, b, 0, 0, k);
+                }
+            }
+            E::AddK(a, k) => {
+                if let Some(&E::Chan(c)) = code.get(a as usize) {
+                    return mk(h_chan_addk, c, 0, 0, k);
+                }
+            }
+            _ => {}
+        }
+    }
     match *e {
         E::Num(v) => mk(h_num, 0, 0, 0, v),
         E::RNum(v) => mk(h_rnum, 0, 0, 0, v),
@@ -972,6 +1000,54 @@ fn h_if(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
     let v = if cx.ev(f, n.a) > 0.0 { cx.ev(f, n.b) } else { cx.ev(f, n.c) };
     cx.lib_end(v)
 }
+fn h_var_argk(cx: &mut Ctx<'_>, _: &FrameRef<'_>, n: &Inst) -> f64 {
+    let k = n.a as usize;
+    let ep = cx.st.epoch;
+    let s = cx.st.slots[k];
+    if s.0 == ep {
+        return s.1;
+    }
+    cx.st.slots[k].0 = ep;
+    cx.errno = 0;
+    let v = cx.arg_value(n.b as i32 as i64);
+    let v = cx.lib_end(v);
+    cx.st.slots[k].1 = v;
+    v
+}
+/// `if(k - x, a, b)`
+fn h_if_ksub(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.errno = 0;
+    let c = n.k - cx.ev(f, n.a);
+    let v = if c > 0.0 { cx.ev(f, n.b) } else { cx.ev(f, n.c) };
+    cx.lib_end(v)
+}
+/// `if(x - k, a, b)`
+fn h_if_subk(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.errno = 0;
+    let c = cx.ev(f, n.a) - n.k;
+    let v = if c > 0.0 { cx.ev(f, n.b) } else { cx.ev(f, n.c) };
+    cx.lib_end(v)
+}
+/// `if(x + k, a, b)`
+fn h_if_addk(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.errno = 0;
+    let c = cx.ev(f, n.a) + n.k;
+    let v = if c > 0.0 { cx.ev(f, n.b) } else { cx.ev(f, n.c) };
+    cx.lib_end(v)
+}
+/// `k / b`
+fn h_kdiv(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    let den = cx.ev(f, n.a);
+    if den == 0.0 || den.is_nan() {
+        cx.errno = ERANGE;
+        return den;
+    }
+    n.k / den
+}
+/// `$c + k`
+fn h_chan_addk(cx: &mut Ctx<'_>, _: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.env.channel(n.a as usize) + n.k
+}
 fn h_rare(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
     cx.ev_rare(f, n.a)
 }
@@ -1025,6 +1101,8 @@ pub(crate) struct Ctx<'a> {
     st: &'a mut EvalState,
     pub errno: u8,
     checked: bool,
+    /// `env.nargs()`, asked once per evaluation (`usize::MAX`: not yet).
+    nargs: usize,
     fatal: u32,
     fatal_msg: Option<String>,
     depth: u32,
@@ -1043,6 +1121,7 @@ impl<'a> Ctx<'a> {
             st,
             errno: 0,
             checked: prog.checked,
+            nargs: usize::MAX,
             fatal: 0,
             fatal_msg: None,
             depth: 0,
@@ -1109,7 +1188,10 @@ impl<'a> Ctx<'a> {
     /// `arg(n)` (after the errno reset).
     #[inline(always)]
     fn arg_value(&mut self, n: i64) -> f64 {
-        let na = self.env.nargs();
+        if self.nargs == usize::MAX {
+            self.nargs = self.env.nargs();
+        }
+        let na = self.nargs;
         if n < 1 {
             na as f64
         } else if n as usize > na {
