@@ -802,6 +802,7 @@ pub(crate) fn lower(prog: &Program, opt: bool) -> Vec<E> {
 pub(crate) struct Inst {
     h: Handler,
     k: f64,
+    k2: f64,
     a: u32,
     b: u32,
     c: u32,
@@ -812,12 +813,20 @@ pub(crate) type Handler = fn(&mut Ctx<'_>, &FrameRef<'_>, &Inst) -> f64;
 
 impl std::fmt::Debug for Inst {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "Inst({:?}, {}, {}, {}, {:?})", self.k, self.a, self.b, self.c, self.l)
+        write!(f, "Inst({:?}, {:?}, {}, {}, {}, {:?})", self.k, self.k2, self.a, self.b, self.c, self.l)
     }
 }
 
 fn inst(id: NodeId, e: &E, code: &[E], opt: bool) -> Inst {
-    let mk = |h: Handler, a: u32, b: u32, c: u32, k: f64| Inst { h, k, a, b, c, l: LibFn::If };
+    let mk = |h: Handler, a: u32, b: u32, c: u32, k: f64| Inst { h, k, k2: 0.0, a, b, c, l: LibFn::If };
+    let num = |id: NodeId| match code.get(id as usize) {
+        Some(&E::Num(v)) => Some(v),
+        _ => None,
+    };
+    // nodes whose repeated evaluation has no effect and gives the same value
+    let stable = |id: NodeId| {
+        matches!(code.get(id as usize), Some(E::Var(..) | E::Local(..) | E::Param(_) | E::Chan(_) | E::Num(_) | E::Input(_)))
+    };
     if opt {
         match *e {
             // a cached `arg(k)`
@@ -827,6 +836,20 @@ fn inst(id: NodeId, e: &E, code: &[E], opt: bool) -> Inst {
                 }
             }
             // `if` on a difference with a constant: the condition without a call
+            // bound(k1, x, k2) = if(k1 - x, k1, if(x - k2, k2, x)) of a stable x
+            E::If(c, a, b) if matches!(code.get(b as usize), Some(&E::If(..))) => {
+                if let (Some(&E::KSub(k1, x)), Some(&E::If(c2, a2, b2))) = (code.get(c as usize), code.get(b as usize)) {
+                    if let Some(&E::SubK(x2, k2)) = code.get(c2 as usize) {
+                        let same = |u: Option<f64>, v: f64| u.map(|u| u.to_bits() == v.to_bits()).unwrap_or(false);
+                        if x2 == x && b2 == x && stable(x) && same(num(a), k1) && same(num(a2), k2) {
+                            return Inst { k2, ..mk(h_bound, x, 0, 0, k1) };
+                        }
+                    }
+                }
+                if let Some(&E::KSub(k, x)) = code.get(c as usize) {
+                    return mk(h_if_ksub, x, a, b, k);
+                }
+            }
             E::If(c, a, b) => match code.get(c as usize) {
                 Some(&E::KSub(k, x)) => return mk(h_if_ksub, x, a, b, k),
                 Some(&E::SubK(x, k)) => return mk(h_if_subk, x, a, b, k),
@@ -836,6 +859,13 @@ fn inst(id: NodeId, e: &E, code: &[E], opt: bool) -> Inst {
             E::Div(a, b) => {
                 if let Some(&E::Num(k)) = code.get(a as usize) {
                     return mk(h_kdiv, b, 0, 0, k);
+                }
+            }
+            E::PowK(a, k) => {
+                if let Some(&E::AddK(x, k2)) = code.get(a as usize) {
+                    if let Some(&E::Chan(c)) = code.get(x as usize) {
+                        return Inst { k2, ..mk(h_pow_chan_addk, c, 0, 0, k) };
+                    }
                 }
             }
             E::AddK(a, k) => {
@@ -876,7 +906,7 @@ fn inst(id: NodeId, e: &E, code: &[E], opt: bool) -> Inst {
                 LibFn::Acos => h_acos,
                 _ => h_un,
             };
-            Inst { h, k: 0.0, a, b: 0, c: 0, l }
+            Inst { h, k: 0.0, k2: 0.0, a, b: 0, c: 0, l }
         }
         E::If(a, b, c) => mk(h_if, a, b, c, 0.0),
         _ => mk(h_rare, id, 0, 0, 0.0),
@@ -1047,6 +1077,25 @@ fn h_kdiv(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
 /// `$c + k`
 fn h_chan_addk(cx: &mut Ctx<'_>, _: &FrameRef<'_>, n: &Inst) -> f64 {
     cx.env.channel(n.a as usize) + n.k
+}
+/// `bound(k, x, k2)` of a stable `x` (see `inst`): both `if`s, `x` evaluated once.
+fn h_bound(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.errno = 0;
+    let x = cx.ev(f, n.a);
+    let v = if n.k - x > 0.0 {
+        n.k
+    } else {
+        cx.errno = 0;
+        let r = if x - n.k2 > 0.0 { n.k2 } else { x };
+        cx.lib_end(r)
+    };
+    cx.lib_end(v)
+}
+/// `($c + k2) ^ k`
+fn h_pow_chan_addk(cx: &mut Ctx<'_>, _: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.errno = 0;
+    let x = cx.env.channel(n.a as usize) + n.k2;
+    cx.lib_end(x.powf(n.k))
 }
 fn h_rare(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
     cx.ev_rare(f, n.a)
