@@ -817,6 +817,173 @@ impl std::fmt::Debug for Inst {
     }
 }
 
+/// How a handler gets an operand: a node (a call), a constant (the `k`/`k2`
+/// field), a channel, a constant `arg(n)` (errno reset and check included) or
+/// a cached global (a hit without a call).
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum K {
+    N,
+    K,
+    C,
+    A,
+    V,
+}
+
+trait Opnd {
+    fn get(cx: &mut Ctx<'_>, f: &FrameRef<'_>, x: u32, k: f64) -> f64;
+}
+struct ON;
+struct OK;
+struct OC;
+struct OA;
+struct OV;
+impl Opnd for ON {
+    #[inline(always)]
+    fn get(cx: &mut Ctx<'_>, f: &FrameRef<'_>, x: u32, _: f64) -> f64 {
+        cx.ev(f, x)
+    }
+}
+impl Opnd for OK {
+    #[inline(always)]
+    fn get(_: &mut Ctx<'_>, _: &FrameRef<'_>, _: u32, k: f64) -> f64 {
+        k
+    }
+}
+impl Opnd for OC {
+    #[inline(always)]
+    fn get(cx: &mut Ctx<'_>, _: &FrameRef<'_>, x: u32, _: f64) -> f64 {
+        cx.env.channel(x as usize)
+    }
+}
+impl Opnd for OA {
+    #[inline(always)]
+    fn get(cx: &mut Ctx<'_>, _: &FrameRef<'_>, x: u32, _: f64) -> f64 {
+        cx.errno = 0;
+        let v = cx.arg_value(x as i32 as i64);
+        cx.lib_end(v)
+    }
+}
+impl Opnd for OV {
+    /// `x` is a node with handler `h_var` or `h_var_argk` (slot in `a`).
+    #[inline(always)]
+    fn get(cx: &mut Ctx<'_>, f: &FrameRef<'_>, x: u32, _: f64) -> f64 {
+        let insts = cx.insts;
+        let m = &insts[x as usize];
+        let s = cx.st.slots[m.a as usize];
+        if s.0 == cx.st.epoch {
+            return s.1;
+        }
+        (m.h)(cx, f, m)
+    }
+}
+
+/// Operand kind of (resolved) node `id`: kind, field value, constant.
+fn opnd_of(code: &[E], id: NodeId) -> (K, u32, f64) {
+    match code.get(id as usize) {
+        Some(&E::Num(v)) => (K::K, 0, v),
+        Some(&E::Chan(c)) => (K::C, c, 0.0),
+        Some(&E::ArgK(n)) => (K::A, n as u32, 0.0),
+        Some(&E::Var(..)) => (K::V, id, 0.0),
+        _ => (K::N, id, 0.0),
+    }
+}
+
+macro_rules! sel2 {
+    ($h:ident, $a:expr, $b:expr) => {
+        match ($a, $b) {
+            (K::N, K::N) => $h::<ON, ON> as Handler,
+            (K::N, K::K) => $h::<ON, OK> as Handler,
+            (K::N, K::C) => $h::<ON, OC> as Handler,
+            (K::N, K::A) => $h::<ON, OA> as Handler,
+            (K::N, K::V) => $h::<ON, OV> as Handler,
+            (K::K, K::N) => $h::<OK, ON> as Handler,
+            (K::K, K::K) => $h::<OK, OK> as Handler,
+            (K::K, K::C) => $h::<OK, OC> as Handler,
+            (K::K, K::A) => $h::<OK, OA> as Handler,
+            (K::K, K::V) => $h::<OK, OV> as Handler,
+            (K::C, K::N) => $h::<OC, ON> as Handler,
+            (K::C, K::K) => $h::<OC, OK> as Handler,
+            (K::C, K::C) => $h::<OC, OC> as Handler,
+            (K::C, K::A) => $h::<OC, OA> as Handler,
+            (K::C, K::V) => $h::<OC, OV> as Handler,
+            (K::A, K::N) => $h::<OA, ON> as Handler,
+            (K::A, K::K) => $h::<OA, OK> as Handler,
+            (K::A, K::C) => $h::<OA, OC> as Handler,
+            (K::A, K::A) => $h::<OA, OA> as Handler,
+            (K::A, K::V) => $h::<OA, OV> as Handler,
+            (K::V, K::N) => $h::<OV, ON> as Handler,
+            (K::V, K::K) => $h::<OV, OK> as Handler,
+            (K::V, K::C) => $h::<OV, OC> as Handler,
+            (K::V, K::A) => $h::<OV, OA> as Handler,
+            (K::V, K::V) => $h::<OV, OV> as Handler,
+        }
+    };
+}
+macro_rules! sel1 {
+    ($h:ident, $F:ty, $a:expr) => {
+        match $a {
+            K::N => $h::<$F, ON> as Handler,
+            K::K => $h::<$F, OK> as Handler,
+            K::C => $h::<$F, OC> as Handler,
+            K::A => $h::<$F, OA> as Handler,
+            K::V => $h::<$F, OV> as Handler,
+        }
+    };
+}
+
+fn h_add2<A: Opnd, B: Opnd>(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    let x = A::get(cx, f, n.a, n.k);
+    x + B::get(cx, f, n.b, n.k2)
+}
+fn h_sub2<A: Opnd, B: Opnd>(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    let x = A::get(cx, f, n.a, n.k);
+    x - B::get(cx, f, n.b, n.k2)
+}
+fn h_mul2<A: Opnd, B: Opnd>(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    let x = A::get(cx, f, n.a, n.k);
+    x * B::get(cx, f, n.b, n.k2)
+}
+fn h_div2<A: Opnd, B: Opnd>(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    // Radiance 6.0a (as built, fast-math): a zero or NaN denominator is a
+    // division by zero, and the denominator itself (0, -0 or NaN) is returned.
+    let den = B::get(cx, f, n.b, n.k2);
+    if den == 0.0 || den.is_nan() {
+        cx.errno = ERANGE;
+        return den;
+    }
+    A::get(cx, f, n.a, n.k) / den
+}
+
+trait Fun {
+    fn f(x: f64) -> f64;
+}
+macro_rules! fun {
+    ($t:ident, $f:path) => {
+        struct $t;
+        impl Fun for $t {
+            #[inline(always)]
+            fn f(x: f64) -> f64 {
+                $f(x)
+            }
+        }
+    };
+}
+fun!(FSqrt, f64::sqrt);
+fun!(FExp, f64::exp);
+fun!(FSin, f64::sin);
+fun!(FCos, f64::cos);
+fun!(FAcos, f64::acos);
+fn h_lib1<F: Fun, A: Opnd>(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.errno = 0;
+    let x = A::get(cx, f, n.a, n.k);
+    cx.lib_end(F::f(x))
+}
+fn h_powk1<A: Opnd>(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.errno = 0;
+    let x = A::get(cx, f, n.a, n.k);
+    cx.lib_end(x.powf(n.k2))
+}
+
 fn inst(id: NodeId, e: &E, code: &[E], opt: bool) -> Inst {
     let mk = |h: Handler, a: u32, b: u32, c: u32, k: f64| Inst { h, k, k2: 0.0, a, b, c, l: LibFn::If };
     let num = |id: NodeId| match code.get(id as usize) {
@@ -856,22 +1023,71 @@ fn inst(id: NodeId, e: &E, code: &[E], opt: bool) -> Inst {
                 Some(&E::AddK(x, k)) => return mk(h_if_addk, x, a, b, k),
                 _ => {}
             },
-            E::Div(a, b) => {
-                if let Some(&E::Num(k)) = code.get(a as usize) {
-                    return mk(h_kdiv, b, 0, 0, k);
-                }
-            }
             E::PowK(a, k) => {
                 if let Some(&E::AddK(x, k2)) = code.get(a as usize) {
                     if let Some(&E::Chan(c)) = code.get(x as usize) {
                         return Inst { k2, ..mk(h_pow_chan_addk, c, 0, 0, k) };
                     }
                 }
+                let (ka, xa, ka_k) = opnd_of(code, a);
+                let h: Handler = match ka {
+                    K::N => h_powk1::<ON>,
+                    K::K => h_powk1::<OK>,
+                    K::C => h_powk1::<OC>,
+                    K::A => h_powk1::<OA>,
+                    K::V => h_powk1::<OV>,
+                };
+                return Inst { k2: k, ..mk(h, xa, 0, 0, ka_k) };
             }
-            E::AddK(a, k) => {
-                if let Some(&E::Chan(c)) = code.get(a as usize) {
-                    return mk(h_chan_addk, c, 0, 0, k);
-                }
+            E::Add(..)
+            | E::AddK(..)
+            | E::KAdd(..)
+            | E::Sub(..)
+            | E::SubK(..)
+            | E::KSub(..)
+            | E::Mul(..)
+            | E::MulK(..)
+            | E::KMul(..)
+            | E::CMul(..)
+            | E::Div(..)
+            | E::DivK(..) => {
+                let o = |id: NodeId| opnd_of(code, id);
+                let kn = |k: f64| (K::K, 0, k);
+                let (op, x, y) = match *e {
+                    E::Add(a, b) => (0, o(a), o(b)),
+                    E::AddK(a, k) => (0, o(a), kn(k)),
+                    E::KAdd(k, b) => (0, kn(k), o(b)),
+                    E::Sub(a, b) => (1, o(a), o(b)),
+                    E::SubK(a, k) => (1, o(a), kn(k)),
+                    E::KSub(k, b) => (1, kn(k), o(b)),
+                    E::Mul(a, b) => (2, o(a), o(b)),
+                    E::MulK(a, k) => (2, o(a), kn(k)),
+                    E::KMul(k, b) => (2, kn(k), o(b)),
+                    E::CMul(c, b) => (2, (K::C, c, 0.0), o(b)),
+                    E::Div(a, b) => (3, o(a), o(b)),
+                    _ => match *e {
+                        E::DivK(a, k) => (3, o(a), kn(k)),
+                        _ => return mk(h_rare, id, 0, 0, 0.0),
+                    },
+                };
+                let h = match op {
+                    0 => sel2!(h_add2, x.0, y.0),
+                    1 => sel2!(h_sub2, x.0, y.0),
+                    2 => sel2!(h_mul2, x.0, y.0),
+                    _ => sel2!(h_div2, x.0, y.0),
+                };
+                return Inst { k2: y.2, ..mk(h, x.1, y.1, 0, x.2) };
+            }
+            E::Un(l @ (LibFn::Sqrt | LibFn::Exp | LibFn::Sin | LibFn::Cos | LibFn::Acos), a) => {
+                let (ka, xa, k) = opnd_of(code, a);
+                let h = match l {
+                    LibFn::Sqrt => sel1!(h_lib1, FSqrt, ka),
+                    LibFn::Exp => sel1!(h_lib1, FExp, ka),
+                    LibFn::Sin => sel1!(h_lib1, FSin, ka),
+                    LibFn::Cos => sel1!(h_lib1, FCos, ka),
+                    _ => sel1!(h_lib1, FAcos, ka),
+                };
+                return mk(h, xa, 0, 0, k);
             }
             _ => {}
         }
@@ -1064,19 +1280,6 @@ fn h_if_addk(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
     let c = cx.ev(f, n.a) + n.k;
     let v = if c > 0.0 { cx.ev(f, n.b) } else { cx.ev(f, n.c) };
     cx.lib_end(v)
-}
-/// `k / b`
-fn h_kdiv(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
-    let den = cx.ev(f, n.a);
-    if den == 0.0 || den.is_nan() {
-        cx.errno = ERANGE;
-        return den;
-    }
-    n.k / den
-}
-/// `$c + k`
-fn h_chan_addk(cx: &mut Ctx<'_>, _: &FrameRef<'_>, n: &Inst) -> f64 {
-    cx.env.channel(n.a as usize) + n.k
 }
 /// `bound(k, x, k2)` of a stable `x` (see `inst`): both `if`s, `x` evaluated once.
 fn h_bound(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
