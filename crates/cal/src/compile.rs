@@ -1125,6 +1125,7 @@ fn inst(id: NodeId, e: &E, code: &[E], opt: bool) -> Inst {
             Inst { h, k: 0.0, k2: 0.0, a, b: 0, c: 0, l }
         }
         E::If(a, b, c) => mk(h_if, a, b, c, 0.0),
+        E::Select(s, k) => mk(h_select, s, k, 0, 0.0),
         _ => mk(h_rare, id, 0, 0, 0.0),
     }
 }
@@ -1300,6 +1301,9 @@ fn h_pow_chan_addk(cx: &mut Ctx<'_>, _: &FrameRef<'_>, n: &Inst) -> f64 {
     let x = cx.env.channel(n.a as usize) + n.k2;
     cx.lib_end(x.powf(n.k))
 }
+fn h_select(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.select(f, n.a, n.b)
+}
 fn h_rare(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
     cx.ev_rare(f, n.a)
 }
@@ -1454,6 +1458,27 @@ impl<'a> Ctx<'a> {
         }
     }
 
+    /// `select(pool[s], pool[s+1..s+n])`
+    fn select(&mut self, f: &FrameRef, s: u32, n: u32) -> f64 {
+        let prog = self.prog;
+        self.errno = 0;
+        let args = &prog.pool[s as usize..(s + n) as usize];
+        let a1 = self.ev(f, args[0]);
+        let i = lib_fns::c_int(a1 + 0.5) as i64;
+        let v = if a1 < -0.5 || a1.is_nan() || i >= n as i64 {
+            self.errno = EDOM;
+            0.0
+        } else if i < 0 {
+            self.set_fatal("Bad call to argument!");
+            0.0
+        } else if i == 0 {
+            (n - 1) as f64
+        } else {
+            self.ev(f, args[i as usize])
+        };
+        self.lib_end(v)
+    }
+
     #[inline(never)]
     fn ev_rare(&mut self, f: &FrameRef, id: NodeId) -> f64 {
         let prog = self.prog;
@@ -1493,24 +1518,7 @@ impl<'a> Ctx<'a> {
                 let v = self.ev(f, a);
                 self.lib_end(v)
             }
-            E::Select(s, n) => {
-                self.errno = 0;
-                let args = &prog.pool[s as usize..(s + n) as usize];
-                let a1 = self.ev(f, args[0]);
-                let i = lib_fns::c_int(a1 + 0.5) as i64;
-                let v = if a1 < -0.5 || a1.is_nan() || i >= n as i64 {
-                    self.errno = EDOM;
-                    0.0
-                } else if i < 0 {
-                    self.set_fatal("Bad call to argument!");
-                    0.0
-                } else if i == 0 {
-                    (n - 1) as f64
-                } else {
-                    self.ev(f, args[i as usize])
-                };
-                self.lib_end(v)
-            }
+            E::Select(s, n) => self.select(f, s, n),
             E::Min(s, n) | E::Max(s, n) => {
                 self.errno = 0;
                 let is_max = matches!(self.code[id as usize], E::Max(..));
