@@ -827,6 +827,7 @@ enum K {
     C,
     A,
     V,
+    L,
 }
 
 trait Opnd {
@@ -837,6 +838,20 @@ struct OK;
 struct OC;
 struct OA;
 struct OV;
+struct OL;
+impl Opnd for OL {
+    /// `x` is a node with handler `h_local` (frame-relative slot in `a`).
+    #[inline(always)]
+    fn get(cx: &mut Ctx<'_>, f: &FrameRef<'_>, x: u32, _: f64) -> f64 {
+        let insts = cx.insts;
+        let m = &insts[x as usize];
+        let s = cx.st.slots[f.base + m.a as usize];
+        if s.0 == cx.st.epoch {
+            return s.1;
+        }
+        (m.h)(cx, f, m)
+    }
+}
 impl Opnd for ON {
     #[inline(always)]
     fn get(cx: &mut Ctx<'_>, f: &FrameRef<'_>, x: u32, _: f64) -> f64 {
@@ -884,6 +899,7 @@ fn opnd_of(code: &[E], id: NodeId) -> (K, u32, f64) {
         Some(&E::Chan(c)) => (K::C, c, 0.0),
         Some(&E::ArgK(n)) => (K::A, n as u32, 0.0),
         Some(&E::Var(..)) => (K::V, id, 0.0),
+        Some(&E::Local(..)) => (K::L, id, 0.0),
         _ => (K::N, id, 0.0),
     }
 }
@@ -896,26 +912,37 @@ macro_rules! sel2 {
             (K::N, K::C) => $h::<ON, OC> as Handler,
             (K::N, K::A) => $h::<ON, OA> as Handler,
             (K::N, K::V) => $h::<ON, OV> as Handler,
+            (K::N, K::L) => $h::<ON, OL> as Handler,
             (K::K, K::N) => $h::<OK, ON> as Handler,
             (K::K, K::K) => $h::<OK, OK> as Handler,
             (K::K, K::C) => $h::<OK, OC> as Handler,
             (K::K, K::A) => $h::<OK, OA> as Handler,
             (K::K, K::V) => $h::<OK, OV> as Handler,
+            (K::K, K::L) => $h::<OK, OL> as Handler,
             (K::C, K::N) => $h::<OC, ON> as Handler,
             (K::C, K::K) => $h::<OC, OK> as Handler,
             (K::C, K::C) => $h::<OC, OC> as Handler,
             (K::C, K::A) => $h::<OC, OA> as Handler,
             (K::C, K::V) => $h::<OC, OV> as Handler,
+            (K::C, K::L) => $h::<OC, OL> as Handler,
             (K::A, K::N) => $h::<OA, ON> as Handler,
             (K::A, K::K) => $h::<OA, OK> as Handler,
             (K::A, K::C) => $h::<OA, OC> as Handler,
             (K::A, K::A) => $h::<OA, OA> as Handler,
             (K::A, K::V) => $h::<OA, OV> as Handler,
+            (K::A, K::L) => $h::<OA, OL> as Handler,
             (K::V, K::N) => $h::<OV, ON> as Handler,
             (K::V, K::K) => $h::<OV, OK> as Handler,
             (K::V, K::C) => $h::<OV, OC> as Handler,
             (K::V, K::A) => $h::<OV, OA> as Handler,
             (K::V, K::V) => $h::<OV, OV> as Handler,
+            (K::V, K::L) => $h::<OV, OL> as Handler,
+            (K::L, K::N) => $h::<OL, ON> as Handler,
+            (K::L, K::K) => $h::<OL, OK> as Handler,
+            (K::L, K::C) => $h::<OL, OC> as Handler,
+            (K::L, K::A) => $h::<OL, OA> as Handler,
+            (K::L, K::V) => $h::<OL, OV> as Handler,
+            (K::L, K::L) => $h::<OL, OL> as Handler,
         }
     };
 }
@@ -927,6 +954,19 @@ macro_rules! sel1 {
             K::C => $h::<$F, OC> as Handler,
             K::A => $h::<$F, OA> as Handler,
             K::V => $h::<$F, OV> as Handler,
+            K::L => $h::<$F, OL> as Handler,
+        }
+    };
+}
+macro_rules! sel0 {
+    ($h:ident, $a:expr) => {
+        match $a {
+            K::N => $h::<ON> as Handler,
+            K::K => $h::<OK> as Handler,
+            K::C => $h::<OC> as Handler,
+            K::A => $h::<OA> as Handler,
+            K::V => $h::<OV> as Handler,
+            K::L => $h::<OL> as Handler,
         }
     };
 }
@@ -1009,18 +1049,31 @@ fn inst(id: NodeId, e: &E, code: &[E], opt: bool) -> Inst {
                     if let Some(&E::SubK(x2, k2)) = code.get(c2 as usize) {
                         let same = |u: Option<f64>, v: f64| u.map(|u| u.to_bits() == v.to_bits()).unwrap_or(false);
                         if x2 == x && b2 == x && stable(x) && same(num(a), k1) && same(num(a2), k2) {
-                            return Inst { k2, ..mk(h_bound, x, 0, 0, k1) };
+                            let (kx, xx, _) = opnd_of(code, x);
+                            if kx == K::K {
+                                return Inst { k2, ..mk(h_bound::<ON>, x, 0, 0, k1) };
+                            }
+                            return Inst { k2, ..mk(sel0!(h_bound, kx), xx, 0, 0, k1) };
                         }
                     }
                 }
                 if let Some(&E::KSub(k, x)) = code.get(c as usize) {
-                    return mk(h_if_ksub, x, a, b, k);
+                    let (kx, xx, _) = opnd_of(code, x);
+                    if kx != K::K {
+                        return mk(sel0!(h_if_ksub, kx), xx, a, b, k);
+                    }
                 }
             }
             E::If(c, a, b) => match code.get(c as usize) {
-                Some(&E::KSub(k, x)) => return mk(h_if_ksub, x, a, b, k),
-                Some(&E::SubK(x, k)) => return mk(h_if_subk, x, a, b, k),
-                Some(&E::AddK(x, k)) => return mk(h_if_addk, x, a, b, k),
+                Some(&E::KSub(k, x)) if opnd_of(code, x).0 != K::K => {
+                    return mk(sel0!(h_if_ksub, opnd_of(code, x).0), opnd_of(code, x).1, a, b, k)
+                }
+                Some(&E::SubK(x, k)) if opnd_of(code, x).0 != K::K => {
+                    return mk(sel0!(h_if_subk, opnd_of(code, x).0), opnd_of(code, x).1, a, b, k)
+                }
+                Some(&E::AddK(x, k)) if opnd_of(code, x).0 != K::K => {
+                    return mk(sel0!(h_if_addk, opnd_of(code, x).0), opnd_of(code, x).1, a, b, k)
+                }
                 _ => {}
             },
             E::PowK(a, k) => {
@@ -1030,13 +1083,7 @@ fn inst(id: NodeId, e: &E, code: &[E], opt: bool) -> Inst {
                     }
                 }
                 let (ka, xa, ka_k) = opnd_of(code, a);
-                let h: Handler = match ka {
-                    K::N => h_powk1::<ON>,
-                    K::K => h_powk1::<OK>,
-                    K::C => h_powk1::<OC>,
-                    K::A => h_powk1::<OA>,
-                    K::V => h_powk1::<OV>,
-                };
+                let h = sel0!(h_powk1, ka);
                 return Inst { k2: k, ..mk(h, xa, 0, 0, ka_k) };
             }
             E::Add(..)
@@ -1262,30 +1309,30 @@ fn h_var_argk(cx: &mut Ctx<'_>, _: &FrameRef<'_>, n: &Inst) -> f64 {
     v
 }
 /// `if(k - x, a, b)`
-fn h_if_ksub(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+fn h_if_ksub<A: Opnd>(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
     cx.errno = 0;
-    let c = n.k - cx.ev(f, n.a);
+    let c = n.k - A::get(cx, f, n.a, 0.0);
     let v = if c > 0.0 { cx.ev(f, n.b) } else { cx.ev(f, n.c) };
     cx.lib_end(v)
 }
 /// `if(x - k, a, b)`
-fn h_if_subk(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+fn h_if_subk<A: Opnd>(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
     cx.errno = 0;
-    let c = cx.ev(f, n.a) - n.k;
+    let c = A::get(cx, f, n.a, 0.0) - n.k;
     let v = if c > 0.0 { cx.ev(f, n.b) } else { cx.ev(f, n.c) };
     cx.lib_end(v)
 }
 /// `if(x + k, a, b)`
-fn h_if_addk(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+fn h_if_addk<A: Opnd>(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
     cx.errno = 0;
-    let c = cx.ev(f, n.a) + n.k;
+    let c = A::get(cx, f, n.a, 0.0) + n.k;
     let v = if c > 0.0 { cx.ev(f, n.b) } else { cx.ev(f, n.c) };
     cx.lib_end(v)
 }
 /// `bound(k, x, k2)` of a stable `x` (see `inst`): both `if`s, `x` evaluated once.
-fn h_bound(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+fn h_bound<A: Opnd>(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
     cx.errno = 0;
-    let x = cx.ev(f, n.a);
+    let x = A::get(cx, f, n.a, 0.0);
     let v = if n.k - x > 0.0 {
         n.k
     } else {
