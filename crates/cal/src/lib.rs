@@ -308,11 +308,13 @@ impl CalLibrary {
 
     /// Evaluate. Errors (division by zero, bad power, undefined names at run time)
     /// come back as `Err` so the caller can warn and skip the pattern.
+    #[inline]
     pub fn eval(&self, e: &Expr, env: &dyn Env) -> Result<f64, CalError> {
         self.eval_fn(e, env, &[])
     }
 
     /// Evaluate with call arguments (for expressions from [`CalLibrary::compile_function`]).
+    #[inline]
     pub fn eval_fn(&self, e: &Expr, env: &dyn Env, args: &[f64]) -> Result<f64, CalError> {
         STATE.with(|cell| match cell.try_borrow_mut() {
             Ok(mut st) => eval_one(e, env, args, &mut st),
