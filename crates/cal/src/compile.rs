@@ -971,6 +971,55 @@ macro_rules! sel0 {
     };
 }
 
+macro_rules! selc {
+    ($h:ident, $F:expr, $a:expr) => {
+        match $a {
+            K::N => $h::<$F, ON> as Handler,
+            K::K => $h::<$F, OK> as Handler,
+            K::C => $h::<$F, OC> as Handler,
+            K::A => $h::<$F, OA> as Handler,
+            K::V => $h::<$F, OV> as Handler,
+            K::L => $h::<$F, OL> as Handler,
+        }
+    };
+}
+
+/// `k` and `k2` with a term `k2 * x` / `x * k2` (forms in `affine_of`), in the tree's order.
+fn h_affine<const F: u8, A: Opnd>(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    let x = A::get(cx, f, n.a, 0.0);
+    match F {
+        0 => n.k - n.k2 * x,
+        1 => n.k2 * x + n.k,
+        2 => x * n.k2 + n.k,
+        3 => n.k + n.k2 * x,
+        4 => n.k - x * n.k2,
+        _ => n.k + x * n.k2,
+    }
+}
+
+/// `k - k2*x`, `k2*x + k`, `x*k2 + k`, `k + k2*x`, `k - x*k2`, `k + x*k2`: (form, x, k, k2).
+fn affine_of(code: &[E], e: &E) -> Option<(u8, NodeId, f64, f64)> {
+    let c = |id: NodeId| code.get(id as usize).copied();
+    match *e {
+        E::KSub(k, b) => match c(b)? {
+            E::KMul(k2, x) => Some((0, x, k, k2)),
+            E::MulK(x, k2) => Some((4, x, k, k2)),
+            _ => None,
+        },
+        E::AddK(a, k) => match c(a)? {
+            E::KMul(k2, x) => Some((1, x, k, k2)),
+            E::MulK(x, k2) => Some((2, x, k, k2)),
+            _ => None,
+        },
+        E::KAdd(k, b) => match c(b)? {
+            E::KMul(k2, x) => Some((3, x, k, k2)),
+            E::MulK(x, k2) => Some((5, x, k, k2)),
+            _ => None,
+        },
+        _ => None,
+    }
+}
+
 fn h_add2<A: Opnd, B: Opnd>(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
     let x = A::get(cx, f, n.a, n.k);
     x + B::get(cx, f, n.b, n.k2)
@@ -1085,6 +1134,19 @@ fn inst(id: NodeId, e: &E, code: &[E], opt: bool) -> Inst {
                 let (ka, xa, ka_k) = opnd_of(code, a);
                 let h = sel0!(h_powk1, ka);
                 return Inst { k2: k, ..mk(h, xa, 0, 0, ka_k) };
+            }
+            E::AddK(..) | E::KAdd(..) | E::KSub(..) if affine_of(code, e).is_some_and(|a| opnd_of(code, a.1).0 != K::K) => {
+                let (form, x, k, k2) = affine_of(code, e).unwrap_or((0, 0, 0.0, 0.0));
+                let (kx, xx, _) = opnd_of(code, x);
+                let h = match form {
+                    0 => selc!(h_affine, 0, kx),
+                    1 => selc!(h_affine, 1, kx),
+                    2 => selc!(h_affine, 2, kx),
+                    3 => selc!(h_affine, 3, kx),
+                    4 => selc!(h_affine, 4, kx),
+                    _ => selc!(h_affine, 5, kx),
+                };
+                return Inst { k2, ..mk(h, xx, 0, 0, k) };
             }
             E::Add(..)
             | E::AddK(..)

@@ -82,7 +82,7 @@ fn rand_expr(r: &mut Rng, d: u32, nvars: usize, params: &[&str]) -> String {
     }
     let mut e = || rand_expr(r, d - 1, nvars, params);
     let (a, b, c) = (e(), e(), e());
-    let mut op = r.below(22);
+    let mut op = r.below(27);
     if !params.is_empty() && (15..=17).contains(&op) {
         op = 20; // no calls inside function bodies (exponential work)
     }
@@ -108,7 +108,13 @@ fn rand_expr(r: &mut Rng, d: u32, nvars: usize, params: &[&str]) -> String {
         18 => format!("floor({a})"),
         19 => format!("atan2({a},{b})"),
         20 => format!("({a}*2)"),
-        _ => format!("(1/{a})"),
+        21 => format!("(1/{a})"),
+        // constant-coefficient shapes (affine handlers)
+        22 => format!("(3-(1.5*{a}))"),
+        23 => format!("((.5*{a})+2)"),
+        24 => format!("(({a}*-2)+1e308)"),
+        25 => format!("(-1+({a}*.25))"),
+        _ => format!("(4-({a}*0))"),
     }
 }
 
@@ -118,7 +124,7 @@ fn rand_expr(r: &mut Rng, d: u32, nvars: usize, params: &[&str]) -> String {
 fn optimised_eval_matches_reference() {
     let mut r = Rng(0x9e37_79b9_7f4a_7c15);
     let mut checked = 0usize;
-    for case in 0..1500 {
+    for case in 0..3000 {
         let mut src = String::from(
             "A1=arg(1);A2=arg(2);A3=arg(3);A4=arg(4);c0:3*2;c1:sqrt(2);PIX:3.14159;\
              bound(a,x,b) : if(a-x, a, if(x-b, b, x)); Acos(x) : acos(bound(-1,x,1));",
