@@ -1073,16 +1073,21 @@ fn h_powk1<A: Opnd>(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
     cx.lib_end(x.powf(n.k2))
 }
 
+/// `bound(k1, x, k2) = if(k1 - x, k1, if(x - k2, k2, x))` at `id`, `x` a node whose
+/// repeated evaluation has no effect and gives the same value: (x, k1, k2).
+fn bound_of(code: &[E], id: NodeId) -> Option<(NodeId, f64, f64)> {
+    let c = |id: NodeId| code.get(id as usize).copied();
+    let E::If(c1, a1, b1) = c(id)? else { return None };
+    let E::KSub(k1, x) = c(c1)? else { return None };
+    let E::If(c2, a2, b2) = c(b1)? else { return None };
+    let E::SubK(x2, k2) = c(c2)? else { return None };
+    let same = |n: NodeId, v: f64| matches!(c(n), Some(E::Num(u)) if u.to_bits() == v.to_bits());
+    let stable = matches!(c(x)?, E::Var(..) | E::Local(..) | E::Param(_) | E::Chan(_) | E::Num(_) | E::Input(_));
+    (x2 == x && b2 == x && stable && same(a1, k1) && same(a2, k2)).then_some((x, k1, k2))
+}
+
 fn inst(id: NodeId, e: &E, code: &[E], opt: bool) -> Inst {
     let mk = |h: Handler, a: u32, b: u32, c: u32, k: f64| Inst { h, k, k2: 0.0, a, b, c, l: LibFn::If };
-    let num = |id: NodeId| match code.get(id as usize) {
-        Some(&E::Num(v)) => Some(v),
-        _ => None,
-    };
-    // nodes whose repeated evaluation has no effect and gives the same value
-    let stable = |id: NodeId| {
-        matches!(code.get(id as usize), Some(E::Var(..) | E::Local(..) | E::Param(_) | E::Chan(_) | E::Num(_) | E::Input(_)))
-    };
     if opt {
         match *e {
             // a cached `arg(k)`
@@ -1092,26 +1097,20 @@ fn inst(id: NodeId, e: &E, code: &[E], opt: bool) -> Inst {
                 }
             }
             // `if` on a difference with a constant: the condition without a call
-            // bound(k1, x, k2) = if(k1 - x, k1, if(x - k2, k2, x)) of a stable x
-            E::If(c, a, b) if matches!(code.get(b as usize), Some(&E::If(..))) => {
-                if let (Some(&E::KSub(k1, x)), Some(&E::If(c2, a2, b2))) = (code.get(c as usize), code.get(b as usize)) {
-                    if let Some(&E::SubK(x2, k2)) = code.get(c2 as usize) {
-                        let same = |u: Option<f64>, v: f64| u.map(|u| u.to_bits() == v.to_bits()).unwrap_or(false);
-                        if x2 == x && b2 == x && stable(x) && same(num(a), k1) && same(num(a2), k2) {
-                            let (kx, xx, _) = opnd_of(code, x);
-                            if kx == K::K {
-                                return Inst { k2, ..mk(h_bound::<ON>, x, 0, 0, k1) };
-                            }
-                            return Inst { k2, ..mk(sel0!(h_bound, kx), xx, 0, 0, k1) };
-                        }
-                    }
-                }
-                if let Some(&E::KSub(k, x)) = code.get(c as usize) {
-                    let (kx, xx, _) = opnd_of(code, x);
-                    if kx != K::K {
-                        return mk(sel0!(h_if_ksub, kx), xx, a, b, k);
-                    }
-                }
+            // acos(bound(k1, x, k2)) (rayinit.cal's Acos)
+            E::Un(LibFn::Acos, a) if bound_of(code, a).is_some() => {
+                let (x, k1, k2) = bound_of(code, a).unwrap_or((0, 0.0, 0.0));
+                let (kx, xx, _) = opnd_of(code, x);
+                let h = if kx == K::K { h_acos_bound::<ON> } else { sel0!(h_acos_bound, kx) };
+                let xx = if kx == K::K { x } else { xx };
+                return Inst { k2, ..mk(h, xx, 0, 0, k1) };
+            }
+            E::If(..) if bound_of(code, id).is_some() => {
+                let (x, k1, k2) = bound_of(code, id).unwrap_or((0, 0.0, 0.0));
+                let (kx, xx, _) = opnd_of(code, x);
+                let h = if kx == K::K { h_bound::<ON> } else { sel0!(h_bound, kx) };
+                let xx = if kx == K::K { x } else { xx };
+                return Inst { k2, ..mk(h, xx, 0, 0, k1) };
             }
             E::If(c, a, b) => match code.get(c as usize) {
                 Some(&E::KSub(k, x)) if opnd_of(code, x).0 != K::K => {
@@ -1392,6 +1391,12 @@ fn h_if_addk<A: Opnd>(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
     cx.lib_end(v)
 }
 /// `bound(k, x, k2)` of a stable `x` (see `inst`): both `if`s, `x` evaluated once.
+fn h_acos_bound<A: Opnd>(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
+    cx.errno = 0;
+    let b = h_bound::<A>(cx, f, n);
+    cx.lib_end(b.acos())
+}
+#[inline(always)]
 fn h_bound<A: Opnd>(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
     cx.errno = 0;
     let x = A::get(cx, f, n.a, 0.0);
