@@ -846,7 +846,7 @@ impl Opnd for OL {
         let insts = cx.insts;
         let m = &insts[x as usize];
         let s = cx.st.slots[f.base + m.a as usize];
-        if s.0 == cx.st.epoch {
+        if s.0 == cx.epoch {
             return s.1;
         }
         (m.h)(cx, f, m)
@@ -885,7 +885,7 @@ impl Opnd for OV {
         let insts = cx.insts;
         let m = &insts[x as usize];
         let s = cx.st.slots[m.a as usize];
-        if s.0 == cx.st.epoch {
+        if s.0 == cx.epoch {
             return s.1;
         }
         (m.h)(cx, f, m)
@@ -1250,7 +1250,7 @@ fn h_chan(cx: &mut Ctx<'_>, _: &FrameRef<'_>, n: &Inst) -> f64 {
 }
 fn h_var(cx: &mut Ctx<'_>, _: &FrameRef<'_>, n: &Inst) -> f64 {
     let k = n.a as usize;
-    let ep = cx.st.epoch;
+    let ep = cx.epoch;
     let s = cx.st.slots[k];
     if s.0 == ep {
         return s.1;
@@ -1262,7 +1262,7 @@ fn h_var(cx: &mut Ctx<'_>, _: &FrameRef<'_>, n: &Inst) -> f64 {
 }
 fn h_local(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
     let k = f.base + n.a as usize;
-    let ep = cx.st.epoch;
+    let ep = cx.epoch;
     let s = cx.st.slots[k];
     if s.0 == ep {
         return s.1;
@@ -1357,7 +1357,7 @@ fn h_if(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
 }
 fn h_var_argk(cx: &mut Ctx<'_>, _: &FrameRef<'_>, n: &Inst) -> f64 {
     let k = n.a as usize;
-    let ep = cx.st.epoch;
+    let ep = cx.epoch;
     let s = cx.st.slots[k];
     if s.0 == ep {
         return s.1;
@@ -1473,6 +1473,8 @@ pub(crate) struct Ctx<'a> {
     checked: bool,
     /// `env.nargs()`, asked once per evaluation (`usize::MAX`: not yet).
     nargs: usize,
+    /// `st.epoch` (fixed during an evaluation).
+    epoch: u32,
     fatal: u32,
     fatal_msg: Option<String>,
     depth: u32,
@@ -1482,6 +1484,7 @@ pub(crate) struct Ctx<'a> {
 impl<'a> Ctx<'a> {
     #[inline]
     pub(crate) fn new(prog: &'a Program, env: &'a dyn Env, inputs: &'a [f64], st: &'a mut EvalState) -> Self {
+        let epoch = st.epoch;
         Ctx {
             prog,
             code: &prog.code,
@@ -1492,6 +1495,7 @@ impl<'a> Ctx<'a> {
             errno: 0,
             checked: prog.checked,
             nargs: usize::MAX,
+            epoch,
             fatal: 0,
             fatal_msg: None,
             depth: 0,
@@ -1599,7 +1603,7 @@ impl<'a> Ctx<'a> {
         match self.code[id as usize] {
             E::Param(i) => {
                 let k = f.base + i as usize;
-                let ep = self.st.epoch;
+                let ep = self.epoch;
                 let s = self.st.slots[k];
                 if s.0 == ep {
                     return s.1;
