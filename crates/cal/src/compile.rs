@@ -821,7 +821,7 @@ impl std::fmt::Debug for Inst {
 /// field), a channel, a constant `arg(n)` (errno reset and check included) or
 /// a cached global (a hit without a call).
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
-enum K {
+enum Kd {
     N,
     K,
     C,
@@ -893,80 +893,80 @@ impl Opnd for OV {
 }
 
 /// Operand kind of (resolved) node `id`: kind, field value, constant.
-fn opnd_of(code: &[E], id: NodeId) -> (K, u32, f64) {
+fn opnd_of(code: &[E], id: NodeId) -> (Kd, u32, f64) {
     match code.get(id as usize) {
-        Some(&E::Num(v)) => (K::K, 0, v),
-        Some(&E::Chan(c)) => (K::C, c, 0.0),
-        Some(&E::ArgK(n)) => (K::A, n as u32, 0.0),
-        Some(&E::Var(..)) => (K::V, id, 0.0),
-        Some(&E::Local(..)) => (K::L, id, 0.0),
-        _ => (K::N, id, 0.0),
+        Some(&E::Num(v)) => (Kd::K, 0, v),
+        Some(&E::Chan(c)) => (Kd::C, c, 0.0),
+        Some(&E::ArgK(n)) => (Kd::A, n as u32, 0.0),
+        Some(&E::Var(..)) => (Kd::V, id, 0.0),
+        Some(&E::Local(..)) => (Kd::L, id, 0.0),
+        _ => (Kd::N, id, 0.0),
     }
 }
 
 macro_rules! sel2 {
     ($h:ident, $a:expr, $b:expr) => {
         match ($a, $b) {
-            (K::N, K::N) => $h::<ON, ON> as Handler,
-            (K::N, K::K) => $h::<ON, OK> as Handler,
-            (K::N, K::C) => $h::<ON, OC> as Handler,
-            (K::N, K::A) => $h::<ON, OA> as Handler,
-            (K::N, K::V) => $h::<ON, OV> as Handler,
-            (K::N, K::L) => $h::<ON, OL> as Handler,
-            (K::K, K::N) => $h::<OK, ON> as Handler,
-            (K::K, K::K) => $h::<OK, OK> as Handler,
-            (K::K, K::C) => $h::<OK, OC> as Handler,
-            (K::K, K::A) => $h::<OK, OA> as Handler,
-            (K::K, K::V) => $h::<OK, OV> as Handler,
-            (K::K, K::L) => $h::<OK, OL> as Handler,
-            (K::C, K::N) => $h::<OC, ON> as Handler,
-            (K::C, K::K) => $h::<OC, OK> as Handler,
-            (K::C, K::C) => $h::<OC, OC> as Handler,
-            (K::C, K::A) => $h::<OC, OA> as Handler,
-            (K::C, K::V) => $h::<OC, OV> as Handler,
-            (K::C, K::L) => $h::<OC, OL> as Handler,
-            (K::A, K::N) => $h::<OA, ON> as Handler,
-            (K::A, K::K) => $h::<OA, OK> as Handler,
-            (K::A, K::C) => $h::<OA, OC> as Handler,
-            (K::A, K::A) => $h::<OA, OA> as Handler,
-            (K::A, K::V) => $h::<OA, OV> as Handler,
-            (K::A, K::L) => $h::<OA, OL> as Handler,
-            (K::V, K::N) => $h::<OV, ON> as Handler,
-            (K::V, K::K) => $h::<OV, OK> as Handler,
-            (K::V, K::C) => $h::<OV, OC> as Handler,
-            (K::V, K::A) => $h::<OV, OA> as Handler,
-            (K::V, K::V) => $h::<OV, OV> as Handler,
-            (K::V, K::L) => $h::<OV, OL> as Handler,
-            (K::L, K::N) => $h::<OL, ON> as Handler,
-            (K::L, K::K) => $h::<OL, OK> as Handler,
-            (K::L, K::C) => $h::<OL, OC> as Handler,
-            (K::L, K::A) => $h::<OL, OA> as Handler,
-            (K::L, K::V) => $h::<OL, OV> as Handler,
-            (K::L, K::L) => $h::<OL, OL> as Handler,
+            (Kd::N, Kd::N) => $h::<ON, ON> as Handler,
+            (Kd::N, Kd::K) => $h::<ON, OK> as Handler,
+            (Kd::N, Kd::C) => $h::<ON, OC> as Handler,
+            (Kd::N, Kd::A) => $h::<ON, OA> as Handler,
+            (Kd::N, Kd::V) => $h::<ON, OV> as Handler,
+            (Kd::N, Kd::L) => $h::<ON, OL> as Handler,
+            (Kd::K, Kd::N) => $h::<OK, ON> as Handler,
+            (Kd::K, Kd::K) => $h::<OK, OK> as Handler,
+            (Kd::K, Kd::C) => $h::<OK, OC> as Handler,
+            (Kd::K, Kd::A) => $h::<OK, OA> as Handler,
+            (Kd::K, Kd::V) => $h::<OK, OV> as Handler,
+            (Kd::K, Kd::L) => $h::<OK, OL> as Handler,
+            (Kd::C, Kd::N) => $h::<OC, ON> as Handler,
+            (Kd::C, Kd::K) => $h::<OC, OK> as Handler,
+            (Kd::C, Kd::C) => $h::<OC, OC> as Handler,
+            (Kd::C, Kd::A) => $h::<OC, OA> as Handler,
+            (Kd::C, Kd::V) => $h::<OC, OV> as Handler,
+            (Kd::C, Kd::L) => $h::<OC, OL> as Handler,
+            (Kd::A, Kd::N) => $h::<OA, ON> as Handler,
+            (Kd::A, Kd::K) => $h::<OA, OK> as Handler,
+            (Kd::A, Kd::C) => $h::<OA, OC> as Handler,
+            (Kd::A, Kd::A) => $h::<OA, OA> as Handler,
+            (Kd::A, Kd::V) => $h::<OA, OV> as Handler,
+            (Kd::A, Kd::L) => $h::<OA, OL> as Handler,
+            (Kd::V, Kd::N) => $h::<OV, ON> as Handler,
+            (Kd::V, Kd::K) => $h::<OV, OK> as Handler,
+            (Kd::V, Kd::C) => $h::<OV, OC> as Handler,
+            (Kd::V, Kd::A) => $h::<OV, OA> as Handler,
+            (Kd::V, Kd::V) => $h::<OV, OV> as Handler,
+            (Kd::V, Kd::L) => $h::<OV, OL> as Handler,
+            (Kd::L, Kd::N) => $h::<OL, ON> as Handler,
+            (Kd::L, Kd::K) => $h::<OL, OK> as Handler,
+            (Kd::L, Kd::C) => $h::<OL, OC> as Handler,
+            (Kd::L, Kd::A) => $h::<OL, OA> as Handler,
+            (Kd::L, Kd::V) => $h::<OL, OV> as Handler,
+            (Kd::L, Kd::L) => $h::<OL, OL> as Handler,
         }
     };
 }
 macro_rules! sel1 {
     ($h:ident, $F:ty, $a:expr) => {
         match $a {
-            K::N => $h::<$F, ON> as Handler,
-            K::K => $h::<$F, OK> as Handler,
-            K::C => $h::<$F, OC> as Handler,
-            K::A => $h::<$F, OA> as Handler,
-            K::V => $h::<$F, OV> as Handler,
-            K::L => $h::<$F, OL> as Handler,
+            Kd::N => $h::<$F, ON> as Handler,
+            Kd::K => $h::<$F, OK> as Handler,
+            Kd::C => $h::<$F, OC> as Handler,
+            Kd::A => $h::<$F, OA> as Handler,
+            Kd::V => $h::<$F, OV> as Handler,
+            Kd::L => $h::<$F, OL> as Handler,
         }
     };
 }
 macro_rules! sel0 {
     ($h:ident, $a:expr) => {
         match $a {
-            K::N => $h::<ON> as Handler,
-            K::K => $h::<OK> as Handler,
-            K::C => $h::<OC> as Handler,
-            K::A => $h::<OA> as Handler,
-            K::V => $h::<OV> as Handler,
-            K::L => $h::<OL> as Handler,
+            Kd::N => $h::<ON> as Handler,
+            Kd::K => $h::<OK> as Handler,
+            Kd::C => $h::<OC> as Handler,
+            Kd::A => $h::<OA> as Handler,
+            Kd::V => $h::<OV> as Handler,
+            Kd::L => $h::<OL> as Handler,
         }
     };
 }
@@ -974,12 +974,12 @@ macro_rules! sel0 {
 macro_rules! selc {
     ($h:ident, $F:expr, $a:expr) => {
         match $a {
-            K::N => $h::<$F, ON> as Handler,
-            K::K => $h::<$F, OK> as Handler,
-            K::C => $h::<$F, OC> as Handler,
-            K::A => $h::<$F, OA> as Handler,
-            K::V => $h::<$F, OV> as Handler,
-            K::L => $h::<$F, OL> as Handler,
+            Kd::N => $h::<$F, ON> as Handler,
+            Kd::K => $h::<$F, OK> as Handler,
+            Kd::C => $h::<$F, OC> as Handler,
+            Kd::A => $h::<$F, OA> as Handler,
+            Kd::V => $h::<$F, OV> as Handler,
+            Kd::L => $h::<$F, OL> as Handler,
         }
     };
 }
@@ -1101,25 +1101,25 @@ fn inst(id: NodeId, e: &E, code: &[E], opt: bool) -> Inst {
             E::Un(LibFn::Acos, a) if bound_of(code, a).is_some() => {
                 let (x, k1, k2) = bound_of(code, a).unwrap_or((0, 0.0, 0.0));
                 let (kx, xx, _) = opnd_of(code, x);
-                let h = if kx == K::K { h_acos_bound::<ON> } else { sel0!(h_acos_bound, kx) };
-                let xx = if kx == K::K { x } else { xx };
+                let h = if kx == Kd::K { h_acos_bound::<ON> } else { sel0!(h_acos_bound, kx) };
+                let xx = if kx == Kd::K { x } else { xx };
                 return Inst { k2, ..mk(h, xx, 0, 0, k1) };
             }
             E::If(..) if bound_of(code, id).is_some() => {
                 let (x, k1, k2) = bound_of(code, id).unwrap_or((0, 0.0, 0.0));
                 let (kx, xx, _) = opnd_of(code, x);
-                let h = if kx == K::K { h_bound::<ON> } else { sel0!(h_bound, kx) };
-                let xx = if kx == K::K { x } else { xx };
+                let h = if kx == Kd::K { h_bound::<ON> } else { sel0!(h_bound, kx) };
+                let xx = if kx == Kd::K { x } else { xx };
                 return Inst { k2, ..mk(h, xx, 0, 0, k1) };
             }
             E::If(c, a, b) => match code.get(c as usize) {
-                Some(&E::KSub(k, x)) if opnd_of(code, x).0 != K::K => {
+                Some(&E::KSub(k, x)) if opnd_of(code, x).0 != Kd::K => {
                     return mk(sel0!(h_if_ksub, opnd_of(code, x).0), opnd_of(code, x).1, a, b, k)
                 }
-                Some(&E::SubK(x, k)) if opnd_of(code, x).0 != K::K => {
+                Some(&E::SubK(x, k)) if opnd_of(code, x).0 != Kd::K => {
                     return mk(sel0!(h_if_subk, opnd_of(code, x).0), opnd_of(code, x).1, a, b, k)
                 }
-                Some(&E::AddK(x, k)) if opnd_of(code, x).0 != K::K => {
+                Some(&E::AddK(x, k)) if opnd_of(code, x).0 != Kd::K => {
                     return mk(sel0!(h_if_addk, opnd_of(code, x).0), opnd_of(code, x).1, a, b, k)
                 }
                 _ => {}
@@ -1134,7 +1134,7 @@ fn inst(id: NodeId, e: &E, code: &[E], opt: bool) -> Inst {
                 let h = sel0!(h_powk1, ka);
                 return Inst { k2: k, ..mk(h, xa, 0, 0, ka_k) };
             }
-            E::AddK(..) | E::KAdd(..) | E::KSub(..) if affine_of(code, e).is_some_and(|a| opnd_of(code, a.1).0 != K::K) => {
+            E::AddK(..) | E::KAdd(..) | E::KSub(..) if affine_of(code, e).is_some_and(|a| opnd_of(code, a.1).0 != Kd::K) => {
                 let (form, x, k, k2) = affine_of(code, e).unwrap_or((0, 0, 0.0, 0.0));
                 let (kx, xx, _) = opnd_of(code, x);
                 let h = match form {
@@ -1160,7 +1160,7 @@ fn inst(id: NodeId, e: &E, code: &[E], opt: bool) -> Inst {
             | E::Div(..)
             | E::DivK(..) => {
                 let o = |id: NodeId| opnd_of(code, id);
-                let kn = |k: f64| (K::K, 0, k);
+                let kn = |k: f64| (Kd::K, 0, k);
                 let (op, x, y) = match *e {
                     E::Add(a, b) => (0, o(a), o(b)),
                     E::AddK(a, k) => (0, o(a), kn(k)),
@@ -1171,7 +1171,7 @@ fn inst(id: NodeId, e: &E, code: &[E], opt: bool) -> Inst {
                     E::Mul(a, b) => (2, o(a), o(b)),
                     E::MulK(a, k) => (2, o(a), kn(k)),
                     E::KMul(k, b) => (2, kn(k), o(b)),
-                    E::CMul(c, b) => (2, (K::C, c, 0.0), o(b)),
+                    E::CMul(c, b) => (2, (Kd::C, c, 0.0), o(b)),
                     E::Div(a, b) => (3, o(a), o(b)),
                     _ => match *e {
                         E::DivK(a, k) => (3, o(a), kn(k)),
