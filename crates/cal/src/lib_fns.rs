@@ -166,7 +166,8 @@ impl LibFn {
     }
 }
 
-/// Radiance's `rand(x)`.
+/// Radiance's `rand(x)` (its literal constants, which are not exactly `E` and `PI/4`, on purpose).
+#[allow(clippy::approx_constant)]
 pub(crate) fn rand(x: f64) -> f64 {
     let mut x = x;
     x *= 1.0 / (1.0 + x * x) + 2.71828182845904;

@@ -221,7 +221,8 @@ impl World {
                         }
                         h.t = tw;
                         h.rod = -dir.dot(h.normal);
-                        if h.xf.is_none() || true { h.xf = Some(fwd); }
+                        // the full transform from this geometry to world space (outer instances included)
+                        h.xf = Some(fwd);
                         if self.better(best, tw, h.rod, h.modifier) {
                             best.t = tw;
                             best.hit = Some(h);

@@ -371,6 +371,7 @@ fn multv3(v: DVec3, m: &M4) -> DVec3 {
 }
 
 /// The mirror projection of source `s` in relay `o`, if the source is in front (`mir_proj`).
+#[allow(clippy::approx_constant)] // Radiance's literal 1.12837917, kept as written
 fn mir_proj(o: &Relay, s: &Source) -> Option<M4> {
     let od = o.offset;
     let offs = if s.flags & SDISTANT != 0 { 0.0 } else { od };
@@ -580,6 +581,7 @@ impl Renderer {
 
     /// Direction and solid angle of a sample on partition `p` of source `sn`,
     /// from `org`. Returns `None` for a rejected sample.
+    #[allow(clippy::approx_constant)] // Radiance's literal 1.12837917 (correcting setflatss()), kept as written
     fn sample_dir(&self, sn: usize, p: &Part, org: DVec3, nparts: usize, t: &mut Tls) -> Option<(DVec3, f64, f64)> {
         let s = &self.sources.list[sn];
         let dj = self.params.dj;
@@ -587,7 +589,8 @@ impl Renderer {
         if dj > FTINY {
             let n = if s.flags & SFLAT != 0 { 2 } else { 3 };
             for i in 0..n { vpos[i] = dj * (1.0 - 2.0 * t.rand()) * p.sz[i] as f64 / MAXSPART as f64; }
-            if s.flags & SFLAT != 0 { vpos[2] = dj * (1.0 - 2.0 * 0.5) * p.sz[2] as f64 / MAXSPART as f64; }
+            // flat sources: Radiance puts the w coordinate at the middle (0.5), i.e. no offset
+            if s.flags & SFLAT != 0 { vpos[2] = 0.0; }
         }
         for i in 0..3 { vpos[i] += p.ct[i] as f64 / MAXSPART as f64; }
         if s.flags & SCIR != 0 && (nparts > 1 || dj > 0.7) {
