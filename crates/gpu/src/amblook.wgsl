@@ -37,7 +37,7 @@ struct LookOut {
 @group(0) @binding(4) var<storage, read> LIN: array<LookIn>;
 @group(0) @binding(5) var<storage, read_write> LOUT: array<LookOut>;
 
-const REC_WORDS: u32 = 24u;
+const REC_WORDS: u32 = 24u;   // AmbFlat::REC_WORDS
 const NONE_U: u32 = 0xffffffffu;
 const PI_F: f32 = 3.14159265358979;
 const DEPTH: u32 = 32u;

@@ -259,28 +259,15 @@ impl Engine {
             let maxg = dev.limits().max_compute_workgroups_per_dimension.max(1);
             let (gx, gy) = (groups.min(maxg), groups.div_ceil(maxg).max(1));
             let mut pass_no = 0u32;
+            // one params buffer and bind group per chunk; each dispatch rewrites the pass number
+            let ub = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("params"), size: std::mem::size_of::<Params>() as u64, usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+            let bg = self.bind_main("candela", &ub, &rb, &ob, &qbuf, &sbuf);
             loop {
                 // render: dispatch until no thread is pending (each dispatch spends at most `budget` per thread)
                 let mut pp = p;
                 pp.pass = pass_no;
                 pp.budget = self.budget;
-                let ub = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("params"), contents: bytemuck::bytes_of(&pp), usage: wgpu::BufferUsages::UNIFORM });
-                let bg = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-                    label: Some("candela"),
-                    layout: &self.layout,
-                    entries: &[
-                        wgpu::BindGroupEntry { binding: 0, resource: ub.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 1, resource: self.nodes.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 2, resource: self.data.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 3, resource: rb.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 4, resource: ob.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 5, resource: self.stack.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 6, resource: self.tstate.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 7, resource: self.pending.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 8, resource: qbuf.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 9, resource: sbuf.as_entire_binding() },
-                    ],
-                });
+                self.ctx.queue.write_buffer(&ub, 0, bytemuck::bytes_of(&pp));
                 let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("candela") });
                 // word 0: threads pending after this dispatch; word 1: queries of the chunk
                 enc.clear_buffer(&self.pending, 0, if pass_no == 0 { None } else { Some(4) });
@@ -313,6 +300,16 @@ impl Engine {
             out.extend_from_slice(bytemuck::cast_slice::<u8, RayOut>(&self.copy_back(&ob, osize)?));
         }
         Ok((out, queries))
+    }
+
+    /// The main kernels' bind group: params, scene buffers, rays `rb`, results
+    /// `ob`, the per-thread stack and state, the pending counter, queries `qb`
+    /// and sample inputs `sb`.
+    fn bind_main(&self, label: &str, ub: &wgpu::Buffer, rb: &wgpu::Buffer, ob: &wgpu::Buffer, qb: &wgpu::Buffer, sb: &wgpu::Buffer) -> wgpu::BindGroup {
+        let bufs = [ub, &self.nodes, &self.data, rb, ob, &self.stack, &self.tstate, &self.pending, qb, sb];
+        let entries: Vec<wgpu::BindGroupEntry> = bufs.iter().enumerate()
+            .map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() }).collect();
+        self.ctx.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout: &self.layout, entries: &entries })
     }
 
     /// Map a 16-byte read-back buffer and return its four words.
@@ -362,10 +359,10 @@ impl Engine {
         let init = |label, bytes: &[u8], usage| dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytes, usage });
         let st = wgpu::BufferUsages::STORAGE;
         // empty arrays still need a binding
-        let nodes: Vec<[u32; 4]> = if flat.nodes.is_empty() { vec![[u32::MAX, 0, 0, 0]] } else { flat.nodes.clone() };
+        let nodes: &[[u32; 4]] = if flat.nodes.is_empty() { &[[u32::MAX, 0, 0, 0]] } else { &flat.nodes };
         let keys: &[u32] = if flat.keys.is_empty() { &[0] } else { &flat.keys };
-        let recs: &[f32] = if flat.recs.is_empty() { &[0.0; 24] } else { &flat.recs };
-        let nb = init("amb nodes", bytemuck::cast_slice(&nodes), st);
+        let recs: &[f32] = if flat.recs.is_empty() { &[0.0; candela_render::ambient::AmbFlat::REC_WORDS] } else { &flat.recs };
+        let nb = init("amb nodes", bytemuck::cast_slice(nodes), st);
         let kb = init("amb keys", bytemuck::cast_slice(keys), st);
         let rb = init("amb records", bytemuck::cast_slice(recs), st);
         let mut out = Vec::with_capacity(q.len());
@@ -596,22 +593,7 @@ impl Engine {
         let sb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("bench staging"), size: osize, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
         let qdummy = mkbuf("bench queries", bytemuck::bytes_of(&Query::default()), wgpu::BufferUsages::STORAGE);
         let sdummy = mkbuf("bench samples", bytemuck::bytes_of(&SampIn::default()), wgpu::BufferUsages::STORAGE);
-        let bind = |ub: &wgpu::Buffer| dev.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("bench"),
-            layout: &self.layout,
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: ub.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: self.nodes.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: self.data.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 3, resource: rb.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 4, resource: ob.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 5, resource: self.stack.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 6, resource: self.tstate.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 7, resource: self.pending.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 8, resource: qdummy.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 9, resource: sdummy.as_entire_binding() },
-            ],
-        });
+        let bind = |ub: &wgpu::Buffer| self.bind_main("bench", ub, &rb, &ob, &qdummy, &sdummy);
         let ub = mkbuf("bench params", bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
         let ube = mkbuf("bench params (empty)", bytemuck::bytes_of(&empty), wgpu::BufferUsages::UNIFORM);
         let warm = Params { nrays: (n as u32).min(1024), ..params };

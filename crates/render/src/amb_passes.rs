@@ -350,12 +350,11 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
             let v = self.resolve(&sub, level + 1);
             timed(&self.nanos[2], || self.tracer.complete_samples(&rays, &mut outs, &sub, &v));
         }
-        let t_add = std::time::Instant::now();
         self.sample_rays.fetch_add(rays.len() as u64, Ordering::Relaxed);
         let mut starts = Vec::with_capacity(st.len());
         let mut at = 0;
         for s in st.iter() { starts.push(at); if let Some(s) = s { at += s.plan.len(); } }
-        st.par_iter_mut().zip(starts).for_each(|(s, mut at)| {
+        timed(&self.nanos[3], || st.par_iter_mut().zip(starts).for_each(|(s, mut at)| {
             let Some(s) = s.as_mut() else { return };
             let plan = std::mem::take(&mut s.plan);
             let mut dead: Option<(usize, usize)> = None;
@@ -366,8 +365,7 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
                 let ok = o.ok && self.rd.hemi_add(&mut s.hp, i, j, k, sr.org, sr.dir, o.value * c, o.dist);
                 if k == 0 { if ok { s.hp.samp_ok += 1; } } else if !ok { dead = Some((i, j)); }
             }
-        });
-        self.nanos[3].fetch_add(t_add.elapsed().as_nanos() as u64, Ordering::Relaxed);
+        }));
     }
 }
 
