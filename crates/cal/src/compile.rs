@@ -103,6 +103,25 @@ impl Program {
     }
 }
 
+impl Program {
+    /// The nodes evaluation of `n` visits directly: none for constants,
+    /// channels, parameters, inputs, cached variables and locals (their bodies
+    /// run behind a cache), a call's arguments (not the called body). `None`:
+    /// an argument list outside the pool.
+    pub(crate) fn operands(&self, n: Node) -> Option<Vec<NodeId>> {
+        let pool = |s: u32, k: u32| self.pool.get(s as usize..(s + k) as usize).map(|p| p.to_vec());
+        Some(match n {
+            Node::Num(_) | Node::RNum(_) | Node::Chan(_) | Node::Param(_) | Node::Input(_) | Node::Fatal(_) | Node::Var(..) | Node::Local(..) => vec![],
+            Node::Neg(a) | Node::Un(_, a) | Node::Wrap(a) | Node::Arg(a) | Node::In(a) | Node::SourceAngle(_, a) => vec![a],
+            Node::Add(a, b) | Node::Sub(a, b) | Node::Mul(a, b) | Node::Div(a, b) | Node::Pow(a, b) | Node::Atan2(a, b) | Node::SourceCorr(a, b) => vec![a, b],
+            Node::If(a, b, c) => vec![a, b, c],
+            Node::Select(s, k) | Node::Min(s, k) | Node::Max(s, k) => pool(s, k)?,
+            Node::Noise(_, s) => pool(s, 3)?,
+            Node::Call(f, s) => pool(s, self.funcs.get(f as usize).map(|f| f.nparams).unwrap_or(0))?,
+        })
+    }
+}
+
 pub(crate) const EDOM: u8 = 1;
 pub(crate) const ERANGE: u8 = 2;
 
@@ -666,9 +685,7 @@ fn multiplicity(prog: &Program) -> Vec<u8> {
         }
         m[id as usize] = new;
         let delta = new - old;
-        let pool = |s: u32, n: u32| prog.pool.get(s as usize..(s + n) as usize).unwrap_or(&[]);
         match prog.nodes[id as usize] {
-            Node::Num(_) | Node::RNum(_) | Node::Chan(_) | Node::Param(_) | Node::Input(_) | Node::Fatal(_) => {}
             // the body of a cached global runs at most once per evaluation
             Node::Var(_, body) => {
                 if old == 0 {
@@ -676,36 +693,16 @@ fn multiplicity(prog: &Program) -> Vec<u8> {
                 }
             }
             // frame-local caches: conservatively as often as the reference
-            Node::Local(_, a) | Node::Neg(a) | Node::Un(_, a) | Node::Wrap(a) | Node::Arg(a) | Node::In(a) => {
-                work.push((a, delta))
-            }
-            Node::SourceAngle(_, a) => work.push((a, delta)),
-            Node::Add(a, b)
-            | Node::Sub(a, b)
-            | Node::Mul(a, b)
-            | Node::Div(a, b)
-            | Node::Pow(a, b)
-            | Node::Atan2(a, b)
-            | Node::SourceCorr(a, b) => {
-                work.push((a, delta));
-                work.push((b, delta));
-            }
-            Node::If(a, b, c) => {
-                work.push((a, delta));
-                work.push((b, delta));
-                work.push((c, delta));
-            }
-            Node::Select(s, n) | Node::Min(s, n) | Node::Max(s, n) => {
-                work.extend(pool(s, n).iter().map(|&a| (a, delta)))
-            }
-            Node::Noise(_, s) => work.extend(pool(s, 3).iter().map(|&a| (a, delta))),
+            Node::Local(_, a) => work.push((a, delta)),
             // anything below an out-of-line call may run many times
             Node::Call(f, s) => {
                 if let Some(fun) = prog.funcs.get(f as usize) {
-                    work.extend(pool(s, fun.nparams).iter().map(|&a| (a, 2)));
+                    let args = prog.operands(Node::Call(f, s)).unwrap_or_default();
+                    work.extend(args.into_iter().map(|a| (a, 2)));
                     work.push((fun.body, 2));
                 }
             }
+            n => work.extend(prog.operands(n).unwrap_or_default().into_iter().map(|a| (a, delta))),
         }
     }
     m

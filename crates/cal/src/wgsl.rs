@@ -429,33 +429,7 @@ impl<'a> ItemGen<'a> {
     }
 
     fn children(&self, n: Node) -> Result<Vec<NodeId>, CalError> {
-        Ok(match n {
-            Node::Num(_)
-            | Node::RNum(_)
-            | Node::Chan(_)
-            | Node::Param(_)
-            | Node::Input(_)
-            | Node::Fatal(_)
-            | Node::Var(..)
-            | Node::Local(..) => vec![],
-            Node::Neg(a) | Node::Un(_, a) | Node::Wrap(a) | Node::Arg(a) | Node::In(a) | Node::SourceAngle(_, a) => {
-                vec![a]
-            }
-            Node::Add(a, b)
-            | Node::Sub(a, b)
-            | Node::Mul(a, b)
-            | Node::Div(a, b)
-            | Node::Pow(a, b)
-            | Node::Atan2(a, b)
-            | Node::SourceCorr(a, b) => vec![a, b],
-            Node::If(a, b, c) => vec![a, b, c],
-            Node::Select(s, n) | Node::Min(s, n) | Node::Max(s, n) => self.pool(s, n)?,
-            Node::Noise(_, s) => self.pool(s, 3)?,
-            Node::Call(f, s) => {
-                let np = self.prog.funcs.get(f as usize).map(|f| f.nparams).unwrap_or(0);
-                self.pool(s, np)?
-            }
-        })
+        self.prog.operands(n).ok_or_else(|| self.err("bad argument pool"))
     }
 
     /// Decide how each cached node is generated (reference counts, frames).
