@@ -93,6 +93,7 @@ impl candela_render::Backend for Reported {
         self.m.trace_batch(rays, mode, out)
     }
     fn describe(&self) -> String { self.m.describe() }
+    fn batch_hint(&self) -> usize { self.m.batch_hint() }
 }
 
 impl Drop for Reported {

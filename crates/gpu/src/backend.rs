@@ -886,7 +886,11 @@ impl Backend for GpuBackend {
         }
     }
     fn describe(&self) -> String { format!("GPU, {}", self.eng.ctx.label()) }
+    fn batch_hint(&self) -> usize { GPU_BATCH_HINT }
 }
+
+/// Rays per batch that keep a GPU busy ([`Backend::batch_hint`]).
+pub const GPU_BATCH_HINT: usize = 1 << 16;
 
 /// Queries a ray may note before the query buffer is full (the ray then fails).
 const QUERIES_PER_RAY: u32 = 16;
@@ -904,7 +908,11 @@ impl candela_render::amb_passes::PassTracer for GpuBackend {
         p.pad[0] = 0;
         let ins: Vec<RayIn> = rays.iter().map(|r| self.eng.ray_in(r, self.seed)).collect();
         match self.eng.dispatch_q(mode != TraceMode::CastOnly, p, &ins, None, QUERIES_PER_RAY) {
-            Ok((outs, qs)) => {
+            Ok((outs, mut qs)) => {
+                // queries arrive in the order threads appended them: put them in ray order
+                // (stable: one ray's queries keep their order), as the CPU twin notes them,
+                // so that record sites, and so the cache, do not depend on thread timing
+                qs.sort_by_key(|q| q.ray);
                 self.to_traced(rays, mode, &outs, out);
                 qs.iter().filter(|q| !out[q.ray as usize].failed).map(|q| self.amb_query(q)).collect()
             }
@@ -941,7 +949,8 @@ impl candela_render::amb_passes::PassTracer for GpuBackend {
             skip: r.skip, skip_inst: r.skip_inst, pad: [0; 2],
         }).collect();
         match self.eng.dispatch_q(true, p, &ins, Some(&si), if defer { QUERIES_PER_RAY } else { 0 }) {
-            Ok((outs, qs)) => {
+            Ok((outs, mut qs)) => {
+                qs.sort_by_key(|q| q.ray);
                 let so: Vec<SampleOut> = outs.iter().map(|o| SampleOut {
                     value: glam::Vec3::from_array(o.value).as_dvec3(),
                     dist: if o.dist >= 1e9 { 1e10 } else { o.dist as f64 },
@@ -965,6 +974,7 @@ impl candela_render::amb_passes::PassTracer for GpuBackend {
     }
 
     fn describe(&self) -> String { format!("GPU, {}", self.eng.ctx.describe()) }
+    fn batch_hint(&self) -> usize { GPU_BATCH_HINT }
 
     fn lookup(&self, rd: &Renderer, qs: &[candela_render::amb_passes::AmbQuery], idx: &[usize], level: i32) -> Option<Vec<Option<(candela_render::Color, f64)>>> {
         if !self.gpu_lookup { return None; }

@@ -263,6 +263,7 @@ impl<S: Shard> Backend for MultiBackend<S> {
         let names: Vec<String> = self.shards.iter().map(|s| s.label()).collect();
         format!("{} GPUs: {}", self.shards.len(), names.join("; "))
     }
+    fn batch_hint(&self) -> usize { crate::backend::GPU_BATCH_HINT * self.shards.len().max(1) }
 }
 
 impl MultiBackend<GpuBackend> {

@@ -137,6 +137,8 @@ pub trait PassTracer: Sync {
     fn complete_samples(&self, s: &[SampleRay], outs: &mut [SampleOut], queries: &[AmbQuery], amb: &[Color]);
     /// Device description.
     fn describe(&self) -> String;
+    /// See [`Backend::batch_hint`].
+    fn batch_hint(&self) -> usize { 0 }
     /// Cache lookups of queries `idx` at `level` done by the device, if it
     /// does them (`None`: the host looks all of them up): per query the
     /// weighted value sum and weight sum of `sumambient`, or `None` where the
@@ -413,6 +415,7 @@ impl<'a, T: PassTracer> Backend for PassBackend<'a, T> {
         self.tracer.complete(rays, mode, out, &qs, &amb);
     }
     fn describe(&self) -> String { format!("{}, irradiance cache in passes", self.tracer.describe()) }
+    fn batch_hint(&self) -> usize { self.tracer.batch_hint() }
 }
 
 /// The CPU twin of the GPU's pass stages: the CPU renderer with ambient

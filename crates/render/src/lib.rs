@@ -36,7 +36,6 @@ use candela_cal::CalLibrary;
 use candela_geom::World;
 use candela_scene::{RayPath, SceneError};
 use glam::DVec3;
-use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 /// One ray to trace from the outside (rtrace input or an rpict pixel).
@@ -100,6 +99,11 @@ pub trait Backend: Sync {
     fn trace_batch(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]);
     /// Human-readable device description.
     fn describe(&self) -> String;
+    /// The smallest batch worth sending: a device that needs many rays in
+    /// flight (a GPU) asks for big batches, so callers that could trace a
+    /// few rays at a time (rpict's adaptive sampling) trace likely needs
+    /// ahead instead of paying one round trip per few rays. 0: no preference.
+    fn batch_hint(&self) -> usize { 0 }
 }
 
 /// The CPU renderer: the scene, its compiled modifiers and sources, settings,
@@ -251,15 +255,42 @@ impl<'a> CpuBackend<'a> {
     }
 }
 
+/// Rays a CPU worker takes at a time (see [`CpuBackend`]'s `trace_batch`).
+const CPU_CHUNK: usize = 4;
+
 impl<'a> Backend for CpuBackend<'a> {
+    /// The workers take the batch's rays in order, a few at a time, so that
+    /// all of them advance together along it (as one thread would) rather
+    /// than each from its own part of it: the irradiance cache is filled in
+    /// about the order Radiance fills it (measured on the cornell_box
+    /// picture: with the batch cut in halves, the half traced from an empty
+    /// cache came out 0.2% darker than the other, a visible seam, and the
+    /// picture's distance to Radiance's grew from 0.0074 to 0.0090). Each
+    /// worker keeps one [`trace::Tls`] for the whole batch.
     fn trace_batch(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]) {
         let rd = self.renderer;
         let ns = rd.sources.list.len();
-        self.pool.install(|| {
-            out.par_iter_mut().zip(rays.par_iter()).with_min_len(1).for_each_init(
-                || trace::Tls::new(ns),
-                |t, (o, r)| { *o = rd.trace_primary(r, mode, t); },
-            );
+        let n = rays.len().min(out.len());
+        let workers = self.renderer.threads.max(1).min(n.div_ceil(CPU_CHUNK));
+        if workers <= 1 {
+            let mut t = trace::Tls::new(ns);
+            for (o, r) in out.iter_mut().zip(rays) { *o = rd.trace_primary(r, mode, &mut t); }
+            return;
+        }
+        let slots: Vec<parking_lot::Mutex<&mut [Traced]>> = out[..n].chunks_mut(CPU_CHUNK).map(parking_lot::Mutex::new).collect();
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        self.pool.scope(|s| {
+            for _ in 0..workers {
+                s.spawn(|_| {
+                    let mut t = trace::Tls::new(ns);
+                    loop {
+                        let c = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(slot) = slots.get(c) else { break };
+                        let mut o = slot.lock();
+                        for (k, o) in o.iter_mut().enumerate() { *o = rd.trace_primary(&rays[c * CPU_CHUNK + k], mode, &mut t); }
+                    }
+                });
+            }
         });
     }
     fn describe(&self) -> String { format!("CPU, {} threads", self.renderer.threads) }

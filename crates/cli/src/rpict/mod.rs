@@ -471,7 +471,13 @@ impl Run {
         let p = Params { maxdiff: fr.pt, use_z: fr.use_z };
         let mut st = WalkState::new(hres, (vres - 1 - done) as i32, self.psample, self.nc);
         let nbars = (BAND_PIXELS / hres / st.ystep.max(1) as usize).max(1);
-        let batch_min = std::env::var("CANDELA_RPICT_BATCH").ok().and_then(|v| v.parse().ok()).unwrap_or((BATCH_PER_THREAD * rd.threads.max(1)).max(256));
+        let batch_min = std::env::var("CANDELA_RPICT_BATCH").ok().and_then(|v| v.parse().ok()).unwrap_or((BATCH_PER_THREAD * rd.threads.max(1)).max(256).max(backend.batch_hint()));
+        // a device that wants big batches gets the whole band in one round
+        let whole_band = match std::env::var("CANDELA_RPICT_WHOLE").ok().as_deref() {
+            Some("0") => false,
+            Some(_) => true,
+            None => backend.batch_hint() > 0,
+        };
         let (mut rounds_total, mut traced_total, mut chunks, mut used_total) = (0usize, 0usize, 0usize, 0usize);
         let mut zbuf: Vec<u8> = Vec::with_capacity(hres * 4);
         let mut scan: Vec<[f32; 3]> = vec![[0.0; 3]; hres];
@@ -494,8 +500,14 @@ impl Run {
                 if req.len() < batch_min {
                     let want = batch_min - req.len();
                     req.extend(memo.guesses.iter().filter(|&&(x, y)| !memo.is_known(x, y)).take(want));
-                    req.sort_unstable();
-                    req.dedup();
+                    if whole_band && req.len() < batch_min {
+                        req.extend(memo.unknown().take(batch_min - req.len()));
+                    }
+                    // first occurrence kept, walk order otherwise: the order
+                    // rays reach the irradiance cache decides where its
+                    // records go (as in Radiance, the order pixels are traced)
+                    let mut seen = std::collections::HashSet::with_capacity(req.len());
+                    req.retain(|p| seen.insert(*p));
                 }
                 traced_total += req.len();
                 self.trace_pixels(backend, fr, &req, &mut memo, conv);

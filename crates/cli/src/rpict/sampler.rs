@@ -98,6 +98,13 @@ impl Memo {
         self.idx(x, y).map(|i| self.vals[i].is_some()).unwrap_or(false)
     }
 
+    /// The pixels not traced yet, top row first (what a wide device traces
+    /// ahead of the walk's needs).
+    pub fn unknown(&self) -> impl Iterator<Item = (i32, i32)> + '_ {
+        (self.ylo..=self.yhi).rev().flat_map(move |y| (0..self.xres as i32).map(move |x| (x, y)))
+            .filter(|&(x, y)| !self.is_known(x, y))
+    }
+
     /// Start a new round: forget the requests of the last one.
     pub fn new_round(&mut self) {
         for &(x, y) in self.requests.iter().chain(self.guesses.iter()) {
