@@ -7,6 +7,8 @@ use crate::parse::{Ast, Head, Names, Op};
 use crate::Env;
 use std::collections::HashMap;
 
+pub(crate) mod vm;
+
 pub(crate) type NodeId = u32;
 
 /// Total dynamic nesting (expression levels) allowed during evaluation.
@@ -93,6 +95,8 @@ pub(crate) struct Program {
     pub code: Vec<E>,
     /// `code` with a handler per node (see [`Inst`]).
     pub insts: Vec<Inst>,
+    /// Linear code of the roots (see [`vm`]); empty in the reference form.
+    pub vm: vm::Vm,
 }
 
 impl Program {
@@ -100,6 +104,12 @@ impl Program {
     pub(crate) fn set_code(&mut self, opt: bool) {
         self.code = lower(self, opt);
         self.insts = self.code.iter().enumerate().map(|(i, e)| inst(i as NodeId, e, &self.code, opt)).collect();
+        self.vm = if opt {
+            let code = &self.code;
+            vm::build(code, &self.pool, &self.roots, &self.depth, &|id| bound_of(code, id))
+        } else {
+            vm::Vm::default()
+        };
     }
 }
 
@@ -1427,11 +1437,15 @@ fn h_rare(cx: &mut Ctx<'_>, f: &FrameRef<'_>, n: &Inst) -> f64 {
 pub(crate) struct EvalState {
     slots: Vec<(u32, f64)>,
     epoch: u32,
+    /// Register file of the linear code (see [`vm`]) and the id of the code
+    /// whose constants it holds (0: none).
+    regs: Vec<f64>,
+    regs_id: u64,
 }
 
 impl EvalState {
     pub(crate) const fn new() -> Self {
-        EvalState { slots: Vec::new(), epoch: 0 }
+        EvalState { slots: Vec::new(), epoch: 0, regs: Vec::new(), regs_id: 0 }
     }
 
     /// Start a new evaluation (all cached variables become stale).
@@ -1505,6 +1519,9 @@ impl<'a> Ctx<'a> {
         let d = self.prog.depth.get(r as usize).copied().unwrap_or(0);
         self.depth = d;
         if d < 2000 {
+            if let Some(e) = self.prog.vm.entry(r) {
+                return self.run_vm(e);
+            }
             return self.ev(&GLOBAL, r);
         }
         // static depth bounds the stack needed by this root (variables included)

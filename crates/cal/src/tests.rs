@@ -46,9 +46,13 @@ fn dump_sky() {
         let p = e.program();
         println!("== {v} root {}", e.root_id());
         for (i, n) in p.nodes.iter().enumerate() {
-            println!("{i:4} {n:?}");
+            println!("{i:4} {n:?}   =>  {:?}", p.code[i]);
         }
         println!("pool {:?}", p.pool);
+        for (i, o) in p.vm.code.iter().enumerate() {
+            println!("vm {i:4} {o:?}");
+        }
+        println!("consts {:?}", p.vm.consts);
     }
 }
 

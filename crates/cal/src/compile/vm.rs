@@ -1,0 +1,979 @@
+//! Linear register code for the global-frame part of each root.
+//!
+//! The lowered node tree ([`E`]) of a root is flattened into a sequence of
+//! [`Op`]s over a register file, executed by one loop (no recursion, no
+//! per-node call). Lazily evaluated parts (`if`, `select`, division by zero,
+//! variable caches) become forward jumps. Anything rare (out-of-line calls,
+//! `min`/`max`, noise, `atan2`, channels by number, ...) is one [`Oc::Tree`]
+//! op that evaluates the node with the tree handlers, so those keep their
+//! exact behaviour.
+//!
+//! Evaluation order, values and `errno` effects are those of the tree walk:
+//! every op does what the handler of its node does, in the same order. Two
+//! liberties are taken, both without observable effect:
+//!
+//! * a cached variable (or frame-local argument) whose evaluation is certain
+//!   to have happened earlier on every path to a use (its first use
+//!   dominates the later one) is read from the register its first use left,
+//!   instead of checking the cache (the cache is set once per evaluation and
+//!   never changes afterwards, so the value is the same);
+//! * the `errno = 0` a library call does before evaluating its arguments is
+//!   moved onto the call's own op when the argument code does not touch
+//!   `errno` (the `m` mask), or dropped when the argument code's first
+//!   operation on every path resets `errno` itself.
+
+use super::{lib_fns, Ctx, NodeId, E, EDOM, ERANGE, GLOBAL};
+use crate::lib_fns::LibFn;
+use std::collections::{HashMap, HashSet};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Largest static depth of a root compiled to linear code.
+const MAX_ROOT_DEPTH: u32 = 1_000;
+/// Largest linear code (all roots of a program together).
+const MAX_OPS: usize = 200_000;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub(crate) enum Oc {
+    /// return `r[a]`
+    Ret,
+    /// cached global `a` with body `arg(n)`, `n` present and finite, its value in `r[b]`
+    VarArgK,
+    /// `errno = 0`
+    ClrE,
+    Mov,
+    Neg,
+    Add,
+    Sub,
+    Mul,
+    /// `r[a] / r[b]`, denominator checked
+    Div,
+    /// denominator `r[b]` zero or NaN: errno = ERANGE, `r[d] = r[b]`, skip `a` ops
+    DivChk,
+    /// `r[a] / r[b]` (denominator known good)
+    DivNC,
+    Pow,
+    Sqrt,
+    Exp,
+    Sin,
+    Cos,
+    Acos,
+    /// other unary library function `l`
+    Un,
+    /// `lib_end(r[a])` (an `if` / `select` / `Wrap` result)
+    Wrap,
+    /// `acos(bound(k, r[a], r[b]))`
+    AcosBound,
+    /// `bound(k, r[a], r[b])`
+    Bound,
+    /// jump `d` ops unless `r[a] > 0`
+    Jnp,
+    /// jump `d` ops unless `r[a] + r[b] > 0`
+    JnpAdd,
+    /// jump `d` ops unless `r[a] - r[b] > 0`
+    JnpSub,
+    /// jump `d` ops
+    Jmp,
+    /// global cache `a`: hit: `r[d]` = value, skip `b` ops; miss: mark
+    VarChk,
+    /// `r[d] = r[b]`, stored in global cache `a`
+    VarEnd,
+    /// `r[d]` = value of global cache `a` (a self reference while it is computed)
+    VarRead,
+    /// frame-local cache `a`: hit: `r[d]` = value, skip `b` ops
+    LocChk,
+    /// `r[d] = r[b]`, stored in frame-local cache `a`
+    LocEnd,
+    /// `select` on `r[a]` with `b` choices: jump into the table after it
+    Sel,
+    /// `r[d]` = tree evaluation of node `a`
+    Tree,
+}
+
+/// One operation: opcode, errno mask (`errno &= m` first: 0 resets), library
+/// function, destination and operands (registers, forward jump offsets;
+/// cache slots and node ids as `a | c << 16`). `bad`: a field did not fit.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Op {
+    o: Oc,
+    m: u8,
+    l: LibFn,
+    bad: bool,
+    d: u16,
+    a: u16,
+    b: u16,
+    c: u16,
+}
+
+/// Registers of a program's linear code (constants, loads and temporaries).
+pub(crate) const NREG: usize = 1024;
+const RMASK: usize = NREG - 1;
+
+/// Linear code of a program: per root its entry point.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Vm {
+    pub code: Vec<Op>,
+    pub entries: Vec<Entry>,
+    /// Values read from the environment when a root starts.
+    pub loads: Vec<Load>,
+    pub consts: Vec<(u32, f64)>,
+    /// Identifies the register file contents (constants) of this code; never 0.
+    pub id: u64,
+}
+
+/// Where a root's code starts and which loads it needs.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Entry {
+    root: NodeId,
+    pc: u32,
+    loads: (u32, u32),
+}
+
+/// Register `reg` = channel `n` or `arg(n)` (the latter present and finite,
+/// else the root is evaluated by the tree).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Load {
+    reg: u32,
+    chan: bool,
+    n: i32,
+}
+
+impl Vm {
+    #[inline]
+    pub(crate) fn entry(&self, root: NodeId) -> Option<Entry> {
+        self.entries.iter().find(|e| e.root == root).copied()
+    }
+}
+
+static NEXT_ID: AtomicU64 = AtomicU64::new(1);
+
+fn op(o: Oc, d: u32, a: u32, b: u32) -> Op {
+    let bad = d > 0xffff || b > 0xffff;
+    Op { o, m: 0xff, l: LibFn::If, bad, d: d as u16, a: a as u16, b: b as u16, c: (a >> 16) as u16 }
+}
+/// `a | c << 16` of an op (slot or node id).
+#[inline(always)]
+fn wide(o: &Op) -> usize {
+    o.a as usize | (o.c as usize) << 16
+}
+
+/// Whether `o` neither reads nor writes `errno` (with mask `m` kept).
+fn transparent(x: &Op) -> bool {
+    use Oc::*;
+    match x.o {
+        Mov | Neg | Add | Sub | Mul | DivNC | Jmp | VarChk | VarEnd | VarRead | LocChk | LocEnd => true,
+        Jnp | JnpAdd | JnpSub => x.m == 0xff,
+        _ => false,
+    }
+}
+/// Whether `o` sets `errno` to 0 before anything else it does.
+fn resets_first(x: &Op) -> bool {
+    use Oc::*;
+    match x.o {
+        ClrE => true,
+        Pow | Sqrt | Exp | Sin | Cos | Acos | Un | Wrap | AcosBound | Bound | Sel | Jnp | JnpAdd | JnpSub => x.m == 0,
+        _ => false,
+    }
+}
+fn is_jump(x: &Op) -> bool {
+    matches!(x.o, Oc::DivChk | Oc::Jnp | Oc::JnpAdd | Oc::JnpSub | Oc::Jmp | Oc::VarChk | Oc::LocChk | Oc::Sel)
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, Hash)]
+enum Cache {
+    Var(u32),
+    Loc(u32),
+}
+
+/// Values computed on every path to the current point: caches (their
+/// register) and pure arithmetic on registers (`(op, a, b)`: its register).
+#[derive(Clone, Default)]
+struct Known {
+    caches: HashMap<Cache, u32>,
+    ops: HashMap<(u8, u32, u32), u32>,
+}
+
+struct Gen<'a> {
+    code: &'a [E],
+    pool: &'a [NodeId],
+    bound: &'a dyn Fn(NodeId) -> Option<(NodeId, f64, f64)>,
+    out: Vec<Op>,
+    consts: HashMap<u64, u32>,
+    nregs: u32,
+    /// what is certainly computed on every path to here
+    dom: Known,
+    busy: Vec<Cache>,
+    fail: bool,
+    /// `pure` roots (see [`optimise`]): caches with ops emitted so far
+    pure: bool,
+    seen: HashSet<Cache>,
+    /// the value of the last `emit` is its own `lib_end` (a library call's
+    /// result, or +0): a `lib_end` of it right after changes nothing
+    clean: bool,
+    clean_next: bool,
+    /// registers of the channels and arguments the current root reads
+    chans: HashMap<u32, u32>,
+    args: HashMap<i32, u32>,
+}
+
+impl Gen<'_> {
+    fn chan(&mut self, c: u32) -> u32 {
+        if let Some(&r) = self.chans.get(&c) {
+            return r;
+        }
+        let r = self.reg();
+        self.chans.insert(c, r);
+        r
+    }
+    fn arg(&mut self, n: i32) -> u32 {
+        if let Some(&r) = self.args.get(&n) {
+            return r;
+        }
+        let r = self.reg();
+        self.args.insert(n, r);
+        r
+    }
+    fn reg(&mut self) -> u32 {
+        self.nregs += 1;
+        self.nregs - 1
+    }
+    fn konst(&mut self, v: f64) -> u32 {
+        if let Some(&r) = self.consts.get(&v.to_bits()) {
+            return r;
+        }
+        let r = self.reg();
+        self.consts.insert(v.to_bits(), r);
+        r
+    }
+    fn push(&mut self, o: Op) -> usize {
+        if self.out.len() >= MAX_OPS || o.bad {
+            self.fail = true;
+        }
+        self.out.push(o);
+        self.out.len() - 1
+    }
+    /// Point the forward jump at `at` to the next op.
+    fn patch(&mut self, at: usize, field: u8) {
+        let off = self.out.len() - at - 1;
+        if off > 0xffff {
+            self.fail = true;
+        }
+        let o = &mut self.out[at];
+        match field {
+            b'd' => o.d = off as u16,
+            b'a' => o.a = off as u16,
+            _ => o.b = off as u16,
+        }
+    }
+    fn dst(&mut self, d: Option<u32>) -> u32 {
+        d.unwrap_or_else(|| self.reg())
+    }
+    /// The `errno = 0` at `p` (pushed before a library call's operand code):
+    /// settle it before pushing the call's op `x` (returned with its mask).
+    fn lib(&mut self, p: usize, mut x: Op) -> usize {
+        let rest = &self.out[p + 1..];
+        if rest.iter().all(transparent) {
+            self.out.remove(p);
+            x.m = 0;
+        } else {
+            let first = rest.iter().position(|o| !transparent(o) || is_jump(o));
+            if first.is_some_and(|i| resets_first(&rest[i])) {
+                self.out.remove(p);
+            }
+        }
+        self.push(x)
+    }
+    fn clr(&mut self) -> usize {
+        self.push(op(Oc::ClrE, 0, 0, 0))
+    }
+
+    /// Pure arithmetic `o` on registers `a`, `b`: reused when known.
+    fn arith(&mut self, o: Oc, want: Option<u32>, a: u32, b: u32) -> u32 {
+        if let Some(&r) = self.dom.ops.get(&(o as u8, a, b)) {
+            return r;
+        }
+        let d = self.dst(want);
+        self.push(op(o, d, a, b));
+        self.dom.ops.insert((o as u8, a, b), d);
+        d
+    }
+
+    /// Code computing node `id` (into `want` where it can); its register.
+    fn emit(&mut self, id: NodeId, want: Option<u32>) -> u32 {
+        let r = self.emit1(id, want);
+        self.clean = std::mem::take(&mut self.clean_next) || self.consts.get(&0) == Some(&r);
+        r
+    }
+
+    fn emit1(&mut self, id: NodeId, want: Option<u32>) -> u32 {
+        if self.fail {
+            return 0;
+        }
+        let Some(&e) = self.code.get(id as usize) else {
+            self.fail = true;
+            return 0;
+        };
+        match e {
+            E::Num(v) => self.konst(v),
+            E::RNum(v) => {
+                self.clr();
+                self.konst(v)
+            }
+            // channels and arguments are read at the start (pure reads)
+            E::Chan(c) => self.chan(c),
+            // arg(n) present and finite: errno = 0 and the value
+            E::ArgK(n) => {
+                self.clr();
+                self.arg(n)
+            }
+            E::Var(k, b) => self.cached(Cache::Var(k), b, want),
+            E::Local(k, b) => self.cached(Cache::Loc(k), b, want),
+            E::Neg(a) => {
+                let ra = self.emit(a, None);
+                self.arith(Oc::Neg, want, ra, 0)
+            }
+            E::Add(a, b) | E::Sub(a, b) | E::Mul(a, b) => {
+                let ra = self.emit(a, None);
+                let rb = self.emit(b, None);
+                let o = match e {
+                    E::Add(..) => Oc::Add,
+                    E::Sub(..) => Oc::Sub,
+                    _ => Oc::Mul,
+                };
+                self.arith(o, want, ra, rb)
+            }
+            E::AddK(a, k) | E::SubK(a, k) | E::MulK(a, k) => {
+                let ra = self.emit(a, None);
+                let rk = self.konst(k);
+                let o = match e {
+                    E::AddK(..) => Oc::Add,
+                    E::SubK(..) => Oc::Sub,
+                    _ => Oc::Mul,
+                };
+                self.arith(o, want, ra, rk)
+            }
+            E::KAdd(k, b) | E::KSub(k, b) | E::KMul(k, b) => {
+                let rk = self.konst(k);
+                let rb = self.emit(b, None);
+                let o = match e {
+                    E::KAdd(..) => Oc::Add,
+                    E::KSub(..) => Oc::Sub,
+                    _ => Oc::Mul,
+                };
+                self.arith(o, want, rk, rb)
+            }
+            E::CMul(c, b) => {
+                let t = self.chan(c);
+                let rb = self.emit(b, None);
+                self.arith(Oc::Mul, want, t, rb)
+            }
+            E::Div(a, b) => {
+                let rb = self.emit(b, None);
+                let d = self.dst(want);
+                let p = self.push(op(Oc::DivChk, d, 0, rb));
+                let ra = self.emit(a, None);
+                if self.out.len() == p + 1 {
+                    self.out[p] = op(Oc::Div, d, ra, rb);
+                } else {
+                    // a zero denominator skips the numerator and the division
+                    self.push(op(Oc::DivNC, d, ra, rb));
+                    self.patch(p, b'a');
+                }
+                d
+            }
+            E::DivK(a, k) => {
+                let ra = self.emit(a, None);
+                let rk = self.konst(k);
+                self.arith(Oc::DivNC, want, ra, rk)
+            }
+            E::Pow(a, b) => {
+                let p = self.clr();
+                let rb = self.emit(b, None);
+                let ra = self.emit(a, None);
+                let d = self.dst(want);
+                self.lib(p, op(Oc::Pow, d, ra, rb));
+                self.clean_next = true;
+                d
+            }
+            E::PowK(a, k) => {
+                let p = self.clr();
+                let ra = self.emit(a, None);
+                let rk = self.konst(k);
+                let d = self.dst(want);
+                self.lib(p, op(Oc::Pow, d, ra, rk));
+                self.clean_next = true;
+                d
+            }
+            E::Un(l, a) => {
+                if l == LibFn::Acos {
+                    if let Some((x, k1, k2)) = (self.bound)(a) {
+                        // acos(bound(k1, x, k2)): both resets come before x
+                        let p = self.clr();
+                        let rx = self.emit(x, None);
+                        let (r1, r2) = (self.konst(k1), self.konst(k2));
+                        let d = self.dst(want);
+                        self.lib(p, Op { c: r1 as u16, ..op(Oc::AcosBound, d, rx, r2) });
+                        self.clean_next = true;
+                        return d;
+                    }
+                }
+                let p = self.clr();
+                let ra = self.emit(a, None);
+                let d = self.dst(want);
+                let o = match l {
+                    LibFn::Sqrt => Oc::Sqrt,
+                    LibFn::Exp => Oc::Exp,
+                    LibFn::Sin => Oc::Sin,
+                    LibFn::Cos => Oc::Cos,
+                    LibFn::Acos => Oc::Acos,
+                    _ => Oc::Un,
+                };
+                self.lib(p, Op { l, ..op(o, d, ra, 0) });
+                self.clean_next = true;
+                d
+            }
+            E::Wrap(a) => {
+                let p = self.clr();
+                let ra = self.emit(a, None);
+                let d = self.dst(want);
+                self.lib(p, op(Oc::Wrap, d, ra, 0));
+                self.clean_next = true;
+                d
+            }
+            E::If(c, a, b) => {
+                if let Some((x, k1, k2)) = (self.bound)(id) {
+                    let p = self.clr();
+                    let rx = self.emit(x, None);
+                    let (r1, r2) = (self.konst(k1), self.konst(k2));
+                    let d = self.dst(want);
+                    self.lib(p, Op { c: r1 as u16, ..op(Oc::Bound, d, rx, r2) });
+                    self.clean_next = true;
+                    return d;
+                }
+                let d = self.dst(want);
+                let p = self.clr();
+                let rc = self.emit(c, None);
+                // the jump, fused with a last `+`/`-` that computed the condition
+                let mut j = op(Oc::Jnp, 0, rc, 0);
+                if let Some(last) = self.out.last().copied() {
+                    if last.d as u32 == rc && matches!(last.o, Oc::Add | Oc::Sub) && self.out.len() > p + 1 && !self.consts.values().any(|&r| r == rc) {
+                        self.out.pop();
+                        j = op(if last.o == Oc::Add { Oc::JnpAdd } else { Oc::JnpSub }, 0, last.a as u32, last.b as u32);
+                    }
+                }
+                let jp = self.lib(p, j);
+                let saved = self.dom.clone();
+                let ra = self.emit(a, Some(d));
+                let clean = self.clean;
+                if ra != d {
+                    self.push(op(Oc::Mov, d, ra, 0));
+                }
+                let jm = self.push(op(Oc::Jmp, 0, 0, 0));
+                self.patch(jp, b'd');
+                self.dom = saved.clone();
+                let rb = self.emit(b, Some(d));
+                let clean = clean && self.clean;
+                if rb != d {
+                    self.push(op(Oc::Mov, d, rb, 0));
+                }
+                self.patch(jm, b'd');
+                self.dom = saved;
+                // the if's lib_end, unless both branches' values are their own
+                if !clean {
+                    self.push(op(Oc::Wrap, d, d, 0));
+                }
+                self.clean_next = true;
+                d
+            }
+            E::Select(s, n) if n >= 1 => {
+                let Some(args) = self.pool.get(s as usize..(s + n) as usize) else {
+                    self.fail = true;
+                    return 0;
+                };
+                let args = args.to_vec();
+                let d = self.dst(want);
+                let p = self.clr();
+                let ra = self.emit(args[0], None);
+                self.lib(p, op(Oc::Sel, d, ra, n));
+                // table: entry 0 for the result computed by `Sel`, then one per choice
+                let tab: Vec<usize> = (0..n).map(|_| self.push(op(Oc::Jmp, 0, 0, 0))).collect();
+                let saved = self.dom.clone();
+                let mut ends = vec![tab[0]];
+                for (i, &arg) in args.iter().enumerate().skip(1) {
+                    self.patch(tab[i], b'd');
+                    self.dom = saved.clone();
+                    let r = self.emit(arg, Some(d));
+                    if r != d {
+                        self.push(op(Oc::Mov, d, r, 0));
+                    }
+                    if i + 1 < args.len() {
+                        ends.push(self.push(op(Oc::Jmp, 0, 0, 0)));
+                    }
+                }
+                for j in ends {
+                    self.patch(j, b'd');
+                }
+                self.dom = saved;
+                self.push(op(Oc::Wrap, d, d, 0));
+                self.clean_next = true;
+                d
+            }
+            _ => {
+                let d = self.dst(want);
+                self.push(op(Oc::Tree, d, id, 0));
+                d
+            }
+        }
+    }
+
+    fn cached(&mut self, c: Cache, body: NodeId, want: Option<u32>) -> u32 {
+        if let Some(&r) = self.dom.caches.get(&c) {
+            return r;
+        }
+        let d = self.dst(want);
+        if self.busy.contains(&c) {
+            match c {
+                // a self reference sees the value marked before its body ran
+                Cache::Var(k) => {
+                    self.push(op(Oc::VarRead, d, k, 0));
+                }
+                Cache::Loc(_) => self.fail = true,
+            }
+            return d;
+        }
+        // in a pure root nothing but this code touches the caches: the first
+        // time one comes up in the code it cannot have been computed yet
+        let first = self.pure && self.seen.insert(c);
+        match (c, self.code.get(body as usize)) {
+            (Cache::Var(k), Some(&E::ArgK(n))) => {
+                let r = self.arg(n);
+                self.push(op(Oc::VarArgK, 0, k, r));
+                self.dom.caches.insert(c, r);
+                return r;
+            }
+            _ => {
+                let (chk, end, k) = match c {
+                    Cache::Var(k) => (Oc::VarChk, Oc::VarEnd, k),
+                    Cache::Loc(k) => (Oc::LocChk, Oc::LocEnd, k),
+                };
+                self.busy.push(c);
+                if first {
+                    // no check; what the body computes stays known
+                    let r = self.emit(body, Some(d));
+                    self.busy.pop();
+                    self.push(op(end, d, k, r));
+                } else {
+                    let p = self.push(op(chk, d, k, 0));
+                    let saved = self.dom.clone();
+                    let r = self.emit(body, Some(d));
+                    self.dom = saved;
+                    self.busy.pop();
+                    self.push(op(end, d, k, r));
+                    // a hit skips the body and the end op
+                    self.patch(p, b'b');
+                }
+            }
+        }
+        self.dom.caches.insert(c, d);
+        d
+    }
+}
+
+/// Linear code for `roots` (those it can be built for).
+pub(crate) fn build(code: &[E], pool: &[NodeId], roots: &[NodeId], depth: &[u32], bound: &dyn Fn(NodeId) -> Option<(NodeId, f64, f64)>) -> Vm {
+    let mut g = Gen {
+        code,
+        pool,
+        bound,
+        out: Vec::new(),
+        consts: HashMap::new(),
+        nregs: 0,
+        dom: Known::default(),
+        pure: false,
+        seen: HashSet::new(),
+        clean: false,
+        clean_next: false,
+        busy: Vec::new(),
+        fail: false,
+        chans: HashMap::new(),
+        args: HashMap::new(),
+    };
+    let mut entries: Vec<Entry> = Vec::new();
+    let mut loads = Vec::new();
+    for &r in roots {
+        if entries.iter().any(|e| e.root == r) || depth.get(r as usize).is_none_or(|&d| d > MAX_ROOT_DEPTH) {
+            continue;
+        }
+        let start = g.out.len();
+        let nregs = g.nregs;
+        // first as a pure root; again as an impure one if it needs the tree
+        let mut pure = roots.len() == 1;
+        let ok = loop {
+            g.dom = Known::default();
+            g.chans.clear();
+            g.args.clear();
+            g.seen.clear();
+            g.pure = pure;
+            let v = g.emit(r, None);
+            g.push(op(Oc::Ret, 0, v, 0));
+            let bad = g.fail || g.nregs as usize > NREG;
+            let retry = !bad && pure && g.out[start..].iter().any(|o| o.o == Oc::Tree);
+            if bad || retry {
+                g.out.truncate(start);
+                g.nregs = nregs;
+                g.consts.retain(|_, r| *r < nregs);
+                g.fail = false;
+            }
+            if retry {
+                pure = false;
+                continue;
+            }
+            break !bad;
+        };
+        if !ok {
+            continue;
+        }
+        let mut seg = g.out.split_off(start);
+        optimise(&mut seg, pure);
+        g.out.extend(seg);
+        let l0 = loads.len() as u32;
+        let mut ls: Vec<Load> = g.chans.iter().map(|(&n, &reg)| Load { reg, chan: true, n: n as i32 }).collect();
+        ls.extend(g.args.iter().map(|(&n, &reg)| Load { reg, chan: false, n }));
+        ls.sort_by_key(|l| (!l.chan, l.n));
+        loads.extend(ls);
+        entries.push(Entry { root: r, pc: start as u32, loads: (l0, loads.len() as u32) });
+    }
+    let consts = g.consts.iter().map(|(&b, &r)| (r, f64::from_bits(b))).collect();
+    Vm { code: g.out, entries, loads, consts, id: NEXT_ID.fetch_add(1, Ordering::Relaxed) }
+}
+
+/// Successors of the op at `pc` (all jumps go forward).
+fn succs(o: &Op, pc: usize, out: &mut Vec<usize>) {
+    out.clear();
+    let n = pc + 1;
+    match o.o {
+        Oc::Ret => {}
+        Oc::Jmp => out.push(n + o.d as usize),
+        Oc::Jnp | Oc::JnpAdd | Oc::JnpSub => out.extend([n, n + o.d as usize]),
+        Oc::DivChk => out.extend([n, n + o.a as usize]),
+        Oc::VarChk | Oc::LocChk => out.extend([n, n + o.b as usize]),
+        Oc::Sel => out.extend((0..o.b as usize).map(|i| n + i)),
+        _ => out.push(n),
+    }
+}
+
+/// Clean-up of one root's code: cache checks that always miss and stores
+/// nobody reads (`pure`: the root is the program's only one and all of it is
+/// linear code, so no other evaluation looks at the caches during this one),
+/// then `errno = 0` ops whose value is overwritten before it is read.
+fn optimise(code: &mut Vec<Op>, pure: bool) {
+    let n = code.len();
+    let mut keep = vec![true; n];
+    if pure {
+        // per cache: positions of ops that look at it
+        let key = |o: &Op| match o.o {
+            Oc::VarChk | Oc::VarEnd | Oc::VarRead | Oc::VarArgK => Some(Cache::Var(wide(o) as u32)),
+            Oc::LocChk | Oc::LocEnd => Some(Cache::Loc(wide(o) as u32)),
+            _ => None,
+        };
+        // caches whose stored value may be looked at (the first computation
+        // of each has no check: see `Gen::cached`)
+        let mut seen: HashMap<Cache, ()> = HashMap::new();
+        let mut needed: HashMap<Cache, ()> = HashMap::new();
+        for o in code.iter() {
+            let Some(c) = key(o) else { continue };
+            let first = seen.insert(c, ()).is_none();
+            match o.o {
+                Oc::VarChk | Oc::LocChk | Oc::VarRead => {
+                    needed.insert(c, ());
+                }
+                Oc::VarArgK if !first => {
+                    needed.insert(c, ());
+                }
+                _ => {}
+            }
+        }
+        let mut seen: HashMap<Cache, ()> = HashMap::new();
+        for (i, o) in code.iter_mut().enumerate() {
+            let Some(c) = key(o) else { continue };
+            let first = seen.insert(c, ()).is_none();
+            if needed.contains_key(&c) {
+                continue;
+            }
+            match o.o {
+                Oc::VarEnd | Oc::LocEnd if o.d == o.b => keep[i] = false,
+                Oc::VarEnd | Oc::LocEnd => *o = op(Oc::Mov, o.d as u32, o.b as u32, 0),
+                // the first (only) evaluation: just its errno reset
+                Oc::VarArgK if first => *o = op(Oc::ClrE, 0, 0, 0),
+                _ => {}
+            }
+        }
+    }
+    // errno liveness, backwards (live: the value may be read later)
+    let mut live_in = vec![true; n + 1];
+    let mut sc = Vec::new();
+    for pc in (0..n).rev() {
+        let o = &code[pc];
+        if !keep[pc] {
+            live_in[pc] = live_in[pc + 1];
+            continue;
+        }
+        succs(o, pc, &mut sc);
+        let out = sc.iter().any(|&s| live_in.get(s).copied().unwrap_or(true));
+        live_in[pc] = match o.o {
+            Oc::ClrE => {
+                if !out {
+                    keep[pc] = false;
+                }
+                false
+            }
+            _ if resets_first(o) => false,
+            Oc::Div | Oc::DivChk | Oc::VarArgK => out,
+            _ if transparent(o) => out,
+            _ => true,
+        };
+    }
+    // compaction, jumps re-aimed
+    let mut newpos = vec![0u32; n + 1];
+    let mut k = 0u32;
+    for i in 0..n {
+        newpos[i] = k;
+        k += keep[i] as u32;
+    }
+    newpos[n] = k;
+    let old = std::mem::take(code);
+    for (i, mut o) in old.into_iter().enumerate() {
+        if !keep[i] {
+            continue;
+        }
+        let re = |off: u16| (newpos[i + 1 + off as usize] - newpos[i] - 1) as u16;
+        match o.o {
+            Oc::Jmp | Oc::Jnp | Oc::JnpAdd | Oc::JnpSub => o.d = re(o.d),
+            Oc::DivChk => o.a = re(o.a),
+            Oc::VarChk | Oc::LocChk => o.b = re(o.b),
+            _ => {}
+        }
+        code.push(o);
+    }
+}
+
+#[inline(always)]
+fn lib_end(errno: &mut u8, checked: bool, v: f64) -> f64 {
+    if *errno == 0 && checked && !v.is_finite() {
+        *errno = if v.is_nan() { EDOM } else { ERANGE };
+    }
+    if *errno != 0 {
+        0.0
+    } else {
+        v
+    }
+}
+
+impl Ctx<'_> {
+    /// Run the linear code of a root.
+    pub(super) fn run_vm(&mut self, e: Entry) -> f64 {
+        let vm = &self.prog.vm;
+        if self.st.regs_id != vm.id {
+            self.st.regs.clear();
+            self.st.regs.resize(NREG, 0.0);
+            for &(r, v) in &vm.consts {
+                self.st.regs[r as usize] = v;
+            }
+            self.st.regs_id = vm.id;
+        }
+        let mut regs = std::mem::take(&mut self.st.regs);
+        self.st.regs_id = 0;
+        let env = self.env;
+        for l in &vm.loads[e.loads.0 as usize..e.loads.1 as usize] {
+            regs[l.reg as usize] = if l.chan {
+                env.channel(l.n as usize)
+            } else {
+                if self.nargs == usize::MAX {
+                    self.nargs = env.nargs();
+                }
+                if l.n < 1 {
+                    self.nargs as f64
+                } else {
+                    let v = if l.n as usize <= self.nargs { env.arg(l.n as usize) } else { f64::NAN };
+                    if !v.is_finite() && (self.checked || l.n as usize > self.nargs) {
+                        // a missing or bad argument: the tree does it exactly
+                        self.st.regs = regs;
+                        self.st.regs_id = vm.id;
+                        return self.ev(&GLOBAL, e.root);
+                    }
+                    v
+                }
+            };
+        }
+        let v = match <&mut [f64; NREG]>::try_from(&mut regs[..]) {
+            Ok(r) => self.exec(&vm.code, e.pc as usize, r),
+            Err(_) => 0.0,
+        };
+        self.st.regs = regs;
+        self.st.regs_id = vm.id;
+        v
+    }
+
+    fn exec(&mut self, code: &[Op], mut pc: usize, r: &mut [f64; NREG]) -> f64 {
+        let checked = self.checked;
+        let ep = self.epoch;
+        loop {
+            let o = &code[pc];
+            pc += 1;
+            macro_rules! R {
+                ($f:ident) => {
+                    r[o.$f as usize & RMASK]
+                };
+            }
+            match o.o {
+                Oc::Ret => return R!(a),
+                Oc::VarArgK => {
+                    // the value is r[b] (a present, finite argument) either way
+                    let k = wide(o);
+                    if self.st.slots[k].0 != ep {
+                        self.errno = 0;
+                        self.st.slots[k] = (ep, R!(b));
+                    }
+                }
+                Oc::ClrE => self.errno = 0,
+                Oc::Mov => R!(d) = R!(a),
+                Oc::Neg => R!(d) = -R!(a),
+                Oc::Add => R!(d) = R!(a) + R!(b),
+                Oc::Sub => R!(d) = R!(a) - R!(b),
+                Oc::Mul => R!(d) = R!(a) * R!(b),
+                Oc::Div => {
+                    let den = R!(b);
+                    R!(d) = if den == 0.0 || den.is_nan() {
+                        self.errno = ERANGE;
+                        den
+                    } else {
+                        R!(a) / den
+                    };
+                }
+                Oc::DivChk => {
+                    let den = R!(b);
+                    if den == 0.0 || den.is_nan() {
+                        self.errno = ERANGE;
+                        R!(d) = den;
+                        pc += o.a as usize;
+                    }
+                }
+                Oc::DivNC => R!(d) = R!(a) / R!(b),
+                Oc::Pow => {
+                    self.errno &= o.m;
+                    R!(d) = lib_end(&mut self.errno, checked, R!(a).powf(R!(b)));
+                }
+                Oc::Sqrt => {
+                    self.errno &= o.m;
+                    R!(d) = lib_end(&mut self.errno, checked, R!(a).sqrt());
+                }
+                Oc::Exp => {
+                    self.errno &= o.m;
+                    R!(d) = lib_end(&mut self.errno, checked, R!(a).exp());
+                }
+                Oc::Sin => {
+                    self.errno &= o.m;
+                    R!(d) = lib_end(&mut self.errno, checked, R!(a).sin());
+                }
+                Oc::Cos => {
+                    self.errno &= o.m;
+                    R!(d) = lib_end(&mut self.errno, checked, R!(a).cos());
+                }
+                Oc::Acos => {
+                    self.errno &= o.m;
+                    R!(d) = lib_end(&mut self.errno, checked, R!(a).acos());
+                }
+                Oc::Un => {
+                    self.errno &= o.m;
+                    let v = match o.l.unary() {
+                        Some(u) => u(R!(a)),
+                        None => 0.0,
+                    };
+                    R!(d) = lib_end(&mut self.errno, checked, v);
+                }
+                Oc::Wrap => {
+                    self.errno &= o.m;
+                    R!(d) = lib_end(&mut self.errno, checked, R!(a));
+                }
+                Oc::AcosBound | Oc::Bound => {
+                    // bound(k1, x, k2): the resets of acos and of the outer if come before x
+                    self.errno &= o.m;
+                    let (x, k1) = (R!(a), R!(c));
+                    let v = if k1 - x > 0.0 {
+                        k1
+                    } else {
+                        self.errno = 0;
+                        let k2 = R!(b);
+                        let v = if x - k2 > 0.0 { k2 } else { x };
+                        lib_end(&mut self.errno, checked, v)
+                    };
+                    let v = lib_end(&mut self.errno, checked, v);
+                    R!(d) = if o.o == Oc::AcosBound { lib_end(&mut self.errno, checked, v.acos()) } else { v };
+                }
+                Oc::Jnp => {
+                    self.errno &= o.m;
+                    if R!(a) > 0.0 {
+                    } else {
+                        pc += o.d as usize;
+                    }
+                }
+                Oc::JnpAdd => {
+                    self.errno &= o.m;
+                    if R!(a) + R!(b) > 0.0 {
+                    } else {
+                        pc += o.d as usize;
+                    }
+                }
+                Oc::JnpSub => {
+                    self.errno &= o.m;
+                    if R!(a) - R!(b) > 0.0 {
+                    } else {
+                        pc += o.d as usize;
+                    }
+                }
+                Oc::Jmp => pc += o.d as usize,
+                Oc::VarChk => {
+                    let k = wide(o);
+                    let s = self.st.slots[k];
+                    if s.0 == ep {
+                        R!(d) = s.1;
+                        pc += o.b as usize;
+                    } else {
+                        self.st.slots[k].0 = ep;
+                    }
+                }
+                Oc::LocChk => {
+                    let s = self.st.slots[wide(o)];
+                    if s.0 == ep {
+                        R!(d) = s.1;
+                        pc += o.b as usize;
+                    }
+                }
+                Oc::VarEnd | Oc::LocEnd => {
+                    let v = R!(b);
+                    self.st.slots[wide(o)] = (ep, v);
+                    R!(d) = v;
+                }
+                Oc::VarRead => R!(d) = self.st.slots[wide(o)].1,
+                Oc::Sel => {
+                    self.errno &= o.m;
+                    let n = o.b as u32;
+                    let a1 = R!(a);
+                    let i = lib_fns::c_int(a1 + 0.5) as i64;
+                    if a1 < -0.5 || a1.is_nan() || i >= n as i64 {
+                        self.errno = EDOM;
+                        R!(d) = 0.0;
+                    } else if i < 0 {
+                        self.set_fatal("Bad call to argument!");
+                        R!(d) = 0.0;
+                    } else if i == 0 {
+                        R!(d) = (n - 1) as f64;
+                    } else {
+                        pc += i as usize;
+                    }
+                }
+                Oc::Tree => R!(d) = self.ev(&GLOBAL, wide(o) as NodeId),
+            }
+        }
+    }
+}
