@@ -817,6 +817,7 @@ impl Ctx<'_> {
     fn exec(&mut self, code: &[Op], mut pc: usize, r: &mut [f64; NREG]) -> f64 {
         let checked = self.checked;
         let ep = self.epoch;
+        let mut errno = self.errno;
         loop {
             let o = &code[pc];
             pc += 1;
@@ -826,16 +827,19 @@ impl Ctx<'_> {
                 };
             }
             match o.o {
-                Oc::Ret => return R!(a),
+                Oc::Ret => {
+                    self.errno = errno;
+                    return R!(a);
+                }
                 Oc::VarArgK => {
                     // the value is r[b] (a present, finite argument) either way
                     let k = wide(o);
                     if self.st.slots[k].0 != ep {
-                        self.errno = 0;
+                        errno = 0;
                         self.st.slots[k] = (ep, R!(b));
                     }
                 }
-                Oc::ClrE => self.errno = 0,
+                Oc::ClrE => errno = 0,
                 Oc::Mov => R!(d) = R!(a),
                 Oc::Neg => R!(d) = -R!(a),
                 Oc::Add => R!(d) = R!(a) + R!(b),
@@ -844,7 +848,7 @@ impl Ctx<'_> {
                 Oc::Div => {
                     let den = R!(b);
                     R!(d) = if den == 0.0 || den.is_nan() {
-                        self.errno = ERANGE;
+                        errno = ERANGE;
                         den
                     } else {
                         R!(a) / den
@@ -853,79 +857,79 @@ impl Ctx<'_> {
                 Oc::DivChk => {
                     let den = R!(b);
                     if den == 0.0 || den.is_nan() {
-                        self.errno = ERANGE;
+                        errno = ERANGE;
                         R!(d) = den;
                         pc += o.a as usize;
                     }
                 }
                 Oc::DivNC => R!(d) = R!(a) / R!(b),
                 Oc::Pow => {
-                    self.errno &= o.m;
-                    R!(d) = lib_end(&mut self.errno, checked, R!(a).powf(R!(b)));
+                    errno &= o.m;
+                    R!(d) = lib_end(&mut errno, checked, R!(a).powf(R!(b)));
                 }
                 Oc::Sqrt => {
-                    self.errno &= o.m;
-                    R!(d) = lib_end(&mut self.errno, checked, R!(a).sqrt());
+                    errno &= o.m;
+                    R!(d) = lib_end(&mut errno, checked, R!(a).sqrt());
                 }
                 Oc::Exp => {
-                    self.errno &= o.m;
-                    R!(d) = lib_end(&mut self.errno, checked, R!(a).exp());
+                    errno &= o.m;
+                    R!(d) = lib_end(&mut errno, checked, R!(a).exp());
                 }
                 Oc::Sin => {
-                    self.errno &= o.m;
-                    R!(d) = lib_end(&mut self.errno, checked, R!(a).sin());
+                    errno &= o.m;
+                    R!(d) = lib_end(&mut errno, checked, R!(a).sin());
                 }
                 Oc::Cos => {
-                    self.errno &= o.m;
-                    R!(d) = lib_end(&mut self.errno, checked, R!(a).cos());
+                    errno &= o.m;
+                    R!(d) = lib_end(&mut errno, checked, R!(a).cos());
                 }
                 Oc::Acos => {
-                    self.errno &= o.m;
-                    R!(d) = lib_end(&mut self.errno, checked, R!(a).acos());
+                    errno &= o.m;
+                    R!(d) = lib_end(&mut errno, checked, R!(a).acos());
                 }
                 Oc::Un => {
-                    self.errno &= o.m;
+                    errno &= o.m;
                     let v = match o.l.unary() {
                         Some(u) => u(R!(a)),
                         None => 0.0,
                     };
-                    R!(d) = lib_end(&mut self.errno, checked, v);
+                    R!(d) = lib_end(&mut errno, checked, v);
                 }
                 Oc::Wrap => {
-                    self.errno &= o.m;
-                    R!(d) = lib_end(&mut self.errno, checked, R!(a));
+                    errno &= o.m;
+                    R!(d) = lib_end(&mut errno, checked, R!(a));
                 }
                 Oc::AcosBound | Oc::Bound => {
                     // bound(k1, x, k2): the resets of acos and of the outer if come before x
-                    self.errno &= o.m;
+                    errno &= o.m;
                     let (x, k1) = (R!(a), R!(c));
                     let v = if k1 - x > 0.0 {
                         k1
                     } else {
-                        self.errno = 0;
+                        errno = 0;
                         let k2 = R!(b);
                         let v = if x - k2 > 0.0 { k2 } else { x };
-                        lib_end(&mut self.errno, checked, v)
+                        lib_end(&mut errno, checked, v)
                     };
-                    let v = lib_end(&mut self.errno, checked, v);
-                    R!(d) = if o.o == Oc::AcosBound { lib_end(&mut self.errno, checked, v.acos()) } else { v };
+                    let v = lib_end(&mut errno, checked, v);
+                    R!(d) = if o.o == Oc::AcosBound { lib_end(&mut errno, checked, v.acos()) } else { v };
                 }
                 Oc::Jnp => {
-                    self.errno &= o.m;
+                    errno &= o.m;
                     if R!(a) > 0.0 {
                     } else {
                         pc += o.d as usize;
                     }
                 }
                 Oc::JnpAdd => {
-                    self.errno &= o.m;
+                    errno &= o.m;
                     if R!(a) + R!(b) > 0.0 {
                     } else {
                         pc += o.d as usize;
                     }
                 }
                 Oc::JnpSub => {
-                    self.errno &= o.m;
+                    errno &= o.m;
                     if R!(a) - R!(b) > 0.0 {
                     } else {
                         pc += o.d as usize;
@@ -956,24 +960,43 @@ impl Ctx<'_> {
                 }
                 Oc::VarRead => R!(d) = self.st.slots[wide(o)].1,
                 Oc::Sel => {
-                    self.errno &= o.m;
-                    let n = o.b as u32;
-                    let a1 = R!(a);
-                    let i = lib_fns::c_int(a1 + 0.5) as i64;
-                    if a1 < -0.5 || a1.is_nan() || i >= n as i64 {
-                        self.errno = EDOM;
-                        R!(d) = 0.0;
-                    } else if i < 0 {
-                        self.set_fatal("Bad call to argument!");
-                        R!(d) = 0.0;
-                    } else if i == 0 {
-                        R!(d) = (n - 1) as f64;
-                    } else {
-                        pc += i as usize;
-                    }
+                    errno &= o.m;
+                    pc += self.sel(o, r, &mut errno);
                 }
-                Oc::Tree => R!(d) = self.ev(&GLOBAL, wide(o) as NodeId),
+                Oc::Tree => {
+                    self.errno = errno;
+                    R!(d) = self.tree(o);
+                    errno = self.errno;
+                }
             }
         }
+    }
+
+    /// `select` on `r[a]` with `b` choices: how far to jump into the table.
+    #[cold]
+    #[inline(never)]
+    fn sel(&mut self, o: &Op, r: &mut [f64; NREG], errno: &mut u8) -> usize {
+        let n = o.b as u32;
+        let a1 = r[o.a as usize & RMASK];
+        let i = lib_fns::c_int(a1 + 0.5) as i64;
+        let d = o.d as usize & RMASK;
+        if a1 < -0.5 || a1.is_nan() || i >= n as i64 {
+            *errno = EDOM;
+            r[d] = 0.0;
+        } else if i < 0 {
+            self.set_fatal("Bad call to argument!");
+            r[d] = 0.0;
+        } else if i == 0 {
+            r[d] = (n - 1) as f64;
+        } else {
+            return i as usize;
+        }
+        0
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn tree(&mut self, o: &Op) -> f64 {
+        self.ev(&GLOBAL, wide(o) as NodeId)
     }
 }
