@@ -18,6 +18,7 @@ pub mod m_dielectric;
 pub mod m_glass;
 pub mod m_light;
 pub mod m_mirror;
+pub mod m_mist;
 pub mod m_normal;
 pub mod modifiers;
 pub mod p_mxdata;
@@ -150,9 +151,10 @@ impl Renderer {
     /// Set up a renderer for a flattened world.
     pub fn new(mut world: World, params: RenderParams, raypath: &RayPath) -> Result<Renderer, SceneError> {
         let mut cal = load_cal(&params, raypath)?;
-        let mods = modifiers::Modifiers::compile(&mut world, &mut cal, raypath)?;
+        let mut mods = modifiers::Modifiers::compile(&mut world, &mut cal, raypath)?;
         let mut warnings = std::mem::take(&mut world.warnings);
         let sources = source::Sources::build(&world, &mods, params.ab, params.dr, &mut warnings)?;
+        m_mist::resolve_sources(&mut mods, &sources, &world.objects, &mut warnings);
         let cusize = world.cube.size;
         let (mut minarad, mut maxarad);
         if params.ar <= 0 {

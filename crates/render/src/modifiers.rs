@@ -65,6 +65,8 @@ pub enum ModKind {
     Texdata(Box<crate::p_mxdata::TexData>),
     /// mixdata: modifiers, data array, coordinate expressions, 1-argument function.
     Mixdata(Box<crate::p_mxdata::MixData>),
+    /// mist: a participating-medium boundary.
+    Mist(Box<crate::m_mist::MistMat>),
     /// A modifier that cannot be used: not supported, or its arguments are
     /// wrong (the message; an error only if a surface uses it).
     Unsupported(String),
@@ -351,7 +353,18 @@ fn compile_one(ctx: &mut Ctx, o: &Object, id: usize) -> Result<ModKind, SceneErr
         },
         WGMDfunc => ModKind::Unsupported(format!("material type {} is not supported yet", o.otype.name())),
         BSDF | ABSDF => ModKind::Unsupported(format!("material type {} (XML BSDF) is not supported yet", o.otype.name())),
-        Mist => ModKind::Unsupported("material type mist is not supported yet".into()),
+        Mist => {
+            let a = &o.fargs;
+            if a.len() > 7 { return Err(oerr(o, "bad arguments")); }
+            if o.sargs.len() > crate::m_mist::MAXSLIST { return Err(oerr(o, "too many sources in list")); }
+            ModKind::Mist(Box::new(crate::m_mist::MistMat {
+                ext: (a.len() > 2).then(|| col3(a)),
+                albedo: (a.len() > 5).then(|| col3(&a[3..])),
+                gecc: (a.len() > 6).then(|| a[6]),
+                names: o.sargs.clone(),
+                slist: Vec::new(),
+            }))
+        }
         Prism1 | Prism2 => ModKind::Unsupported(format!("material type {} is not supported yet", o.otype.name())),
         Spectrum | Specfile | Specfunc | Specdata | Specpict => ModKind::Unsupported(format!("spectral type {} is not supported", o.otype.name())),
         _ => ModKind::Unsupported(format!("type {} cannot be used as a modifier", o.otype.name())),

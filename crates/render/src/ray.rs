@@ -68,6 +68,10 @@ pub struct Ray {
     /// Hits (modifier, front side) of the ancestors reached by transmission only,
     /// kept when the scene has antimatter (for its penetration test).
     pub trans_hits: Option<Arc<Vec<(u32, bool)>>>,
+    /// Sources that scatter into this ray in a mist (Radiance's `slights`):
+    /// indices into the source list, shared along the ray path, replaced (not
+    /// modified) when a mist boundary changes it.
+    pub slights: Option<Arc<Vec<i32>>>,
     // --- results ---
     pub hit: Option<Hit>,
     /// Object hit (global object number; a `source` object for distant hits), or u32::MAX.
@@ -95,7 +99,7 @@ impl Ray {
         let mut r = Ray {
             org, dir, rmax: 0.0, rtype: PRIMARY, crtype: PRIMARY, rlvl: 0, weight: 1.0, coef: WHITE,
             rsrc: -1, clipset: None, newcset: None, cext, albedo, gecc, eval: Eval::Trace,
-            dist_before: 0.0, shadow_dist_before: 0.0, rno: 0, trans_hits: None,
+            dist_before: 0.0, shadow_dist_before: 0.0, rno: 0, trans_hits: None, slights: None,
             hit: None, robj: u32::MAX, rot: FHUGE, rop: org, ron: -dir, rod: 1.0, pert: DVec3::ZERO,
             pcol: WHITE, rcol: BLACK, mcol: BLACK, rmt: FHUGE, rxt: FHUGE, uv: [0.0; 2], rmod: u32::MAX, rflips: 0,
         };
@@ -158,6 +162,7 @@ impl Ray {
         r.shadow_dist_before = if self.crtype & SHADOW != 0 { self.shadow_dist_before + self.rot } else { 0.0 };
         r.rno = self.rno + 1;
         r.trans_hits = None;
+        r.slights = self.slights.clone();
         if rt & RAYREFL != 0 {
             r.rlvl += 1;
             if r.rsrc >= 0 { r.rsrc = -1; }

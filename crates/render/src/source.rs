@@ -488,9 +488,14 @@ fn setflatss(s: &mut Source, rng: &mut crate::rng::Rng) {
 
 /// One source partition: centre and size in units of MAXSPART.
 #[derive(Clone, Copy)]
-struct Part {
+pub(crate) struct Part {
     ct: [i32; 3],
     sz: [i32; 3],
+}
+
+impl Part {
+    /// The whole source (Radiance's `nopart`).
+    pub(crate) const WHOLE: Part = Part { ct: [0; 3], sz: [MAXSPART; 3] };
 }
 
 fn flt_partit(ro: DVec3, out: &mut Vec<Part>, mp: i32, cent: DVec3, u: DVec3, v: DVec3, du2: f64, dv2: f64, p: Part) {
@@ -539,7 +544,7 @@ struct Contrib {
 }
 
 impl Renderer {
-    fn srcskip(&self, sn: usize, org: DVec3) -> bool {
+    pub(crate) fn srcskip(&self, sn: usize, org: DVec3) -> bool {
         let s = &self.sources.list[sn];
         if s.flags & SSKIP != 0 { return true; }
         if s.flags & (SPROX | SDISTANT) == SPROX {
@@ -551,7 +556,7 @@ impl Renderer {
     /// Partitions of source `sn` seen from `org` by a ray of weight `w`.
     fn partitions(&self, sn: usize, org: DVec3, w: f64, out: &mut Vec<Part>) {
         out.clear();
-        let whole = Part { ct: [0; 3], sz: [MAXSPART; 3] };
+        let whole = Part::WHOLE;
         let s = &self.sources.list[sn];
         let ds = self.params.ds;
         if ds <= FTINY { out.push(whole); return; }
@@ -632,6 +637,25 @@ impl Renderer {
         Some((dir, dom, d))
     }
 
+    /// A sample direction and solid angle on partition `p` of source `sn` from
+    /// `org`, with `srcray`'s spotlight and proximity checks; `None` if rejected.
+    pub(crate) fn srcray_sample(&self, sn: usize, p: &Part, org: DVec3, nparts: usize, t: &mut Tls) -> Option<(DVec3, f64)> {
+        let (dir, mut dom, d) = self.sample_dir(sn, p, org, nparts, t)?;
+        let s = &self.sources.list[sn];
+        if s.flags & SDISTANT != 0 {
+            if let Some(sp) = &s.spot { if spotout_distant(sp, org, dir) { return None; } }
+        } else {
+            if s.flags & SPROX != 0 && d > s.prox { return None; }
+            if let Some(sp) = &s.spot {
+                if sp.siz < 2.0 * PI * (1.0 + sp.aim.dot(dir)) { return None; }
+                dom *= d * d;
+                let dd = d + sp.flen;
+                dom /= dd * dd;
+            }
+        }
+        Some((dir, dom))
+    }
+
     /// Add the direct contribution of all sources to `r.rcol` (`direct`).
     /// `f(ldir, omega)` is the material's coefficient function.
     pub fn direct(&self, r: &mut Ray, f: &mut dyn FnMut(DVec3, f64) -> Color, t: &mut Tls) {
@@ -646,19 +670,7 @@ impl Renderer {
             let np = parts.len();
             for pi in 0..np {
                 let p = parts[pi];
-                let Some((dir, mut dom, d)) = self.sample_dir(sn, &p, org, np, t) else { continue };
-                let s = &self.sources.list[sn];
-                if s.flags & SDISTANT != 0 {
-                    if let Some(sp) = &s.spot { if spotout_distant(sp, org, dir) { continue; } }
-                } else {
-                    if s.flags & SPROX != 0 && d > s.prox { continue; }
-                    if let Some(sp) = &s.spot {
-                        if sp.siz < 2.0 * PI * (1.0 + sp.aim.dot(dir)) { continue; }
-                        dom *= d * d;
-                        let dd = d + sp.flen;
-                        dom /= dd * dd;
-                    }
-                }
+                let Some((dir, dom)) = self.srcray_sample(sn, &p, org, np, t) else { continue };
                 let coef = f(dir, dom);
                 if intens(coef) <= 0.0 { continue; }
                 // potential: shade the source alone

@@ -269,6 +269,7 @@ impl Renderer {
             ModKind::MixPict(p) => self.p_mixpict(p, r, t),
             ModKind::Texdata(p) => self.p_texdata(p, r, t),
             ModKind::Mixdata(p) => self.p_mixdata(p, r, t),
+            ModKind::Mist(mm) => crate::m_mist::m_mist(self, md.omod, mm, r, t),
             ModKind::Unsupported(_) => false,
         }
     }
@@ -342,8 +343,10 @@ impl Renderer {
         true
     }
 
-    /// Participating medium along the ray (`rayparticipate`, no source scattering).
-    pub fn rayparticipate(&self, r: &mut Ray, _t: &mut Tls) {
+    /// Participating medium along the ray (`rayparticipate`): Beer's-law
+    /// extinction (absorption only for shadow rays), ambient in-scattering
+    /// (`-av`) and the mist sources' in-scattering (`srcscatter`).
+    pub fn rayparticipate(&self, r: &mut Ray, t: &mut Tls) {
         if intens(r.cext) <= 1.0 / FHUGE { return; }
         let mut e = r.cext * r.rot;
         if r.crtype & SHADOW != 0 { e *= DVec3::ONE - r.albedo; }
@@ -352,6 +355,7 @@ impl Renderer {
         if r.crtype & SHADOW != 0 || intens(r.albedo) <= FTINY { return; }
         let av = DVec3::from_array(self.params.av);
         r.rcol += r.albedo * av * (DVec3::ONE - ce);
+        self.srcscatter(r, t);
     }
 
     /// Shadow-ray potential evaluation (`srcvalue`).
