@@ -20,6 +20,7 @@ pub mod m_light;
 pub mod m_mirror;
 pub mod m_mist;
 pub mod m_normal;
+pub mod m_wgmd;
 pub mod modifiers;
 pub mod p_mxdata;
 pub mod p_pict;

@@ -67,6 +67,8 @@ pub enum ModKind {
     Mixdata(Box<crate::p_mxdata::MixData>),
     /// mist: a participating-medium boundary.
     Mist(Box<crate::m_mist::MistMat>),
+    /// WGMDfunc.
+    Wgmd(Box<crate::m_wgmd::WgmdMat>),
     /// A modifier that cannot be used: not supported, or its arguments are
     /// wrong (the message; an error only if a surface uses it).
     Unsupported(String),
@@ -96,6 +98,7 @@ impl Modifier {
     /// Radiance's `istransp`.
     pub fn is_transparent(&self) -> bool {
         if let ModKind::Brtd(b) = &self.kind { return b.transp; }
+        if let ModKind::Wgmd(w) = &self.kind { return !w.ts_zero; }
         matches!(self.otype, ObjType::Trans | ObjType::Trans2 | ObjType::Dielectric | ObjType::Interface
             | ObjType::Mist | ObjType::Glass | ObjType::ABSDF)
     }
@@ -351,7 +354,22 @@ fn compile_one(ctx: &mut Ctx, o: &Object, id: usize) -> Result<ModKind, SceneErr
             Ok(k) => k,
             Err(msg) => ModKind::Unsupported(msg),
         },
-        WGMDfunc => ModKind::Unsupported(format!("material type {} is not supported yet", o.otype.name())),
+        WGMDfunc => {
+            if o.sargs.len() < 13 || a.len() < 9 { return Err(oerr(o, "bad number of arguments")); }
+            let f = ctx.modfunc(o, 12, &[1, 2, 3, 5, 6, 7, 9, 10, 11], 13)?;
+            let main_name = match o.modifier { Some(m) => ctx.world.objects[m].name.clone(), None => "void".to_string() };
+            let wmod = |name: &str| -> crate::m_wgmd::WMod {
+                use crate::m_wgmd::WMod;
+                if name == "inherit" || name == main_name { WMod::Main }
+                else if name == "void" { WMod::Void }
+                else { match lastmod(&ctx.world.objects, id, name) { Some(m) => WMod::Mod(m as u32), None => WMod::Unknown(name.to_string()) } }
+            };
+            ModKind::Wgmd(Box::new(crate::m_wgmd::WgmdMat {
+                rs_mod: wmod(&o.sargs[0]), ts_mod: wmod(&o.sargs[4]), td_mod: wmod(&o.sargs[8]),
+                ts_zero: o.sargs[5] == "0",
+                rdf_front: col3(a), rdf_back: col3(&a[3..]), tdf: col3(&a[6..]), f,
+            }))
+        }
         BSDF | ABSDF => ModKind::Unsupported(format!("material type {} (XML BSDF) is not supported yet", o.otype.name())),
         Mist => {
             let a = &o.fargs;

@@ -269,6 +269,7 @@ impl Renderer {
             ModKind::MixPict(p) => self.p_mixpict(p, r, t),
             ModKind::Texdata(p) => self.p_texdata(p, r, t),
             ModKind::Mixdata(p) => self.p_mixdata(p, r, t),
+            ModKind::Wgmd(w) => crate::m_wgmd::m_wgmd(self, md.omod, w, r, t),
             ModKind::Mist(mm) => crate::m_mist::m_mist(self, md.omod, mm, r, t),
             ModKind::Unsupported(_) => false,
         }
