@@ -90,14 +90,14 @@ fn compare_stats(name: &str, scene: &str, files: &[(&str, &str)], rays: &[&str],
     };
     let mut zmax: f64 = 0.0;
     let mut nrandom = 0;
-    for ray in 0..rays.len() {
+    for (ray, rtext) in rays.iter().enumerate() {
         for ch in 0..3 {
             let ((ma, va), (mb, vb)) = (stats(&a, ray, ch), stats(&b, ray, ch));
             let se = ((va + vb) / n as f64).sqrt();
             let diff = (ma - mb).abs();
             assert!(diff <= 4.5 * se + 1e-6 * ma.abs(),
                 "{name}: ray {ray} ({}) channel {ch}: radiance mean {ma} candela mean {mb}, difference {diff} = {:.1} standard errors ({se})",
-                rays[ray], diff / se.max(1e-300));
+                rtext, diff / se.max(1e-300));
             if se > 1e-7 * ma.abs() { zmax = zmax.max(diff / se); nrandom += 1; }
         }
     }

@@ -137,6 +137,7 @@ impl WgmdMat {
 
     /// `set_scomp`: a specular component from expressions `e0..e0+3`; black if
     /// its coefficient is negligible or fails.
+    #[allow(clippy::too_many_arguments)] // Radiance's set_scomp reads all of WGMDDAT
     fn scomp(&self, trans: bool, main: &ModVal, ulocal: DVec3, specfl: &mut u32, rd: &Renderer, r: &Ray, t: &mut Tls) -> SComp {
         let black = SComp { mo: *main, scol: BLACK, u: DVec3::ZERO, v: DVec3::ZERO, ua: 0.0, va: 0.0 };
         let e0 = if trans { 3 } else { 0 };
