@@ -65,6 +65,10 @@ pub enum ModKind {
     Texdata(Box<crate::p_mxdata::TexData>),
     /// mixdata: modifiers, data array, coordinate expressions, 1-argument function.
     Mixdata(Box<crate::p_mxdata::MixData>),
+    /// mist: a participating-medium boundary.
+    Mist(Box<crate::m_mist::MistMat>),
+    /// WGMDfunc.
+    Wgmd(Box<crate::m_wgmd::WgmdMat>),
     /// A modifier that cannot be used: not supported, or its arguments are
     /// wrong (the message; an error only if a surface uses it).
     Unsupported(String),
@@ -94,6 +98,7 @@ impl Modifier {
     /// Radiance's `istransp`.
     pub fn is_transparent(&self) -> bool {
         if let ModKind::Brtd(b) = &self.kind { return b.transp; }
+        if let ModKind::Wgmd(w) = &self.kind { return !w.ts_zero; }
         matches!(self.otype, ObjType::Trans | ObjType::Trans2 | ObjType::Dielectric | ObjType::Interface
             | ObjType::Mist | ObjType::Glass | ObjType::ABSDF)
     }
@@ -349,9 +354,35 @@ fn compile_one(ctx: &mut Ctx, o: &Object, id: usize) -> Result<ModKind, SceneErr
             Ok(k) => k,
             Err(msg) => ModKind::Unsupported(msg),
         },
-        WGMDfunc => ModKind::Unsupported(format!("material type {} is not supported yet", o.otype.name())),
+        WGMDfunc => {
+            if o.sargs.len() < 13 || a.len() < 9 { return Err(oerr(o, "bad number of arguments")); }
+            let f = ctx.modfunc(o, 12, &[1, 2, 3, 5, 6, 7, 9, 10, 11], 13)?;
+            let main_name = match o.modifier { Some(m) => ctx.world.objects[m].name.clone(), None => "void".to_string() };
+            let wmod = |name: &str| -> crate::m_wgmd::WMod {
+                use crate::m_wgmd::WMod;
+                if name == "inherit" || name == main_name { WMod::Main }
+                else if name == "void" { WMod::Void }
+                else { match lastmod(&ctx.world.objects, id, name) { Some(m) => WMod::Mod(m as u32), None => WMod::Unknown(name.to_string()) } }
+            };
+            ModKind::Wgmd(Box::new(crate::m_wgmd::WgmdMat {
+                rs_mod: wmod(&o.sargs[0]), ts_mod: wmod(&o.sargs[4]), td_mod: wmod(&o.sargs[8]),
+                ts_zero: o.sargs[5] == "0",
+                rdf_front: col3(a), rdf_back: col3(&a[3..]), tdf: col3(&a[6..]), f,
+            }))
+        }
         BSDF | ABSDF => ModKind::Unsupported(format!("material type {} (XML BSDF) is not supported yet", o.otype.name())),
-        Mist => ModKind::Unsupported("material type mist is not supported yet".into()),
+        Mist => {
+            let a = &o.fargs;
+            if a.len() > 7 { return Err(oerr(o, "bad arguments")); }
+            if o.sargs.len() > crate::m_mist::MAXSLIST { return Err(oerr(o, "too many sources in list")); }
+            ModKind::Mist(Box::new(crate::m_mist::MistMat {
+                ext: (a.len() > 2).then(|| col3(a)),
+                albedo: (a.len() > 5).then(|| col3(&a[3..])),
+                gecc: (a.len() > 6).then(|| a[6]),
+                names: o.sargs.clone(),
+                slist: Vec::new(),
+            }))
+        }
         Prism1 | Prism2 => ModKind::Unsupported(format!("material type {} is not supported yet", o.otype.name())),
         Spectrum | Specfile | Specfunc | Specdata | Specpict => ModKind::Unsupported(format!("spectral type {} is not supported", o.otype.name())),
         _ => ModKind::Unsupported(format!("type {} cannot be used as a modifier", o.otype.name())),
