@@ -178,6 +178,15 @@ fn rand() -> f32 {
     return f32(a >> 3u) * (1.0 / 16777216.0);
 }
 
+/// A 32-bit integer hash (lowbias32), for random numbers keyed by a value.
+fn mix32(x: u32) -> u32 {
+    var h = x;
+    h ^= h >> 16u; h *= 0x7FEB352Du;
+    h ^= h >> 15u; h *= 0x846CA68Bu;
+    h ^= h >> 16u;
+    return h;
+}
+
 /// Uniform integer below n (`Rng::below`).
 fn below(n: u32) -> u32 { return mul32(next_u32(), n).y; }
 
@@ -1287,7 +1296,20 @@ fn multambient(aval: vec3f, r: Node, nrm: vec3f) {
 fn hemi_step(hin: Item) {
     var h = hin;
     if (h.k == h.n * h.n + 1u) {
-        h.vb = perpendicular(h.va);
+        if (P.split > 1u && h.amb_depth == 0) {
+            // the shares of a split ray sample this hemisphere together: they
+            // must do it in one frame, or their cells no longer stratify it
+            // (with a frame per share the noise grew 3.5x: cornell_box mc
+            // scatter 0.87% vs 0.25% at split 16). The frame's random numbers
+            // come from the point, which every share has.
+            let keep = rs;
+            let o = bitcast<vec3u>(h.org);
+            rs = vec4u(mix32(o.x ^ 0x9E3779B9u), mix32(o.y ^ mix32(o.x)), mix32(o.z ^ 0x85EBCA6Bu) | 1u, mix32(o.y + o.z));
+            h.vb = perpendicular(h.va);
+            rs = keep;
+        } else {
+            h.vb = perpendicular(h.va);
+        }
         h.vc = cross(h.va, h.vb);
         h.k = h.n * h.n;
     }

@@ -108,7 +108,14 @@ fn direct_only(case: &'static str, expensive: bool) {
 /// * no GPU ray failed;
 /// * bias: `|mean z| * sqrt(N) < 4` (the mean of N independent z's has sd ~1/sqrt(N))
 ///   and the overall means differ by less than 2%;
-/// * scatter: at most 5% + 1 of the sensors have `|z_i| > 4` (expected ~0.1%).
+/// * scatter: at most 5% + 1 of the sensors have `|z_i| > 4` (expected ~0.1%);
+/// * noise: the GPU's variance over the repeats, summed over the sensors, is
+///   within 0.6-1.6x the CPU's (the same estimator: with ~N·(R-1) degrees of
+///   freedom the ratio is known to ~10%). The z tests alone cannot see a noisier
+///   estimator of the right mean: hemisphere frames drawn per thread of a split
+///   ray lost the hemisphere's stratification and raised the variance 2x at
+///   split 7 (12x at split 16)
+///   while every z test passed.
 ///
 /// `split`: threads per primary ray on the GPU (None: the backend's choice,
 /// 1 on lavapipe); Some(k > 1) checks that sharing the first hemispheres out
@@ -133,6 +140,7 @@ fn monte_carlo(case: &'static str, expensive: bool, split: Option<u32>) {
     let tc = t0.elapsed().as_secs_f64();
     let n = sens.len();
     let (mut zsum, mut bad, mut mg, mut mc) = (0.0, 0, 0.0, 0.0);
+    let (mut vg, mut vc) = (0.0, 0.0);
     let mut zmax = (0.0f64, 0usize);
     for i in 0..n {
         let a: Vec<f64> = (0..reps).map(|k| lum(g[k * n + i].value)).collect();
@@ -141,6 +149,8 @@ fn monte_carlo(case: &'static str, expensive: bool, split: Option<u32>) {
         let var = |v: &[f64]| { let mm = m(v); v.iter().map(|x| (x - mm).powi(2)).sum::<f64>() / (v.len() - 1) as f64 };
         let se = ((var(&a) + var(&b)) / reps as f64).sqrt().max(1e-9 * m(&b).abs()).max(1e-12);
         let z = (m(&a) - m(&b)) / se;
+        vg += var(&a);
+        vc += var(&b);
         zsum += z;
         if z.abs() > 4.0 { bad += 1; }
         if z.abs() > zmax.0.abs() { zmax = (z, i); }
@@ -150,12 +160,14 @@ fn monte_carlo(case: &'static str, expensive: bool, split: Option<u32>) {
     let zbar = zsum / n as f64;
     let rel = (mg - mc) / mc;
     eprintln!("{case} mc (split {}): {n} sensors x {reps}: mean lux GPU {:.3} CPU {:.3} ({:+.2}%), mean z {zbar:.3} (x sqrt(N) = {:.2}), \
-        max |z| {:.2} at sensor {}, |z|>4: {bad}, failed {failed} ({}); GPU {tg:.2}s in {passes} dispatches, CPU {tc:.2}s",
-        gpu.split_for(rays.len()), mg / n as f64, mc / n as f64, 100.0 * rel, zbar * (n as f64).sqrt(), zmax.0, zmax.1, gpu.fail_summary());
+        max |z| {:.2} at sensor {}, |z|>4: {bad}, variance GPU/CPU {:.2}, failed {failed} ({}); GPU {tg:.2}s in {passes} dispatches, CPU {tc:.2}s",
+        gpu.split_for(rays.len()), mg / n as f64, mc / n as f64, 100.0 * rel, zbar * (n as f64).sqrt(), zmax.0, zmax.1, vg / vc.max(1e-300), gpu.fail_summary());
     assert_eq!(failed, 0, "{case}: {failed} GPU rays failed ({})", gpu.fail_summary());
     assert!(rel.abs() < 0.02, "{case}: mean differs by {:.2}%", 100.0 * rel);
     assert!(zbar.abs() * (n as f64).sqrt() < 4.0, "{case}: bias: mean z {zbar:.3} over {n} sensors");
     assert!(bad as f64 <= 0.05 * n as f64 + 1.0, "{case}: {bad} sensors off by more than 4 sigma");
+    let vr = vg / vc.max(1e-300);
+    assert!((0.6..=1.6).contains(&vr), "{case}: GPU variance {vr:.2}x the CPU's over the repeats");
 }
 
 // default set (CI): one scene, one kernel compile
