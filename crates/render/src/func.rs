@@ -25,8 +25,9 @@ pub struct RayEnv<'a> {
     /// Effective world-to-function transform.
     pub xf: Xform,
     pub args: &'a [f64],
-    /// Extra channels for BRDF types (NxP, RdotP, CrP ...), unused otherwise.
-    pub extra: [f64; 8],
+    /// Extra channels `$28..$37`: NxP NyP NzP RdotP CrP CgP CbP for BRDF types,
+    /// DxA DyA DzA for prisms; 0 otherwise.
+    pub extra: [f64; 10],
 }
 
 impl<'a> RayEnv<'a> {
@@ -39,7 +40,7 @@ impl<'a> RayEnv<'a> {
             (None, Some(b)) => b,
             (None, None) => Xform::identity(),
         };
-        RayEnv { ray: r, xf, args: &f.fargs, extra: [0.0; 8] }
+        RayEnv { ray: r, xf, args: &f.fargs, extra: [0.0; 10] }
     }
 }
 
@@ -67,7 +68,7 @@ impl<'a> Env for RayEnv<'a> {
             22..=24 => xf.m[2][n - 22] / xf.sca,
             25 => (r.rot + r.shadow_dist_before) * xf.sca,
             26 | 27 => r.uv[n - 26],
-            28..=35 => self.extra[n - 28],
+            28..=37 => self.extra[n - 28],
             _ => 0.0,
         }
     }

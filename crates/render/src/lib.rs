@@ -15,6 +15,7 @@ pub mod m_aniso;
 pub mod m_ashik;
 pub mod m_brdf;
 pub mod m_dielectric;
+pub mod m_direct;
 pub mod m_glass;
 pub mod m_light;
 pub mod m_mirror;
@@ -158,7 +159,7 @@ impl Renderer {
         let mut cal = load_cal(&params, raypath)?;
         let mut mods = modifiers::Modifiers::compile(&mut world, &mut cal, raypath)?;
         let mut warnings = std::mem::take(&mut world.warnings);
-        let sources = source::Sources::build(&world, &mods, params.ab, params.dr, &mut warnings)?;
+        let sources = source::Sources::build(&world, &mods, &cal, params.ab, params.dr, &mut warnings)?;
         m_mist::resolve_sources(&mut mods, &sources, &world.objects, &mut warnings);
         let cusize = world.cube.size;
         let (mut minarad, mut maxarad);

@@ -69,6 +69,8 @@ pub enum ModKind {
     Mist(Box<crate::m_mist::MistMat>),
     /// WGMDfunc.
     Wgmd(Box<crate::m_wgmd::WgmdMat>),
+    /// prism1, prism2.
+    Prism(Box<crate::m_direct::PrismMat>),
     /// A modifier that cannot be used: not supported, or its arguments are
     /// wrong (the message; an error only if a surface uses it).
     Unsupported(String),
@@ -383,7 +385,14 @@ fn compile_one(ctx: &mut Ctx, o: &Object, id: usize) -> Result<ModKind, SceneErr
                 slist: Vec::new(),
             }))
         }
-        Prism1 | Prism2 => ModKind::Unsupported(format!("material type {} is not supported yet", o.otype.name())),
+        Prism1 | Prism2 => {
+            // coef1 dx1 dy1 dz1 [coef2 dx2 dy2 dz2] funcfile transform..
+            let nproj = if o.otype == Prism1 { 1 } else { 2 };
+            let ff = 4 * nproj;
+            let ex: Vec<usize> = (0..ff).collect();
+            let f = ctx.modfunc(o, ff, &ex, ff + 1)?;
+            ModKind::Prism(Box::new(crate::m_direct::PrismMat { f, nproj }))
+        }
         Spectrum | Specfile | Specfunc | Specdata | Specpict => ModKind::Unsupported(format!("spectral type {} is not supported", o.otype.name())),
         _ => ModKind::Unsupported(format!("type {} cannot be used as a modifier", o.otype.name())),
     })

@@ -9,6 +9,7 @@ use crate::trace::Tls;
 use crate::Renderer;
 use candela_geom::{SurfKind, World, NONE};
 use candela_scene::{ObjType, SceneError};
+use candela_cal::CalLibrary;
 use glam::DVec3;
 use std::f64::consts::PI;
 
@@ -52,6 +53,9 @@ pub struct Source {
     pub mat: u32,
     /// For virtual sources: the source this one relays (Radiance's `sa.sv.sn`), else -1.
     pub vnext: i32,
+    /// For virtual sources: which projection of the relay made it (Radiance's
+    /// `sa.sv.pn`; 0 or 1 for prism2, else 0).
+    pub pn: u8,
 }
 
 impl Source {
@@ -89,7 +93,7 @@ fn dist2line(p: DVec3, a: DVec3, b: DVec3) -> f64 {
 
 impl Sources {
     /// Find and set up every source (`marksources` + `distantsources`).
-    pub fn build(world: &World, mods: &Modifiers, ab: i32, dr: i32, warnings: &mut Vec<String>) -> Result<Sources, SceneError> {
+    pub fn build(world: &World, mods: &Modifiers, cal: &CalLibrary, ab: i32, dr: i32, warnings: &mut Vec<String>) -> Result<Sources, SceneError> {
         let mut list = Vec::new();
         let mut rng = crate::rng::Rng::for_ray(12345, 0);
         let mut indirect = 0;
@@ -123,7 +127,7 @@ impl Sources {
             let a = &o.fargs;
             let oerr = |msg: &str| SceneError::at(&o.loc, format!("{}: {}", o.describe(), msg));
             let mut s = Source { obj, surf, flags: 0, sloc: DVec3::ZERO, snorm: DVec3::ZERO, ss: [DVec3::ZERO; 3],
-                ss2: 0.0, srad: 0.0, prox: 0.0, spot: None, mat, vnext: -1 };
+                ss2: 0.0, srad: 0.0, prox: 0.0, spot: None, mat, vnext: -1, pn: 0 };
             match o.otype {
                 ObjType::Source => {
                     s.flags |= SDISTANT | SCIR;
@@ -229,8 +233,9 @@ impl Sources {
         if ndirect > 0 && dr > 0 {
             let relays = find_relays(world, mods);
             if !relays.is_empty() {
+                let vx = VCtx { world, mods, cal, relays: &relays };
                 for sn in (0..list.len()).rev() {
-                    add_virtuals(world, &relays, &mut list, sn, dr, warnings);
+                    add_virtuals(&vx, &mut list, sn, dr, warnings);
                 }
             }
         }
@@ -303,19 +308,22 @@ impl Sources {
     }
 }
 
-/// A planar surface whose material relays sources (mirror): its top-level
-/// surface index, object, plane and bounding disk.
+/// A planar surface whose material relays sources (mirror, prism1, prism2):
+/// its top-level surface index, object, material, plane and bounding disk.
 struct Relay {
     surf: usize,
     obj: u32,
+    /// The relaying material (Radiance's `vsmaterial`).
     mat: u32,
+    /// Number of projections (mirror and prism1: 1, prism2: 2).
+    nproj: usize,
     normal: DVec3,
     offset: f64,
     center: DVec3,
     rad2: f64,
 }
 
-/// Mirrors among the top-level polygons and rings (`markvirtuals`).
+/// Mirrors and prisms among the top-level polygons and rings (`markvirtuals`).
 fn find_relays(world: &World, mods: &Modifiers) -> Vec<Relay> {
     let g = &world.geoms[0];
     let mut out = Vec::new();
@@ -329,7 +337,11 @@ fn find_relays(world: &World, mods: &Modifiers) -> Vec<Relay> {
             _ => m,
         };
         let Some(vmd) = mods.get(vm) else { continue };
-        if vmd.otype != ObjType::Mirror { continue; }
+        let nproj = match &vmd.kind {
+            ModKind::Mirror { .. } => 1,
+            ModKind::Prism(p) => p.nproj,
+            _ => continue,
+        };
         match sf.kind() {
             SurfKind::Polygon => {
                 let f = &g.polys[sf.index as usize];
@@ -338,13 +350,13 @@ fn find_relays(world: &World, mods: &Modifiers) -> Vec<Relay> {
                 let mut c = vs.iter().copied().sum::<DVec3>() / vs.len() as f64;
                 c += n * (f.offset - c.dot(n));
                 let rad2 = vs.iter().map(|v| v.distance_squared(c)).fold(0.0, f64::max);
-                out.push(Relay { surf: si, obj: sf.obj, mat: vm, normal: n, offset: f.offset, center: c, rad2 });
+                out.push(Relay { surf: si, obj: sf.obj, mat: vm, nproj, normal: n, offset: f.offset, center: c, rad2 });
             }
             SurfKind::Ring => {
                 let r = &g.rings[sf.index as usize];
                 let n = DVec3::from_array(r.n);
                 let c = DVec3::from_array(r.c);
-                out.push(Relay { surf: si, obj: sf.obj, mat: vm, normal: n, offset: n.dot(c), center: c, rad2: r.r1 * r.r1 });
+                out.push(Relay { surf: si, obj: sf.obj, mat: vm, nproj, normal: n, offset: n.dot(c), center: c, rad2: r.r1 * r.r1 });
             }
             _ => {}
         }
@@ -411,19 +423,69 @@ fn relay_disk(list: &[Source], relays: &[Relay], o: &Relay, sn: usize) -> f64 {
     o.rad2
 }
 
+/// What building virtual sources needs.
+struct VCtx<'a> {
+    world: &'a World,
+    mods: &'a Modifiers,
+    cal: &'a CalLibrary,
+    relays: &'a [Relay],
+}
+
+/// The projection `n` of source `s` by relay `o` (the material's `vproj`).
+fn relay_proj(vx: &VCtx, o: &Relay, s: &Source, n: usize, warnings: &mut Vec<String>) -> Option<M4> {
+    match vx.mods.get(o.mat).map(|m| &m.kind) {
+        Some(ModKind::Prism(p)) => {
+            let hit = |org: DVec3, dir: DVec3| -> Option<Ray> {
+                let h = vx.world.intersect_surface(o.surf, org, dir)?;
+                let mut tr = Ray::primary(org, dir, DVec3::ZERO, DVec3::ZERO, 0.0);
+                tr.rot = h.t;
+                tr.rop = h.point;
+                tr.ron = h.normal;
+                tr.rod = h.rod;
+                tr.uv = h.uv;
+                tr.robj = h.obj;
+                tr.rmod = h.modifier;
+                tr.hit = Some(h);
+                Some(tr)
+            };
+            match crate::m_direct::prism_proj(vx.cal, p, n, s.sloc, s.is_distant(), o.center, o.normal, o.offset, &hit) {
+                Ok(pm) => pm,
+                Err(()) => {
+                    let ob = &vx.world.objects[o.mat as usize];
+                    warnings.push(format!("{}: {}: projection compute error", ob.loc, ob.describe()));
+                    None
+                }
+            }
+        }
+        _ => mir_proj(o, s),
+    }
+}
+
 /// Add the virtual sources of source `sn` up to `nr` relays deep (`addvirtuals`).
 /// Radiance's visibility pretest (`-dp`) is not done: every virtual source is
 /// kept and shadow-tested along its path, which changes cost, not the estimate.
-fn add_virtuals(world: &World, relays: &[Relay], list: &mut Vec<Source>, sn: usize, nr: i32, warnings: &mut Vec<String>) {
+fn add_virtuals(vx: &VCtx, list: &mut Vec<Source>, sn: usize, nr: i32, warnings: &mut Vec<String>) {
     if nr <= 0 || list[sn].flags & SSKIP != 0 { return; }
-    for o in relays {
+    for o in vx.relays {
         if o.obj == list[sn].obj { continue; }
-        let Some(pm) = mir_proj(o, &list[sn]) else { continue };
-        if let Some(ns) = make_vsrc(relays, list, o, sn, &pm, warnings) {
-            let _ = world;
-            add_virtuals(world, relays, list, ns, nr - 1, warnings);
+        for n in 0..o.nproj {
+            let Some(pm) = relay_proj(vx, o, &list[sn], n, warnings) else { continue };
+            if is_ident4(&pm) {
+                // Radiance's makevsrc() returns source 0 for a no-op projection,
+                // and vproject() then relays source 0 again, one level deeper
+                add_virtuals(vx, list, 0, nr - 1, warnings);
+                continue;
+            }
+            if let Some(ns) = make_vsrc(vx.relays, list, o, sn, &pm, warnings) {
+                list[ns].pn = n as u8;
+                add_virtuals(vx, list, ns, nr - 1, warnings);
+            }
         }
     }
+}
+
+fn is_ident4(m: &M4) -> bool {
+    (0..4).all(|i| (0..4).all(|j| (m[i][j] - if i == j { 1.0 } else { 0.0 }).abs() <= FTINY))
 }
 
 fn make_vsrc(relays: &[Relay], list: &mut Vec<Source>, o: &Relay, sn: usize, pm: &M4, warnings: &mut Vec<String>) -> Option<usize> {
@@ -473,7 +535,7 @@ fn make_vsrc(relays: &[Relay], list: &mut Vec<Source>, o: &Relay, sn: usize, pm:
         snorm: if nsflags & SFLAT != 0 { nsnorm } else { src.snorm },
         ss, ss2: src.ss2, srad: src.srad, prox: src.prox,
         spot: if nsflags & SSPOT != 0 { Some(ourspot) } else { None },
-        mat: o.mat, vnext: sn as i32,
+        mat: o.mat, vnext: sn as i32, pn: 0,
     };
     list.push(v);
     Some(list.len() - 1)

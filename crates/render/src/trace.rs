@@ -271,6 +271,7 @@ impl Renderer {
             ModKind::Mixdata(p) => self.p_mixdata(p, r, t),
             ModKind::Wgmd(w) => crate::m_wgmd::m_wgmd(self, md.omod, w, r, t),
             ModKind::Mist(mm) => crate::m_mist::m_mist(self, md.omod, mm, r, t),
+            ModKind::Prism(p) => crate::m_direct::m_direct(self, p, r, t),
             ModKind::Unsupported(_) => false,
         }
     }
