@@ -1,0 +1,225 @@
+//! prism1 and prism2 (light-redirecting materials, `m_direct.c`) against real
+//! Radiance: a prismatic window film that bends sunlight up to the ceiling,
+//! a film that aims at a local source through `DxA DyA DzA`, prism2 with two
+//! directions (and with a pass-through one), a transformed function, a ring
+//! skylight, and a prism beside a mirror. Direct-only (`-ab 0 -dj 0 -dt 0`,
+//! deterministic) irradiance at many ceiling and floor points and radiance of
+//! view rays through the film, with `-dr 0` and `-dr 1`: values must agree to
+//! 1e-4 relative. Skipped (with a message) when rtrace/oconv are not on PATH.
+
+use std::io::Write;
+use std::process::{Command, Stdio};
+
+fn have(cmd: &str) -> bool {
+    Command::new(cmd).arg("-version").stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok()
+}
+
+fn run(cmd: &mut Command, input: &str) -> String {
+    let mut ch = cmd.stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawn");
+    ch.stdin.take().unwrap().write_all(input.as_bytes()).unwrap();
+    let out = ch.wait_with_output().unwrap();
+    assert!(out.status.success(), "{:?} failed: {}", cmd, String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn values(s: &str) -> Vec<f64> { s.split_whitespace().map(|w| w.parse().unwrap()).collect() }
+
+/// A small deterministic generator for ray positions.
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, a: f64, b: f64) -> f64 { a + (b - a) * self.next() }
+}
+
+/// The room: a 6 x 6 x 3 box whose x = 0 wall has a 2 x 1 window (y -1..1,
+/// z 1..2) made of `film`, ground outside, no other walls (light only comes
+/// in through the window: the ceiling, floor and wall block the rest).
+fn room(extra: &str) -> String {
+    format!("void plastic wallm 0 0 5 .6 .5 .4 0 0
+wallm polygon ceiling 0 0 12  0 -3 3  6 -3 3  6 3 3  0 3 3
+wallm polygon floor 0 0 12  0 -3 0  0 3 0  6 3 0  6 -3 0
+wallm polygon wbelow 0 0 12  0 -3 0  0 -3 1  0 3 1  0 3 0
+wallm polygon wabove 0 0 12  0 -3 2  0 -3 3  0 3 3  0 3 2
+wallm polygon wleft 0 0 12  0 -3 1  0 -3 2  0 -1 2  0 -1 1
+wallm polygon wright 0 0 12  0 1 1  0 1 2  0 3 2  0 3 1
+wallm polygon ground 0 0 12  -20 -20 -.5  -20 20 -.5  -.2 20 -.5  -.2 -20 -.5
+{extra}")
+}
+
+const WINDOW: &str = "film polygon window 0 0 12  0 -1 1  0 1 1  0 1 2  0 -1 2\n";
+const SUN: &str = "void light sunl 0 0 3 1e5 1e5 1e5\nsunl source sun 0 0 4 -1 0.3 0.8 0.53\nvoid glow skyg 0 0 4 .5 .6 .9 0\nskyg source sky 0 0 4 0 0 1 180\n";
+
+/// Irradiance sensors (for `-I`): a grid just under the ceiling facing down
+/// (straight and tilted) and a grid on the floor facing up.
+fn sensors() -> String {
+    let mut s = String::new();
+    for i in 0..8 {
+        for j in 0..7 {
+            let (x, y) = (0.6 + i as f64 * 0.45, -2.2 + j as f64 * 0.6);
+            s.push_str(&format!("{x} {y} 2.99 0 0 -1\n{x} {y} 2.99 0.3 0.1 -0.95\n{x} {y} 0.01 0 0 1\n{x} {y} 0.01 -0.2 0.1 0.97\n"));
+        }
+    }
+    s
+}
+
+/// View rays from inside the room: at window points (through the film) and at
+/// ceiling and floor points.
+fn view_rays(seed: u64) -> String {
+    let mut g = Lcg(seed);
+    let mut s = String::new();
+    for k in 0..60 {
+        let o = [g.range(1.0, 5.0), g.range(-2.0, 2.0), g.range(0.3, 2.7)];
+        let p = if k < 40 { [0.0, g.range(-0.95, 0.95), g.range(1.05, 1.95)] }
+            else if k < 50 { [g.range(0.5, 4.0), g.range(-2.0, 2.0), 3.0] }
+            else { [g.range(0.5, 4.0), g.range(-2.0, 2.0), 0.0] };
+        let d = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
+        let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        s.push_str(&format!("{} {} {} {} {} {}\n", o[0], o[1], o[2], d[0] / l, d[1] / l, d[2] / l));
+    }
+    s
+}
+
+/// Compare candela and Radiance on `scene` (with function files `files`), for
+/// the sensors (`-I`) and the view rays, with `-dr 0` and `-dr 1`. Returns,
+/// for each `-dr`, the sums of Radiance's values at the ceiling sensors, the
+/// floor sensors and the view rays, so that callers can check what lit what.
+fn compare(name: &str, scene: &str, files: &[(&str, &str)], extra_opts: &[&str]) -> Option<[[f64; 3]; 2]> {
+    if !have("rtrace") || !have("oconv") {
+        eprintln!("SKIPPED {name}: Radiance rtrace/oconv not on PATH");
+        return None;
+    }
+    let d = std::env::temp_dir().join(format!("candela-prism-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    std::fs::write(d.join("s.rad"), scene).unwrap();
+    for (f, text) in files { std::fs::write(d.join(f), text).unwrap(); }
+    let oct = Command::new("oconv").arg("s.rad").current_dir(&d).output().unwrap();
+    assert!(oct.status.success(), "oconv: {}", String::from_utf8_lossy(&oct.stderr));
+    std::fs::write(d.join("s.oct"), &oct.stdout).unwrap();
+    let mut sums = [[0.0; 3]; 2];
+    let views = view_rays(name.len() as u64 * 7919 + 17);
+    for (di, dr) in ["0", "1"].iter().enumerate() {
+        for (irr, rays) in [(true, sensors()), (false, views.clone())] {
+            let mut opts = vec!["-h", "-ov", "-ab", "0", "-dj", "0", "-dt", "0", "-dr", dr];
+            if irr { opts.push("-I"); }
+            opts.extend_from_slice(extra_opts);
+            let rad = run(Command::new("rtrace").args(&opts).arg("s.oct").current_dir(&d), &rays);
+            let ours = run(Command::new(env!("CARGO_BIN_EXE_candela")).arg("rtrace").args(&opts).arg("s.rad").current_dir(&d), &rays);
+            let (a, b) = (values(&rad), values(&ours));
+            assert_eq!(a.len(), b.len(), "{name} -dr {dr}: value counts differ");
+            for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+                let tol = 1e-4 * x.abs().max(1e-6);
+                assert!((x - y).abs() <= tol, "{name} -dr {dr} {}: value {i} (ray {}): radiance {x} candela {y}",
+                        if irr { "-I" } else { "-I-" }, i / 3);
+            }
+            for (i, x) in a.iter().enumerate() {
+                let k = if !irr { 2 } else if (i / 3) % 4 < 2 { 0 } else { 1 };
+                sums[di][k] += x;
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&d);
+    eprintln!("{name}: ceiling, floor, view sums: -dr 0 {:?}, -dr 1 {:?}", sums[0], sums[1]);
+    Some(sums)
+}
+
+/// Asserts that `-dr 1` brought light that `-dr 0` did not to the sensors
+/// `k` (0: ceiling, 1: floor).
+fn check_relayed(name: &str, s: Option<[[f64; 3]; 2]>, k: usize) {
+    if let Some(s) = s {
+        assert!(s[1][k] > s[0][k] * 1.05 + 1.0, "{name}: virtual sources added nothing to sensors {k} (-dr 0: {:?}, -dr 1: {:?})", s[0], s[1]);
+    }
+}
+
+const UP_CAL: &str = "{ prismatic film: the vertical component of the direction is reversed }
+coef1 = .1 + .7*abs(Dx);
+dx1 = Dx; dy1 = Dy; dz1 = -Dz;
+";
+
+#[test]
+fn prism1_film_bends_sunlight_to_ceiling() {
+    let scene = room(&format!("{SUN}void prism1 film 5 coef1 dx1 dy1 dz1 up.cal 0 0\n{WINDOW}"));
+    let s = compare("film", &scene, &[("up.cal", UP_CAL)], &[]);
+    check_relayed("film", s, 0);
+}
+
+#[test]
+fn prism1_transformed_function() {
+    // the function seen in a rotated and scaled frame (Dx then differs), and an
+    // expression as an argument
+    let scene = room(&format!("{SUN}void prism1 film 9 coef1*A1 dx1 dy1 dz1 up.cal -rz 40 -s 2 0 1 0.9\n{WINDOW}"));
+    let s = compare("film_xf", &scene, &[("up.cal", UP_CAL)], &[]);
+    check_relayed("film_xf", s, 0);
+}
+
+#[test]
+fn prism1_aims_at_local_source_with_dxa() {
+    // a local sphere source outside the window; the relayed source ray takes
+    // the direction DxA DyA DzA toward the source (as prism functions do)
+    let cal = "set = DxA*DxA + DyA*DyA + DzA*DzA - .5;
+coef1 = .15 + .6*abs(Dx);
+dx1 = if(set, DxA, Dx); dy1 = if(set, DyA, Dy); dz1 = if(set, DzA, -Dz);
+";
+    let scene = room(&format!("void light bulb 0 0 3 300 280 250\nbulb sphere lamp 0 0 4 -3 0.5 3.5 0.25\nvoid prism1 film 5 coef1 dx1 dy1 dz1 aim.cal 0 0\n{WINDOW}"));
+    let s = compare("aim", &scene, &[("aim.cal", cal)], &[]);
+    check_relayed("aim", s, 0);
+}
+
+const TWO_CAL: &str = "{ two redirections: up to the ceiling (a reversible map), and flattened
+  down to the floor (not reversible: a relayed source ray aims at its source,
+  DxA DyA DzA); the second coefficient depends on that direction too }
+set = DxA*DxA + DyA*DyA + DzA*DzA - .5;
+coef1 = .1 + .5*abs(Dx);
+dx1 = Dx; dy1 = Dy; dz1 = -Dz;
+coef2 = if(set, .2 + .3*DzA, .35);
+dx2 = if(set, DxA, Dx); dy2 = if(set, DyA, .5*Dy); dz2 = if(set, DzA, .4*Dz);
+";
+
+#[test]
+fn prism2_two_directions() {
+    let scene = room(&format!("{SUN}void prism2 film 9 coef1 dx1 dy1 dz1 coef2 dx2 dy2 dz2 two.cal 0 0\n{WINDOW}"));
+    let s = compare("two", &scene, &[("two.cal", TWO_CAL)], &[]);
+    check_relayed("two", s, 0);
+    check_relayed("two", s, 1);
+}
+
+#[test]
+fn prism2_local_source_and_mirror() {
+    // a prism2 window, a local source outside and a mirror on the room's side
+    // wall: both relay the source (and, with -dr 1, nothing more)
+    let scene = room(&format!("void light bulb 0 0 3 300 280 250\nbulb sphere lamp 0 0 4 -3 0.5 3.5 0.25\n\
+void prism2 film 9 coef1 dx1 dy1 dz1 coef2 dx2 dy2 dz2 two.cal 0 0\n{WINDOW}\
+void mirror mir 0 0 3 .8 .8 .8\nmir polygon mpanel 0 0 12  2 2.99 .5  4 2.99 .5  4 2.99 2.5  2 2.99 2.5\n\
+{SUN}"));
+    let s = compare("two_mirror", &scene, &[("two.cal", TWO_CAL)], &[]);
+    check_relayed("two_mirror", s, 0);
+    check_relayed("two_mirror", s, 1);
+}
+
+#[test]
+fn prism2_with_pass_through_direction() {
+    // the second direction is the ray's own: a no-op projection (Radiance makes
+    // no virtual source of it), but view rays see straight through
+    let cal = "coef1 = .5; dx1 = Dx; dy1 = Dy; dz1 = -Dz;\ncoef2 = .3; dx2 = Dx; dy2 = Dy; dz2 = Dz;\n";
+    let scene = room(&format!("{SUN}void prism2 film 9 coef1 dx1 dy1 dz1 coef2 dx2 dy2 dz2 pass.cal 0 0\n{WINDOW}"));
+    let s = compare("pass", &scene, &[("pass.cal", cal)], &[]);
+    check_relayed("pass", s, 0);
+}
+
+#[test]
+fn prism1_ring_skylight() {
+    // a ring in a hole of a ceiling turning sunlight sideways
+    let cal = "coef1 = .9*abs(Dz); dx1 = -Dx; dy1 = Dy; dz1 = Dz;\n";
+    let scene = format!("void plastic wallm 0 0 5 .6 .5 .4 0 0
+wallm ring roof 0 0 8  2 0 3  0 0 -1  .5 6
+wallm polygon floor 0 0 12  -4 -4 0  -4 4 0  4 4 0  4 -4 0
+void prism1 sky 5 coef1 dx1 dy1 dz1 ring.cal 0 0
+sky ring skylight 0 0 8  2 0 3  0 0 -1  0 .5
+void light sunl 0 0 3 1e5 1e5 1e5
+sunl source sun 0 0 4 0.4 -0.2 1 0.53
+");
+    let s = compare("ring", &scene, &[("ring.cal", cal)], &[]);
+    check_relayed("ring", s, 1);
+}
