@@ -87,6 +87,11 @@ fn view_rays(seed: u64) -> String {
 /// for each `-dr`, the sums of Radiance's values at the ceiling sensors, the
 /// floor sensors and the view rays, so that callers can check what lit what.
 fn compare(name: &str, scene: &str, files: &[(&str, &str)], extra_opts: &[&str]) -> Option<[[f64; 3]; 2]> {
+    compare_dr(name, scene, files, extra_opts, ["0", "1"])
+}
+
+/// [`compare`] for the two `-dr` values `drs`.
+fn compare_dr(name: &str, scene: &str, files: &[(&str, &str)], extra_opts: &[&str], drs: [&str; 2]) -> Option<[[f64; 3]; 2]> {
     if !have("rtrace") || !have("oconv") {
         eprintln!("SKIPPED {name}: Radiance rtrace/oconv not on PATH");
         return None;
@@ -94,13 +99,21 @@ fn compare(name: &str, scene: &str, files: &[(&str, &str)], extra_opts: &[&str])
     let d = std::env::temp_dir().join(format!("candela-prism-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
     std::fs::write(d.join("s.rad"), scene).unwrap();
-    for (f, text) in files { std::fs::write(d.join(f), text).unwrap(); }
+    for (f, text) in files {
+        std::fs::write(d.join(f), text).unwrap();
+        // a .rad file is an instance's: frozen into an octree of the same name
+        if let Some(stem) = f.strip_suffix(".rad") {
+            let o = Command::new("oconv").args(["-f", f]).current_dir(&d).output().unwrap();
+            assert!(o.status.success(), "oconv -f {f}: {}", String::from_utf8_lossy(&o.stderr));
+            std::fs::write(d.join(format!("{stem}.oct")), &o.stdout).unwrap();
+        }
+    }
     let oct = Command::new("oconv").arg("s.rad").current_dir(&d).output().unwrap();
     assert!(oct.status.success(), "oconv: {}", String::from_utf8_lossy(&oct.stderr));
     std::fs::write(d.join("s.oct"), &oct.stdout).unwrap();
     let mut sums = [[0.0; 3]; 2];
     let views = view_rays(name.len() as u64 * 7919 + 17);
-    for (di, dr) in ["0", "1"].iter().enumerate() {
+    for (di, dr) in drs.iter().enumerate() {
         for (irr, rays) in [(true, sensors()), (false, views.clone())] {
             let mut opts = vec!["-h", "-ov", "-ab", "0", "-dj", "0", "-dt", "0", "-dr", dr];
             if irr { opts.push("-I"); }
@@ -121,7 +134,7 @@ fn compare(name: &str, scene: &str, files: &[(&str, &str)], extra_opts: &[&str])
         }
     }
     let _ = std::fs::remove_dir_all(&d);
-    eprintln!("{name}: ceiling, floor, view sums: -dr 0 {:?}, -dr 1 {:?}", sums[0], sums[1]);
+    eprintln!("{name}: ceiling, floor, view sums: -dr {} {:?}, -dr {} {:?}", drs[0], sums[0], drs[1], sums[1]);
     Some(sums)
 }
 
@@ -206,6 +219,11 @@ fn prism2_with_pass_through_direction() {
     let scene = room(&format!("{SUN}void prism2 film 9 coef1 dx1 dy1 dz1 coef2 dx2 dy2 dz2 pass.cal 0 0\n{WINDOW}"));
     let s = compare("pass", &scene, &[("pass.cal", cal)], &[]);
     check_relayed("pass", s, 0);
+    // Radiance's makevsrc() answers a no-op projection with source 0, which
+    // vproject() then relays again: with -dr 2 the sun's image comes twice
+    if let Some(s) = compare_dr("pass_dr2", &scene, &[("pass.cal", cal)], &[], ["1", "2"]) {
+        assert!((s[1][0] - 2.0 * s[0][0]).abs() < 1e-3 * s[0][0], "{s:?}");
+    }
 }
 
 #[test]
@@ -222,4 +240,30 @@ sunl source sun 0 0 4 0.4 -0.2 1 0.53
 ");
     let s = compare("ring", &scene, &[("ring.cal", cal)], &[]);
     check_relayed("ring", s, 1);
+}
+
+#[test]
+fn prism1_after_mirror_two_relays() {
+    // a lamp outside below the window, a mirror on the ground outside: with
+    // -dr 2 the lamp's image in the mirror is relayed again by the film
+    let cal = "set = DxA*DxA + DyA*DyA + DzA*DzA - .5;
+coef1 = .15 + .6*abs(Dx);
+dx1 = if(set, DxA, Dx); dy1 = if(set, DyA, Dy); dz1 = if(set, DzA, -Dz);
+";
+    let scene = room(&format!("void light bulb 0 0 3 300 280 250\nbulb sphere lamp 0 0 4 -3 0.3 0.8 0.2\n\
+void prism1 film 5 coef1 dx1 dy1 dz1 aim.cal 0 0\n{WINDOW}\
+void mirror mir 0 0 3 .8 .8 .8\nmir polygon mground 0 0 12  -2.5 -1.5 -.3  -.1 -1.5 -.3  -.1 1.5 -.3  -2.5 1.5 -.3\n"));
+    let s = compare_dr("mirror_film", &scene, &[("aim.cal", cal)], &[], ["1", "2"]);
+    check_relayed("mirror_film", s, 1);
+}
+
+#[test]
+fn prism1_in_an_instance() {
+    // the film in a rotated, moved instance: rays are redirected in the
+    // instance's frame (no virtual sources: Radiance relays top-level surfaces only)
+    let cal = "coef1 = .4 + .3*Dx + .2*Dy;\ndx1 = Dx; dy1 = Dy; dz1 = -Dz;\n";
+    let win = "void prism1 film 5 coef1 dx1 dy1 dz1 upx.cal 0 0\nfilm polygon window 0 0 12  0 -1 -.5  0 -1 .5  0 1 .5  0 1 -.5\n";
+    let scene = room(&format!("{SUN}void instance w 7 win.oct -rz 180 -t 0 0 1.5 0 0\n"));
+    let s = compare("inst", &scene, &[("upx.cal", cal), ("win.rad", win)], &[]);
+    if let Some(s) = s { assert!(s[0][2] > 1.0, "{s:?}"); }
 }
