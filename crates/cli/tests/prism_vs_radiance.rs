@@ -230,15 +230,15 @@ fn prism2_with_pass_through_direction() {
 fn prism1_ring_skylight() {
     // a ring in a hole of a ceiling turning sunlight sideways
     let cal = "coef1 = .9*abs(Dz); dx1 = -Dx; dy1 = Dy; dz1 = Dz;\n";
-    let scene = format!("void plastic wallm 0 0 5 .6 .5 .4 0 0
+    let scene = "void plastic wallm 0 0 5 .6 .5 .4 0 0
 wallm ring roof 0 0 8  2 0 3  0 0 -1  .5 6
 wallm polygon floor 0 0 12  -4 -4 0  -4 4 0  4 4 0  4 -4 0
 void prism1 sky 5 coef1 dx1 dy1 dz1 ring.cal 0 0
 sky ring skylight 0 0 8  2 0 3  0 0 -1  0 .5
 void light sunl 0 0 3 1e5 1e5 1e5
 sunl source sun 0 0 4 0.4 -0.2 1 0.53
-");
-    let s = compare("ring", &scene, &[("ring.cal", cal)], &[]);
+";
+    let s = compare("ring", scene, &[("ring.cal", cal)], &[]);
     check_relayed("ring", s, 1);
 }
 
