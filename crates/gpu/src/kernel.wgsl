@@ -59,6 +59,7 @@ const M_GLOW: u32 = 6u;
 const SDISTANT: u32 = 1u;
 const SFLAT: u32 = 2u;
 const SCIR: u32 = 4u;
+const SSPOT: u32 = 16u;
 const SPROX: u32 = 32u;
 const SSKIP: u32 = 64u;
 
@@ -698,9 +699,21 @@ fn pat_node(org: vec3f, dir: vec3f, rop: vec3f, ron: vec3f, rod: f32, rot: f32, 
 }
 
 // ---------------------------------------------------------------- sources
-// source record (28 words): flags, obj, surf, mat, sloc(3), snorm(3), ss0(3), ss1(3), ss2v(3), ss2, srad, prox, transillum, weak, pad...
-fn sflags(s: u32) -> u32 { return D[OFF_SRC + 28u * s]; }
-fn sb(s: u32) -> u32 { return OFF_SRC + 28u * s; }
+// source record (SRCW words): flags, obj, surf, mat, sloc(3), snorm(3), ss0(3), ss1(3), ss2v(3), ss2, srad, prox, transillum, weak, pad...
+// 25 spot siz, 26..28 spot aim, 29 spot flen, 30..32 aim - C (spotout_distant's point)
+const SRCW: u32 = 36u;
+fn sflags(s: u32) -> u32 { return D[OFF_SRC + SRCW * s]; }
+fn sb(s: u32) -> u32 { return OFF_SRC + SRCW * s; }
+
+/// A distant spotlight source is outside its cone as seen from `org` (`spotout_distant`).
+fn spotout_distant(b: u32, org: vec3f, dir: vec3f) -> bool {
+    let vd = dv3(b + 30u) - org;
+    let d = dot(dir, vd);
+    return PI * (dot(vd, vd) - d * d) > df(b + 25u);
+}
+
+/// The spotlight cone test of `m_light`: direction `dir` (toward the source) is outside.
+fn spot_out(siz: f32, aim: vec3f, dir: vec3f) -> bool { return siz < 2.0 * PI * (1.0 + dot(aim, dir)); }
 
 /// A ray that escaped: which distant source does it hit (`Sources::sourcehit`)? NONE if none.
 fn sourcehit(dir: vec3f, crtype: u32) -> u32 {
@@ -975,6 +988,8 @@ fn srcvalue(sn: u32, org: vec3f, dir: vec3f, db: f32) -> vec3f {
         if (-dot(dir, h.n) < 0.0) { return vec3f(0.0); }   // back of the emitter
         sr.rop = org + dir * h.t; sr.ron = h.n; sr.rod = -dot(dir, h.n); sr.rot = h.t;
     }
+    // m_light on the source: a spotlight material's cone
+    if (mtype(mi) == M_LIGHT && D[OFF_MAT + 16u * mi + 2u] == 1u && spot_out(mp(mi, 0u), dv3(OFF_MAT + 16u * mi + 8u), dir)) { return vec3f(0.0); }
 //#if CALPAT_SRC
     return mcol(mi) * raytexture(mi, sr);
 //#endif
@@ -1135,8 +1150,18 @@ fn direct_sample(r: Node, np: NormDat, sn: u32, ct: vec3i, sz: vec3i, nparts: u3
     let s = sample_dir(sn, ct, sz, r.rop, nparts, &d);
     if (s.w == 0.0) { return; }
     let dir = s.xyz;
-    let dom = s.w;
-    if ((f & SDISTANT) == 0u && (f & SPROX) != 0u && d > df(b + 21u)) { return; }
+    var dom = s.w;
+    if ((f & SDISTANT) != 0u) {
+        if ((f & SSPOT) != 0u && spotout_distant(b, r.rop, dir)) { return; }
+    } else {
+        if ((f & SPROX) != 0u && d > df(b + 21u)) { return; }
+        if ((f & SSPOT) != 0u) {
+            if (spot_out(df(b + 25u), dv3(b + 26u), dir)) { return; }
+            dom *= d * d;
+            let dd = d + df(b + 29u);
+            dom /= dd * dd;
+        }
+    }
     let coef = dirnorm(np, dir, dom);
     if (intens(coef) <= 0.0) { return; }
     let db = r.dist_before + r.rot;
@@ -1544,6 +1569,7 @@ fn m_light(r: Node, mi: u32, pc: vec3f) {
     if (mt == M_ILLUM) { raytrans(r); return; }
     if (!((P.flags & 1u) != 0u || distglow(mi, r.dist_before + r.rot))) { return; }
     if (r.rod < 0.0) { if ((P.flags & 2u) == 0u) { raytrans(r); } return; }
+    if (mt == M_LIGHT && D[OFF_MAT + 16u * mi + 2u] == 1u && spot_out(mp(mi, 0u), dv3(OFF_MAT + 16u * mi + 8u), r.dir)) { return; }
     gather(r.cp * mcol(mi) * pc);
 }
 

@@ -260,6 +260,9 @@ pub fn pack_geometry(world: &World) -> Result<Packed, GpuError> {
 /// Key of a GPU material: the material modifier and the pattern applied with it (none or one).
 type MatKey = (u32, Vec<u32>);
 
+/// Words per source record (see `pack_render`; `SRCW` in kernel.wgsl).
+pub const SRCW: usize = 36;
+
 /// Words per pattern record (see [`MatBuilder::pattern`]).
 pub const PATW: usize = 24;
 
@@ -451,6 +454,11 @@ impl<'a> MatBuilder<'a> {
             ModKind::Glass { color, rindex } => { self.feat.glass = true; r[0] = 2; set_col(&mut r, *color); r[7] = fb(*rindex); }
             ModKind::Dielectric { color, rindex } => { self.feat.dielectric = true; r[0] = 3; set_col(&mut r, *color); r[7] = fb(*rindex); }
             ModKind::Light { color } => { r[0] = 4; set_col(&mut r, *color); }
+            ModKind::Spot { color, siz, aim, .. } => {
+                // a light with a cone (m_light's spotlight test): flag 1, siz, aim
+                r[0] = 4; r[2] = 1; set_col(&mut r, *color);
+                r[7] = fb(*siz); r[8] = fb(aim.x); r[9] = fb(aim.y); r[10] = fb(aim.z);
+            }
             ModKind::Illum { color, alt } => {
                 if let Alt::Mod(_) = alt { return Err(GpuError::Unsupported(format!("{} with an alternate material", self.name(mat)))); }
                 r[0] = 5; set_col(&mut r, *color);
@@ -509,19 +517,18 @@ pub fn pack_render(rd: &Renderer) -> Result<Packed, GpuError> {
     // sources
     let mut src = Vec::new();
     for s in &rd.sources.list {
-        if s.flags & SSPOT != 0 || s.spot.is_some() { return Err(GpuError::Unsupported("spotlights".into())); }
         if s.flags & SCYL != 0 { return Err(GpuError::Unsupported("cylinder light sources".into())); }
         if s.flags & SVIRTUAL != 0 { return Err(GpuError::Unsupported("virtual sources".into())); }
         let om = world.objects[s.obj as usize].modifier.map(|m| m as u32).unwrap_or(NONE);
         let gm = mb.resolve(om)?;
-        let mut r = [0u32; 28];
+        let mut r = [0u32; SRCW];
         let distant = s.flags & SDISTANT != 0;
         let sh = if distant { DVec3::ZERO } else { pk.centre };
         r[0] = s.flags;
         r[1] = s.obj;
         r[2] = if distant || s.surf == usize::MAX { NONE } else { pk.surf_base[0] + s.surf as u32 };
         r[3] = gm;
-        let put = |r: &mut [u32; 28], at: usize, v: DVec3| { r[at] = fb(v.x); r[at + 1] = fb(v.y); r[at + 2] = fb(v.z); };
+        let put = |r: &mut [u32; SRCW], at: usize, v: DVec3| { r[at] = fb(v.x); r[at + 1] = fb(v.y); r[at + 2] = fb(v.z); };
         put(&mut r, 4, s.sloc - sh);
         put(&mut r, 7, s.snorm);
         put(&mut r, 10, s.ss[0]);
@@ -534,6 +541,15 @@ pub fn pack_render(rd: &Renderer) -> Result<Packed, GpuError> {
         r[22] = match mk { Some(ModKind::Illum { alt, .. }) => !matches!(alt, Alt::Mod(_)) as u32, Some(_) => 0, None => 1 };
         r[23] = matches!(rd.mods.get(s.mat).map(|m| m.otype), Some(ObjType::Illum) | Some(ObjType::Glow)) as u32;
         r[24] = om;
+        // spotlight cone (source.rs `Spot`): siz, aim (a direction), flen, and aim as the
+        // point spotout_distant takes for distant sources (rebased like positions)
+        if let Some(sp) = &s.spot {
+            r[0] |= SSPOT;
+            r[25] = fb(sp.siz);
+            put(&mut r, 26, sp.aim);
+            r[29] = fb(sp.flen);
+            put(&mut r, 30, sp.aim - pk.centre);
+        }
         // each raytexture call site inlines every generated function: keep only those needed
         if gm != NONE && mb.mats[gm as usize][1] != NONE && s.flags & SSKIP == 0 { mb.feat.calpat_src = true; }
         src.push(r);
