@@ -54,6 +54,8 @@ const M_DIELECTRIC: u32 = 3u;
 const M_LIGHT: u32 = 4u;
 const M_ILLUM: u32 = 5u;
 const M_GLOW: u32 = 6u;
+const M_ASHIK: u32 = 7u;
+const M_ANISO: u32 = 8u;
 
 // source flags (source.rs)
 const SDISTANT: u32 = 1u;
@@ -619,7 +621,7 @@ fn mp(mi: u32, k: u32) -> f32 { return df(OFF_MAT + 16u * mi + 7u + k); }
 // (lavapipe's loop limiter counts loops that masked-off lanes pass, see PatFuncs).
 //{{CALPAT}}
 
-const PATW: u32 = 24u;
+const PATW: u32 = 36u;
 
 /// The channels function-file pattern `pi` sees for node `r` (func.rs `RayEnv::new`
 /// and `channel`): D, N, P, T, Rdot, S, Tx.., I.., J.., K.., Ts in function space
@@ -738,6 +740,7 @@ fn sourcehit(dir: vec3f, crtype: u32) -> u32 {
 const IT_RAY: u32 = 0u;        // a ray to trace; `roul` set: roulette decided when popped
 const IT_HEMI: u32 = 1u;       // an ambient hemisphere: generates its samples one by one
 const IT_GAUSST: u32 = 2u;     // gaussamp's transmitted sample, drawn when popped
+const IT_AGAUSST: u32 = 3u;    // agaussamp's transmitted sample (plastic2 family), drawn when popped
 
 struct Item {
     kind: u32,
@@ -934,6 +937,24 @@ struct NormDat {
     pdot: f32,
     prdir: vec3f,
     rdir: vec3f,
+    kind: u32,      // direct-light coefficient (`dircoef`): 0 dirnorm, 1 dirashik, 2 diraniso, ND_NONE none
+    u: vec3f,       // ashik2/aniso: orientation frame
+    v: vec3f,
+    ua: f32,        // aniso: roughness along u, across; ashik2: the exponents
+    va: f32,
+}
+
+const ND_NONE: u32 = 0xffu;
+
+/// The material's direct-light coefficient (the CPU passes a closure to `direct`).
+fn dircoef(np: NormDat, ldir: vec3f, omega: f32) -> vec3f {
+//#if ASHIK
+    if (np.kind == 1u) { return dirashik(np, ldir, omega); }
+//#endif
+//#if ANISO
+    if (np.kind == 2u) { return diraniso(np, ldir, omega); }
+//#endif
+    return dirnorm(np, ldir, omega);
 }
 
 fn fresne(ci: f32) -> f32 { return exp(-5.85 * ci) - 0.00287989916; }
@@ -1162,7 +1183,7 @@ fn direct_sample(r: Node, np: NormDat, sn: u32, ct: vec3i, sz: vec3i, nparts: u3
             dom /= dd * dd;
         }
     }
-    let coef = dirnorm(np, dir, dom);
+    let coef = dircoef(np, dir, dom);
     if (intens(coef) <= 0.0) { return; }
     let db = r.dist_before + r.rot;
     let srccol = srcvalue(sn, r.rop, dir, db);
@@ -1189,12 +1210,10 @@ fn direct(r: Node, np: NormDat) {
             if (dist2(r.rop, dv3(b + 4u)) > pr * pr) { continue; }
         }
         let whole_ct = vec3i(0); let whole_sz = vec3i(MAXSPART);
-        if (P.ds <= FTINY || (f & SFLAT) == 0u || (f & SDISTANT) != 0u) {
-            direct_sample(r, np, sn, whole_ct, whole_sz, 1u);
-            continue;
-        }
-        // flat source: flt_partit, iteratively; first ipass counts leaves, second samples
-        if (dot(r.rop - dv3(b + 4u), dv3(b + 7u)) <= 0.0) { continue; }
+        // flat sources with -ds: flt_partit, iteratively; others one whole partition
+        // (a leaf at once: mp < 2), so `direct_sample` has one call site
+        let split = !(P.ds <= FTINY || (f & SFLAT) == 0u || (f & SDISTANT) != 0u);
+        if (split && dot(r.rop - dv3(b + 4u), dv3(b + 7u)) <= 0.0) { continue; }
         var dv2 = 2.0 * r.weight / P.ds;
         dv2 *= dv2;
         let ss0 = dv3(b + 10u); let ss1 = dv3(b + 13u);
@@ -1208,7 +1227,7 @@ fn direct(r: Node, np: NormDat) {
             var s_d: array<vec3f, 8>;  // du2, dv2, mp
             var s_ct: array<vec3i, 8>; var s_sz: array<vec3i, 8>;
             var top = 1;
-            s_cent[0] = dv3(b + 4u); s_u[0] = ss0; s_v[0] = ss1; s_d[0] = vec3f(du2_0, dv2_0, f32(MAXSPART));
+            s_cent[0] = dv3(b + 4u); s_u[0] = ss0; s_v[0] = ss1; s_d[0] = vec3f(du2_0, dv2_0, select(1.0, f32(MAXSPART), split));
             s_ct[0] = whole_ct; s_sz[0] = whole_sz;
             while (top > 0) {
                 work++;
@@ -1370,17 +1389,23 @@ fn gausst_step(g: Item) {
 }
 
 // -------- materials
-fn m_normal(rin: Node, mi: u32, pc: vec3f) {
+/// plastic, metal, trans (`m_normal`); returns the direct-light data (`ND_NONE`: no `direct`).
+fn m_normal(rin: Node, mi: u32, pc: vec3f) -> NormDat {
     var r = rin;
     let mf = D[OFF_MAT + 16u * mi + 2u];
     let has_trans = (mf & 2u) != 0u;
-    if (r.rod < 0.0 && (P.flags & 2u) == 0u) { raytrans(r); return; }
+    if (r.rod < 0.0 && (P.flags & 2u) == 0u) { raytrans(r); return nd_none(); }
     // pc: raytexture, before the flip (rayshade_mat)
     if (r.rod < 0.0) { r.ron = -r.ron; r.rod = -r.rod; }
-    shade_normal(r, mcol(mi) * pc, mp(mi, 0u), mp(mi, 1u), (mf & 1u) != 0u, has_trans, mp(mi, 2u), mp(mi, 3u));
+    return shade_normal(r, mcol(mi) * pc, mp(mi, 0u), mp(mi, 1u), (mf & 1u) != 0u, has_trans, mp(mi, 2u), mp(mi, 3u));
 }
 
-fn shade_normal(r: Node, color: vec3f, spec: f32, rough: f32, metal: bool, has_trans: bool, trans: f32, tsp: f32) {
+/// No direct lighting to compute (a NormDat of kind ND_NONE).
+fn nd_none() -> NormDat { var nd: NormDat; nd.kind = ND_NONE; return nd; }
+
+/// `shade_normal`; the caller runs `direct` with the returned data (one call site
+/// per kernel entry: lavapipe inlines every call, and `direct` is large).
+fn shade_normal(r: Node, color: vec3f, spec: f32, rough: f32, metal: bool, has_trans: bool, trans: f32, tsp: f32) -> NormDat {
     var nd: NormDat;
     nd.mcolor = color; nd.scolor = vec3f(0.0); nd.specfl = 0u; nd.alpha2 = rough * rough; nd.rdiff = 0.0;
     nd.rspec = spec; nd.trans = 0.0; nd.tdiff = 0.0; nd.tspec = 0.0; nd.pnorm = r.ron; nd.pdot = r.rod;
@@ -1415,11 +1440,12 @@ fn shade_normal(r: Node, color: vec3f, spec: f32, rough: f32, metal: bool, has_t
         }
         if ((nd.specfl & SP_PURE) == 0u && P.st >= nd.rspec - FTINY) { nd.specfl |= SP_RBLT; }
     }
-    // stack order (LIFO): direct now; then queue, last first: back ambient,
-    // front ambient, gaussamp transmitted, (gaussamp reflected drawn now),
-    // pure reflection, pure transmission.
+    // stack order (LIFO): queue, last first: back ambient, front ambient,
+    // gaussamp transmitted, (gaussamp reflected drawn now), pure reflection, pure
+    // transmission; direct by the caller (draws no random numbers at -dj 0).
+    var dodirect = false;
     if (!((nd.specfl & SP_PURE) != 0u && nd.rdiff <= FTINY && nd.tdiff <= FTINY)) {
-        direct(r, nd);
+        dodirect = true;
         if (nd.tdiff > FTINY) {
             let a = select(nd.mcolor * nd.tdiff, nd.mcolor * nd.trans, (nd.specfl & SP_TBLT) != 0u);
             multambient(a, r, -nd.pnorm);
@@ -1447,6 +1473,8 @@ fn shade_normal(r: Node, color: vec3f, spec: f32, rough: f32, metal: bool, has_t
             push(c);
         }
     }
+    if (!dodirect) { nd.kind = ND_NONE; }
+    return nd;
 }
 
 /// Sample the Gaussian lobes (`gaussamp`, -ss <= 1.5: one sample each).
@@ -1584,10 +1612,21 @@ fn rayshade_mat(r: Node, mi: u32) {
     let mt = mtype(mi);
     var pc = vec3f(1.0);
     if (mt != M_VOID) { pc = raytexture(mi, r); }
+    var nd = nd_none();
+//#if ORIENT
+    // the orientation frame of ashik2/plastic2 (one call site), for the surface as the
+    // material sees it (flipped when seen from behind with -bv+; unused if it transmits)
+    var fr: Frame;
+    if (mt == M_ASHIK || mt == M_ANISO) {
+        var rf = r;
+        if (r.rod < 0.0) { rf.ron = -r.ron; rf.rod = -r.rod; }
+        fr = orient_frame(D[OFF_MAT + 16u * mi + 12u], rf, rf.ron);
+    }
+//#endif
     switch mt {
         case 0u: { raytrans(r); }
 //#if NORMAL
-        case 1u: { m_normal(r, mi, pc); }
+        case 1u: { nd = m_normal(r, mi, pc); }
 //#endif
 //#if GLASS
         case 2u: { m_glass(r, mi, pc); }
@@ -1596,9 +1635,20 @@ fn rayshade_mat(r: Node, mi: u32) {
         case 3u: { m_dielectric(r, mi, pc); }
 //#endif
         case 4u, 5u, 6u: { m_light(r, mi, pc); }
+//#if ASHIK
+        case 7u: { nd = m_ashik(r, mi, pc, fr); }
+//#endif
+//#if ANISO
+        case 8u: { nd = m_aniso(r, mi, pc, fr); }
+//#endif
         default: { raytrans(r); }
     }
+    // the one `direct` call of the path tracer (the CPU's materials call it last)
+    if (nd.kind != ND_NONE) { direct(r, nd); }
 }
+
+// material families in their own files (crates/gpu/src/wgsl/), kept by their //#if blocks
+//{{MATERIALS}}
 
 fn node_from(c: Item) -> Node {
     var r: Node;
@@ -1694,7 +1744,8 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
             r.rod = 1.0;
             o.dist = r.rot; o.point = r.rop; o.normal = r.ron;
             mute = tk != 0u;
-            shade_normal(r, vec3f(PI), 0.0, 0.0, false, false, 0.0, 0.0);
+            let nd = shade_normal(r, vec3f(PI), 0.0, 0.0, false, false, 0.0, 0.0);
+            direct(r, nd);
         } else {
             mute = tk != 0u;
             push(c);
@@ -1720,6 +1771,9 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
         mute = (it.roul & 2u) != 0u;
         if (it.kind == IT_HEMI) { hemi_step(it); continue; }
         if (it.kind == IT_GAUSST) { gausst_step(it); continue; }
+//#if ANISO
+        if (it.kind == IT_AGAUSST) { agausst_step(it); continue; }
+//#endif
         if (!roulette(&it)) { continue; }
         raytrace(it, first, &o);
         first = false;

@@ -10,6 +10,24 @@ use crate::pack::Packed;
 /// The template.
 pub const TEMPLATE: &str = include_str!("kernel.wgsl");
 
+/// Material families in their own files (one per Radiance type family), pasted
+/// into the template at `//{{MATERIALS}}` before the `//#if` blocks are resolved.
+pub const MATERIAL_FILES: &[(&str, &str)] = &[
+    ("orient.wgsl", include_str!("wgsl/orient.wgsl")),
+    ("m_ashik.wgsl", include_str!("wgsl/m_ashik.wgsl")),
+    ("m_aniso.wgsl", include_str!("wgsl/m_aniso.wgsl")),
+];
+
+/// The template with the material files pasted in.
+pub fn template() -> String {
+    let mut m = String::new();
+    for (name, text) in MATERIAL_FILES {
+        m.push_str(&format!("// ---- {name}\n"));
+        m.push_str(text);
+    }
+    TEMPLATE.replace("//{{MATERIALS}}", &m)
+}
+
 /// Kernel options.
 #[derive(Clone, Copy, Debug)]
 pub struct KernelOpts {
@@ -51,7 +69,8 @@ pub fn generate(pk: &Packed, o: &KernelOpts) -> String {
     let on = |n: &str| match n {
         "POLY" => f.poly, "SPHERE" => f.sphere, "CONE" => f.cone, "RING" => f.ring, "MESH" => f.mesh,
         "INST" => f.inst, "NORMAL" => f.normal, "GLASS" => f.glass, "DIELECTRIC" => f.dielectric,
-        "CALPAT" => f.calpat, "CALPAT_SHADOW" => f.calpat && f.calpat_shadow, "CALPAT_SRC" => f.calpat && f.calpat_src, "RENDER" => o.render, "BENCH" => o.bench,
+        "CALPAT" => f.calpat, "CALPAT_SHADOW" => f.calpat && f.calpat_shadow, "CALPAT_SRC" => f.calpat && f.calpat_src,
+        "ASHIK" => f.ashik, "ANISO" => f.aniso, "ORIENT" => f.ashik || f.aniso, "RENDER" => o.render, "BENCH" => o.bench,
         _ => false,
     };
     let off = &pk.off;
@@ -66,6 +85,6 @@ pub fn generate(pk: &Packed, o: &KernelOpts) -> String {
         pk.centre.x as f32, pk.centre.y as f32, pk.centre.z as f32);
     // the scene's pattern functions (candela_cal::wgsl), only with the render kernel
     let calpat = if f.calpat && o.render { pk.calpat.as_str() } else { "" };
-    preprocess(TEMPLATE, &on).replace("//{{CONSTS}}", &consts).replace("//{{CALPAT}}", calpat)
+    preprocess(&template(), &on).replace("//{{CONSTS}}", &consts).replace("//{{CALPAT}}", calpat)
 }
 

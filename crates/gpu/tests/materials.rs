@@ -89,6 +89,56 @@ sunspot source sun
 0
 0
 4 0.3 0.2 1 5
+
+void ashik2 ashikmat
+4 ux uy uz mat.cal
+0
+8 .3 .1 .05 .05 .05 .08 5 30
+
+ashikmat polygon ashikpatch
+0
+0
+12 -4.5 -3.5 .002  -1.5 -3.5 .002  -1.5 -.5 .002  -4.5 -.5 .002
+
+ashikmat sphere ashikball
+0
+0
+4 -3.5 1.5 .6 .6
+
+void plastic2 p2mat
+6 ux uy uz mat.cal -rz 30
+0
+6 .5 .4 .3 .05 .05 .2
+
+p2mat polygon p2patch
+0
+0
+12 -1 -3.5 .002  2 -3.5 .002  2 -.5 .002  -1 -.5 .002
+
+p2mat sphere p2ball
+0
+0
+4 2.5 1 .8 .8
+
+void metal2 m2mat
+4 vx vy vz mat.cal
+0
+6 .7 .6 .5 .9 .1 .03
+
+m2mat polygon m2patch
+0
+0
+12 1 3.998 .5  4 3.998 .5  4 3.998 3  1 3.998 3
+
+void trans2 t2mat
+4 ux uy uz mat.cal
+0
+8 .8 .7 .6 .03 .1 .15 .5 .3
+
+t2mat polygon t2pane
+0
+0
+12 -1.5 -1 1.5  .5 -1 1.5  .5 .9 1.5  -1.5 .9 1.5
 ";
 
 fn scene_dir(tag: &str) -> PathBuf {
@@ -169,6 +219,14 @@ fn view_rays() -> Vec<(DVec3, DVec3)> {
     for d in [DVec3::new(0.0, 1.0, 1.0), DVec3::new(0.0, 0.2, 1.0), DVec3::new(1.0, 0.0, 0.0), DVec3::new(0.3, 1.0, 0.2)] {
         v.push((ball - d.normalize() * 1.5, d));
     }
+    // the trans2 pane from below (transmitted direct light) and the two balls
+    for k in 0..6 { v.push((DVec3::new(-0.5 + 0.2 * k as f64, -0.3, 0.4), DVec3::new(-0.3 + 0.1 * k as f64, 0.2, 1.0))); }
+    for k in 0..8 {
+        let a = (k as f64 * 45.0).to_radians();
+        let d = DVec3::new(a.cos(), a.sin(), -0.3);
+        v.push((DVec3::new(-3.5, 1.5, 0.6) - d.normalize() * 2.0, d));
+        v.push((DVec3::new(2.5, 1.0, 0.8) - d.normalize() * 2.5, d));
+    }
     v
 }
 
@@ -190,8 +248,8 @@ fn materials_gpu_vs_cpu_direct() {
     compare("radiance rays", &gv, &cv);
     // the ring spotlight seen from inside its cone (15° half angle about the aim, which
     // is 16.7° off the vertical toward +x: views at 10..30°) is bright, from outside black
-    let nv = vr.len();
-    let ring: Vec<f64> = (0..9).map(|k| lum(gv[nv - 13 + k].value)).collect();
+    // (rays 104..113: after 96 floor and 8 wall rays)
+    let ring: Vec<f64> = (0..9).map(|k| lum(gv[104 + k].value)).collect();
     eprintln!("ring spotlight at -40..40 degrees: {ring:?}");
     assert!(ring[..5].iter().all(|&l| l == 0.0) && ring[8] == 0.0 && ring[5..8].iter().all(|&l| l > 1000.0), "spot cone not applied: {ring:?}");
     // the floor under the ring spotlight's cone is lit, far outside it only by the others
