@@ -279,12 +279,30 @@ fn quadratic(a: f32, b: f32, c: f32) -> vec3f {
 fn hit_sphere(i: u32, inward: bool, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
     let s = vec4f(dv3(OFF_SPHERE + 4u * i), df(OFF_SPHERE + 4u * i + 3u));
     let oc = org - s.xyz;
-    let q = quadratic(dot(dir, dir), 2.0 * dot(dir, oc), dot(oc, oc) - s.w * s.w);
+    // the stable quadratic (roots q/a and c/q: exact near-zero roots for rays leaving the
+    // surface) with its discriminant b² - ac computed as a·(r² - |l|²), l = oc - dir·b/a
+    // the closest approach: no cancellation of |oc|² (the plain b² - ac loses ~12 bits
+    // of f32 at grazing hits from afar)
+    let a = dot(dir, dir);
+    let hb = dot(oc, dir);
+    let c = dot(oc, oc) - s.w * s.w;
+    let l = oc - dir * (hb / a);
+    let disc = (s.w * s.w - dot(l, l)) * a;
+    if (disc < 0.0) { return no_hit(); }
+    let sq = sqrt(disc);
+    let q = -(hb + select(-sq, sq, hb >= 0.0));
+    var r0 = 0.0; var r1 = 0.0;
+    // a ray that starts on the sphere within f32 rounding (c ~ 0: a child of a hit on
+    // it) has the root c/q ~ 0 at itself: dropped, the other root is the real one
+    // (f32 put it above eps on grazing shadow rays; the CPU's f64 never sees it)
+    let onsurf = abs(c) <= 1e-6 * s.w * (length(org) + 2.0 * s.w);
+    if (q != 0.0) { r0 = q / a; r1 = select(c / q, -1.0, onsurf); }
+    let t0 = min(r0, r1); let t1 = max(r0, r1);
     var t = -1.0;
-    if (q.z > 0.0 && q.x > eps) { t = q.x; } else if (q.z > 1.0 && q.y > eps) { t = q.y; }
+    if (t0 > eps) { t = t0; } else if (t1 > eps) { t = t1; }
     if (t < 0.0 || t > tmax + eps) { return no_hit(); }
-    let a = select(s.w, -s.w, inward);
-    return LHit(true, t, (org + dir * t - s.xyz) / a);
+    let rr = select(s.w, -s.w, inward);
+    return LHit(true, t, (org + dir * t - s.xyz) / rr);
 }
 
 fn hit_cone(i: u32, kind: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {

@@ -276,6 +276,8 @@ pub const PATW: usize = 36;
 struct PatFuncs {
     /// (WGSL name, expression), in function-number order.
     items: Vec<(String, candela_cal::Expr)>,
+    /// Call arguments each item takes after the env (data filter functions: 0 or 1).
+    params: Vec<usize>,
     /// (function file as given, expression) -> function number.
     ix: HashMap<(String, String), u32>,
     /// Capacity of `CalEnv.arg`: the most real arguments a pattern passes (at least 32).
@@ -286,6 +288,65 @@ struct PatFuncs {
     sets: Vec<[u32; 4]>,
     /// Orientation sets `[3, fx, fy, fz]` of anisotropic materials, one `orient_value` case each.
     osets: Vec<[u32; 4]>,
+    /// Data pattern sets (brightdata/colordata), `pat_value` cases `DSET_BASE + k`.
+    dsets: Vec<DataSet>,
+    /// Data arrays (`dat_interp{k}`): the array and its values' first word in OFF_PARG.
+    arrays: Vec<(std::sync::Arc<candela_cal::data::DataArray>, usize)>,
+}
+
+/// `pat_value` case of the first data pattern set (pattern and data sets share the switch).
+const DSET_BASE: u32 = 1000;
+
+/// A brightdata/colordata pattern: coordinate functions, then per channel a data
+/// array and its filter function (trace.rs `Datapat`).
+#[derive(Clone, PartialEq)]
+struct DataSet {
+    coords: Vec<u32>,
+    chans: Vec<(u32, u32)>,
+}
+
+/// Straight-line WGSL for one data array (data.rs `DataArray::eval`, its recursive
+/// `interp` unrolled over the dimensions and the 2^n corners): `dat_interp{k}(x0, ..)`
+/// reads the values at `OFF_PARG + base`, last dimension fastest.
+fn data_wgsl(k: usize, d: &candela_cal::data::DataArray, base: usize) -> String {
+    let nd = d.dims.len();
+    let args: Vec<String> = (0..nd).map(|i| format!("x{i}: f32")).collect();
+    let mut s = format!("/// Data array {k} ({nd} dimensions; data.rs `interp`, unrolled).\nfn dat_interp{k}({}) -> f32 {{\n", args.join(", "));
+    let mut stride = vec![1usize; nd];
+    for i in (0..nd.saturating_sub(1)).rev() { stride[i] = stride[i + 1] * d.dims[i + 1].ne; }
+    for (i, dim) in d.dims.iter().enumerate() {
+        let ne = dim.ne;
+        s.push_str(&format!("    let t{i} = (x{i} - {:?}) / {:?} * {:?};\n", dim.org, dim.siz, (ne - 1) as f32));
+        s.push_str(&format!("    let i{i} = clamp(trunc(t{i}), 0.0, {:?});\n", (ne - 2) as f32));
+        // extrapolation: linear up to one cell, then harmonic taper (c0, c1)
+        s.push_str(&format!("    var a{i} = i{i} + 1.0 - t{i}; var b{i} = t{i} - i{i};\n"));
+        s.push_str(&format!("    if (t{i} > i{i} + 2.0) {{ a{i} = 1.0 / (i{i} - 1.0 - t{i}); b{i} = -2.0 * a{i}; }} else if (t{i} < i{i} - 1.0) {{ b{i} = 1.0 / (t{i} - i{i}); a{i} = -2.0 * b{i}; }}\n"));
+        s.push_str(&format!("    let o{i} = u32(i{i}) * {}u;\n", stride[i]));
+    }
+    // the corner tree: level l's coefficient is the product of the chosen c's before it;
+    // a subtree whose coefficient is within FTINY of 0 gives 0 (interp's first test)
+    fn tree(l: usize, nd: usize, coef: &str, off: &str, base: usize, stride: &[usize], out: &mut String, tmp: &mut usize) -> String {
+        let mut parts = Vec::new();
+        for (bi, c) in [("0", format!("a{l}")), ("1", format!("b{l}"))] {
+            let cc = if coef.is_empty() { c.clone() } else { format!("({c} * {coef})") };
+            let o = if bi == "0" { format!("{off} + o{l}") } else { format!("{off} + o{l} + {}u", stride[l]) };
+            if l + 1 == nd {
+                parts.push(format!("bitcast<f32>(D[OFF_PARG + {base}u + {o}]) * {cc}"));
+            } else {
+                let v = format!("p{}", *tmp); *tmp += 1;
+                out.push_str(&format!("    let {v} = {cc};\n"));
+                let sub = tree(l + 1, nd, &v, &o, base, stride, out, tmp);
+                parts.push(format!("select(0.0, {sub}, abs({v}) > FTINY)"));
+            }
+        }
+        format!("({} + {})", parts[0], parts[1])
+    }
+    let mut pre = String::new();
+    let mut tmp = 0;
+    let e = tree(0, nd, "", "0u", base, &stride, &mut pre, &mut tmp);
+    s.push_str(&pre);
+    s.push_str(&format!("    return {e};\n}}\n"));
+    s
 }
 
 fn cal_opts(max_args: u32) -> candela_cal::wgsl::WgslOptions {
@@ -324,7 +385,27 @@ impl PatFuncs {
                 s.push_str(&format!("        case {i}u: {{\n            let c = vec3f({}(env), {}(env), {}(env));\n            if ((*env).err != 0u || cal_bad(c.x) || cal_bad(c.y) || cal_bad(c.z)) {{ return vec3f(1.0); }}\n            return c;\n        }}\n", f(0), f(1), f(2)));
             }
         }
+        for (k, ds) in self.dsets.iter().enumerate() {
+            // coordinates, then per channel the array and its filter; 1 (pcol kept) on any failure
+            s.push_str(&format!("        case {}u: {{\n", DSET_BASE + k as u32));
+            let mut xs = Vec::new();
+            for (i, &f) in ds.coords.iter().enumerate() {
+                s.push_str(&format!("            let x{i} = {}(env);\n", self.items[f as usize].0));
+                xs.push(format!("x{i}"));
+            }
+            let bad: Vec<String> = xs.iter().map(|x| format!("cal_bad({x})")).collect();
+            s.push_str(&format!("            if ((*env).err != 0u{}{}) {{ return vec3f(1.0); }}\n", if bad.is_empty() { "" } else { " || " }, bad.join(" || ")));
+            let mut cs = Vec::new();
+            for (c, &(arr, filt)) in ds.chans.iter().enumerate() {
+                s.push_str(&format!("            let d{c} = dat_interp{arr}({});\n", xs.join(", ")));
+                let call = if self.params[filt as usize] > 0 { format!("{}(env, d{c})", self.items[filt as usize].0) } else { format!("{}(env)", self.items[filt as usize].0) };
+                s.push_str(&format!("            let v{c} = {call};\n            if ((*env).err != 0u || cal_bad(v{c})) {{ return vec3f(1.0); }}\n"));
+                cs.push(format!("v{c}"));
+            }
+            if cs.len() == 1 { s.push_str("            return vec3f(v0);\n        }\n"); } else { s.push_str(&format!("            return vec3f({});\n        }}\n", cs.join(", "))); }
+        }
         s.push_str("        default: { return vec3f(1.0); }\n    }\n}\n");
+        for (k, (d, base)) in self.arrays.iter().enumerate() { s.push_str(&data_wgsl(k, d, *base)); }
         if !self.osets.is_empty() {
             s.push_str("\n/// The orientation vector (ux, uy, uz) of set `os` for `env` (m_aniso.rs `orient_frame`);\n");
             s.push_str("/// w = 0 if an evaluation fails (`eval_all` false), else 1.\n");
@@ -360,7 +441,13 @@ impl<'a> MatBuilder<'a> {
     /// first use; refused (naming modifier, function and file) where the
     /// WGSL generator cannot compile it.
     fn function(&mut self, p: u32, file: &str, src: &str, e: &candela_cal::Expr, nargs: usize) -> Result<u32, GpuError> {
-        let key = (file.to_string(), src.to_string());
+        self.function_kind(p, file, src, e, nargs, false)
+    }
+
+    /// [`MatBuilder::function`]; `called`: `src` names a function compiled with
+    /// `compile_function` (a data filter, called with the value), not an expression.
+    fn function_kind(&mut self, p: u32, file: &str, src: &str, e: &candela_cal::Expr, nargs: usize, called: bool) -> Result<u32, GpuError> {
+        let key = (file.to_string(), if called { format!("{src}()") } else { src.to_string() });
         if let Some(&i) = self.funcs.ix.get(&key) { return Ok(i); }
         let i = self.funcs.items.len() as u32;
         let wname = format!("patf{i}");
@@ -377,6 +464,7 @@ impl<'a> MatBuilder<'a> {
         }
         self.funcs.max_args = self.funcs.max_args.max(max_args);
         self.funcs.items.push((wname, e.clone()));
+        self.funcs.params.push(code.params.first().copied().unwrap_or(0));
         self.funcs.ix.insert(key, i);
         Ok(i)
     }
@@ -392,9 +480,54 @@ impl<'a> MatBuilder<'a> {
         let (f, nfun, ff) = match &md.kind {
             ModKind::Brightfunc(f) => (f, 1usize, 1usize),
             ModKind::Colorfunc(f) => (f, 3, 3),
-            _ => return Err(GpuError::Unsupported(format!("{} (patterns on the GPU: brightfunc, colorfunc)", self.name(p)))),
+            ModKind::Datapat { data, f, ndim } => return self.data_pattern(p, data, f, *ndim),
+            _ => return Err(GpuError::Unsupported(format!("{} (patterns on the GPU: brightfunc, colorfunc, brightdata, colordata)", self.name(p)))),
         };
         self.func_record(p, f, nfun, ff, false)
+    }
+
+    /// The record of a brightdata/colordata modifier `p` (trace.rs `Datapat`): like
+    /// [`MatBuilder::pattern`]'s, word 0 the data set's `pat_value` case
+    /// (`DSET_BASE + k`); the arrays' values go to the OFF_PARG section, read by
+    /// generated straight-line interpolation (`data_wgsl`).
+    fn data_pattern(&mut self, p: u32, data: &[std::sync::Arc<candela_cal::data::DataArray>], f: &candela_render::func::ModFunc, ndim: usize) -> Result<[u32; PATW], GpuError> {
+        let o = &self.rd.world.objects[p as usize];
+        let nch = data.len();
+        let ff = if nch == 1 { 2 } else { 6 };
+        let file = o.sargs.get(ff).cloned().unwrap_or_default();
+        for d in data {
+            if d.dims.iter().any(|dm| dm.p.is_some()) {
+                return Err(GpuError::Unsupported(format!("{}: data file with explicit (uneven) coordinates", self.name(p))));
+            }
+            if d.dims.iter().any(|dm| dm.ne < 2) || d.dims.len() != ndim {
+                return Err(GpuError::Unsupported(format!("{}: data file with a one-point dimension", self.name(p))));
+            }
+        }
+        let mut ds = DataSet { coords: Vec::new(), chans: Vec::new() };
+        for k in 0..ndim {
+            let src = o.sargs.get(ff + 1 + k).cloned().unwrap_or_default();
+            ds.coords.push(self.function(p, &file, &src, &f.exprs[k], f.fargs.len())?);
+        }
+        for (c, d) in data.iter().enumerate() {
+            let arr = match self.funcs.arrays.iter().position(|(a, _)| std::sync::Arc::ptr_eq(a, d)) {
+                Some(i) => i as u32,
+                None => {
+                    let base = self.pargs.len();
+                    for &v in &d.data { self.pargs.push(v.to_bits()); }
+                    self.funcs.arrays.push((d.clone(), base));
+                    self.funcs.arrays.len() as u32 - 1
+                }
+            };
+            let src = o.sargs.get(c).cloned().unwrap_or_default();
+            let filt = self.function_kind(p, &file, &src, &f.exprs[ndim + c], f.fargs.len(), true)?;
+            ds.chans.push((arr, filt));
+        }
+        let mut r = self.func_record_xf(p, f)?;
+        r[0] = DSET_BASE + match self.funcs.dsets.iter().position(|s| *s == ds) {
+            Some(i) => i as u32,
+            None => { self.funcs.dsets.push(ds); self.funcs.dsets.len() as u32 - 1 }
+        };
+        Ok(r)
     }
 
     /// The orientation record of anisotropic material `m` (plastic2, metal2, trans2,
@@ -425,10 +558,19 @@ impl<'a> MatBuilder<'a> {
             set[1 + k] = r[1 + k];
         }
         let sets = if orient { &mut self.funcs.osets } else { &mut self.funcs.sets };
-        r[0] = match sets.iter().position(|s| *s == set) {
+        let si = match sets.iter().position(|s| *s == set) {
             Some(i) => i as u32,
             None => { sets.push(set); sets.len() as u32 - 1 }
         };
+        let mut rx = self.func_record_xf(p, f)?;
+        rx[0] = si;
+        rx[1..4].copy_from_slice(&r[1..4]);
+        Ok(rx)
+    }
+
+    /// Words 4..22 of a function record: real arguments and transform of `f` (modifier `p`).
+    fn func_record_xf(&mut self, _p: u32, f: &candela_render::func::ModFunc) -> Result<[u32; PATW], GpuError> {
+        let mut r = [0u32; PATW];
         self.funcs.most_args = self.funcs.most_args.max(f.fargs.len());
         r[4] = f.fargs.len() as u32;
         r[5] = self.pargs.len() as u32;
@@ -459,8 +601,8 @@ impl<'a> MatBuilder<'a> {
             if md.is_material() {
                 if mat == NONE { mat = m; } else { break; }
             } else {
-                if !matches!(md.kind, ModKind::Brightfunc(_) | ModKind::Colorfunc(_)) {
-                    return Err(GpuError::Unsupported(format!("{} (patterns on the GPU: brightfunc, colorfunc)", self.name(m))));
+                if !matches!(md.kind, ModKind::Brightfunc(_) | ModKind::Colorfunc(_) | ModKind::Datapat { .. }) {
+                    return Err(GpuError::Unsupported(format!("{} (patterns on the GPU: brightfunc, colorfunc, brightdata, colordata)", self.name(m))));
                 }
                 // one pattern per material (the kernel evaluates one, straight-line)
                 if !pats.is_empty() { return Err(GpuError::Unsupported(format!("more than one pattern on {} ({} and {})", self.name(m0), self.name(pats[0]), self.name(m)))); }

@@ -6,8 +6,12 @@
 //! * a ring spotlight (30° cone, aim vector of length 2: the `flen` falloff term),
 //! * a sphere spotlight (60° cone),
 //! * a distant `source` with a spotlight material (spotout_distant),
-//! * a polygon `light` modified by a `brightdata` of a 2-D data file (angles
-//!   through source.cal, as Radiance's IES luminaires do) with a filter function;
+//! * a polygon `light` modified by a `brightdata` of a 2-D data file of angles
+//!   (as Radiance's IES luminaires with source.cal) with a filter function;
+//!
+//! a back wall whose plastic is modified by a `colordata` (three channels of the same
+//! 2-D file, two filter functions, coordinates from Px/Pz reaching past both ends
+//! of the grid: the extrapolation and taper of data.rs);
 //!
 //! and surfaces of ashik2, plastic2, metal2 and trans2 (orientation from
 //! aniso.cal-like expressions of the test's own function file).
@@ -30,7 +34,9 @@ const CAL: &str = "\
 ux = Py + 0.3; uy = -Px; uz = 0.1;
 vx = 1; vy = if(Px, 0.5, -0.5); vz = 0;
 corr(v) = v * (1 + 0.2 * Dz * Dz);
-ang_t = acos(-Dz) * 180 / PI;
+corr2(v) = 0.5 + v * v;
+cx = Px * 20 + 45; cy = Pz * 25;
+ang_t = acos(Dz) * 180 / PI;
 ang_p = mod(atan2(Dy, Dx) * 180 / PI + 360, 360);
 ";
 
@@ -55,10 +61,35 @@ grey polygon floor
 0
 12 -5 -5 0  5 -5 0  5 5 0  -5 5 0
 
-grey polygon backwall
+void colordata wallcol
+9 corr corr2 corr lum.dat lum.dat lum.dat mat.cal cx cy
+0
+0
+
+wallcol plastic wallmat
+0
+0
+5 .7 .7 .7 0 0
+
+wallmat polygon backwall
 0
 0
 12 -5 4 0  5 4 0  5 4 4  -5 4 4
+
+void brightdata lumdist
+5 corr lum.dat mat.cal ang_t ang_p
+0
+0
+
+lumdist light lumlight
+0
+0
+3 30 30 30
+
+lumlight polygon lumpanel
+0
+0
+12 2 -1 2.9  3 -1 2.9  3 -2 2.9  2 -2 2.9
 
 void spotlight ringspot
 0
@@ -158,6 +189,9 @@ fn renderer_in(dir: &Path, scene: &str, ab: i32, seed: u64) -> Renderer {
     let w = candela_geom::World::build(s, &raypath).expect("world");
     let mut p = RenderParams::rtrace();
     p.ab = ab; p.ad = 64; p.as_ = 0; p.aa = 0.0; p.lw = 1e-4; p.seed = seed; p.nproc = 2;
+    // -dt 0: the CPU shadow-tests every source sample, as the GPU does (with -dt > 0 it
+    // skips weak ones at points that see more than 2 samples, docs/gpu.md)
+    p.dt = 0.0;
     Renderer::new(w, p, &raypath).expect("renderer")
 }
 
@@ -248,11 +282,11 @@ fn materials_gpu_vs_cpu_direct() {
     compare("radiance rays", &gv, &cv);
     // the ring spotlight seen from inside its cone (15° half angle about the aim, which
     // is 16.7° off the vertical toward +x: views at 10..30°) is bright, from outside black
-    // (the 40° view passes under the trans2 pane: dim, not black)
+    // (views from below the trans2 pane see its lit underside: dim, not black)
     // (rays 104..113: after 96 floor and 8 wall rays)
     let ring: Vec<f64> = (0..9).map(|k| lum(gv[104 + k].value)).collect();
     eprintln!("ring spotlight at -40..40 degrees: {ring:?}");
-    assert!(ring[..5].iter().all(|&l| l < 1.0) && ring[8] < 1.0 && ring[5..8].iter().all(|&l| l > 100.0), "spot cone not applied: {ring:?}");
+    assert!(ring[..5].iter().all(|&l| l < 10.0) && ring[8] < 10.0 && ring[5..8].iter().all(|&l| l > 100.0), "spot cone not applied: {ring:?}");
     // the floor under the ring spotlight's cone is lit, far outside it only by the others
     let lit = gi.iter().filter(|t| lum(t.value) > 0.0).count();
     assert!(lit >= 10, "only {lit} sensors lit");
