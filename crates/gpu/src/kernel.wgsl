@@ -56,6 +56,7 @@ const M_ILLUM: u32 = 5u;
 const M_GLOW: u32 = 6u;
 const M_ASHIK: u32 = 7u;
 const M_ANISO: u32 = 8u;
+const M_MIX: u32 = 9u;
 
 // source flags (source.rs)
 const SDISTANT: u32 = 1u;
@@ -700,20 +701,61 @@ fn pattern(pi: u32, r: Node) -> vec3f {
 /// (`rayshade_mat`, `srcvalue`, `shadow_trans`): each call site inlines every
 /// generated function, so the last two are compiled only where the scene needs them
 /// (CALPAT_SRC: a sampled source has a pattern; CALPAT_SHADOW: a patterned material transmits).
-fn raytexture(mi: u32, r: Node) -> vec3f {
-    var pc = vec3f(1.0);
+fn raytexture(mi: u32, r: Node) -> Tex {
+    var t = Tex(vec3f(1.0), vec3f(0.0));
 //#if CALPAT
     let pi = D[OFF_MAT + 16u * mi + 1u];
-    if (pi != NONE) { pc = pattern(pi, r); }
+    if (pi != NONE) {
+//#if TEX
+        if (D[OFF_PAT + PATW * pi + 7u] == 1u) { t.pert = texture(pi, r); return t; }
 //#endif
-    return pc;
+        t.pc = pattern(pi, r);
+    }
+//#endif
+    return t;
+}
+
+/// What `raytexture` gives a material: the pattern factor (pcol) and the normal
+/// perturbation (pert) of a texfunc.
+struct Tex { pc: vec3f, pert: vec3f }
+
+//#if TEX
+/// A texfunc's perturbation for node `r` (`shade_one`, Texfunc arm): the three
+/// functions (generated `tex_value`), mapped by the modifier's forward transform over
+/// its scale (record words 24..32, 33), then by the hit instance's (over its scale);
+/// zero if an evaluation fails (the CPU counts an error and leaves pert).
+fn texture(pi: u32, r: Node) -> vec3f {
+    var env = ray_env(pi, r);
+    let tv = tex_value(D[OFF_PAT + PATW * pi], &env);
+    if (tv.w == 0.0) { return vec3f(0.0); }
+    let b = OFF_PAT + PATW * pi + 24u;
+    var p = (dv3(b) * tv.x + dv3(b + 3u) * tv.y + dv3(b + 6u) * tv.z) / df(b + 9u);
+//#if INST
+    if (r.inst != NONE) {
+        let ib = OFF_INST + 28u * r.inst;
+        p = xf_vec(ib + 12u, p) / length(xf_vec(ib + 12u, vec3f(1.0, 0.0, 0.0)));
+    }
+//#endif
+    return p;
+}
+//#endif
+
+/// The perturbed normal and its cosine with the ray (`Ray::normal`, Radiance's `raynormal`).
+fn raynormal(r: Node) -> vec4f {
+    let n0 = r.ron + r.pert;
+    let l = length(n0);
+    if (l == 0.0) { return vec4f(r.ron, r.rod); }
+    var n = n0 / l;
+    var nd = -dot(n, r.dir);
+    if ((nd > 0.0) != (r.rod > 0.0)) { n += r.dir * (2.0 * nd); nd = -nd; }
+    return vec4f(n, nd);
 }
 
 /// A node for a pattern evaluated off the ray tree (source potential, shadow chain).
 fn pat_node(org: vec3f, dir: vec3f, rop: vec3f, ron: vec3f, rod: f32, rot: f32, dist_before: f32, sdb: f32, inst: u32) -> Node {
     var r: Node;
     r.org = org; r.dir = dir; r.rop = rop; r.ron = ron; r.rod = rod; r.rot = rot; r.dist_before = dist_before;
-    r.sdb = sdb; r.inst = inst; r.surf = NONE; r.kind = 0u; r.flat = false; r.weight = 1.0; r.rlvl = 0; r.crtype = SHADOW;
+    r.sdb = sdb; r.pert = vec3f(0.0); r.inst = inst; r.surf = NONE; r.kind = 0u; r.flat = false; r.weight = 1.0; r.rlvl = 0; r.crtype = SHADOW;
     r.rmax = 0.0; r.cext = vec3f(0.0); r.amb_depth = 0; r.cp = vec3f(1.0);
     return r;
 }
@@ -759,6 +801,7 @@ const IT_RAY: u32 = 0u;        // a ray to trace; `roul` set: roulette decided w
 const IT_HEMI: u32 = 1u;       // an ambient hemisphere: generates its samples one by one
 const IT_GAUSST: u32 = 2u;     // gaussamp's transmitted sample, drawn when popped
 const IT_AGAUSST: u32 = 3u;    // agaussamp's transmitted sample (plastic2 family), drawn when popped
+const IT_SHADE: u32 = 4u;      // a mixture's part: shade the node with a material (mixture.wgsl)
 
 struct Item {
     kind: u32,
@@ -848,6 +891,7 @@ struct Node {
     amb_depth: i32,
     dist_before: f32,
     sdb: f32,        // shadow_dist_before (Ray): distance along the shadow chain before this node
+    pert: vec3f,     // normal perturbation of a texfunc (Ray::pert), zero without one
     cp: vec3f,       // multiplier of this node's value (coefficients x extinction)
     surf: u32,
     inst: u32,
@@ -1030,7 +1074,7 @@ fn srcvalue(sn: u32, org: vec3f, dir: vec3f, db: f32) -> vec3f {
     // m_light on the source: a spotlight material's cone
     if (mtype(mi) == M_LIGHT && D[OFF_MAT + 16u * mi + 2u] == 1u && spot_out(mp(mi, 0u), dv3(OFF_MAT + 16u * mi + 8u), dir)) { return vec3f(0.0); }
 //#if CALPAT_SRC
-    return mcol(mi) * raytexture(mi, sr);
+    return mcol(mi) * raytexture(mi, sr).pc;
 //#endif
     return mcol(mi);
 }
@@ -1070,8 +1114,9 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, 
         // the pattern of a material that may transmit (one call site: see raytexture);
         // evaluated even where the CPU returns before raytexture (no side effects)
         var pcs = vec3f(1.0);
+        var perts = vec3f(0.0);
 //#if CALPAT_SHADOW
-        if (mt == M_NORMAL || mt == M_GLASS || mt == M_DIELECTRIC) { pcs = raytexture(mi, hn); }
+        if (mt == M_NORMAL || mt == M_GLASS || mt == M_DIELECTRIC) { let tx = raytexture(mi, hn); pcs = tx.pc; perts = tx.pert; }
 //#endif
         if (mt == M_VOID) {
         } else if (mt == M_NORMAL) {
@@ -1093,7 +1138,11 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, 
             var mc = mcol(mi);
             if (intens(mc) <= 1e-15) { return vec3f(0.0); }
             mc = max(mc, vec3f(1e-15));
-            if (rod < 0.0) { rod = -rod; }
+            // the perturbed normal's cosine with a texfunc (m_glass.rs)
+            var hf = hn;
+            hf.pert = perts;
+            if (rod < 0.0) { rod = -rod; hf.ron = -hf.ron; hf.rod = -hf.rod; hf.pert = -perts; }
+            if (dot(perts, perts) > FTINY * FTINY) { rod = raynormal(hf).w; }
             let rindex = mp(mi, 0u);
             let n2 = rindex * rindex;
             let cos2 = sqrt((1.0 - 1.0 / n2) + rod * rod / n2);
@@ -1414,7 +1463,7 @@ fn m_normal(rin: Node, mi: u32, pc: vec3f) -> NormDat {
     let has_trans = (mf & 2u) != 0u;
     if (r.rod < 0.0 && (P.flags & 2u) == 0u) { raytrans(r); return nd_none(); }
     // pc: raytexture, before the flip (rayshade_mat)
-    if (r.rod < 0.0) { r.ron = -r.ron; r.rod = -r.rod; }
+    if (r.rod < 0.0) { r.ron = -r.ron; r.rod = -r.rod; r.pert = -r.pert; }
     return shade_normal(r, mcol(mi) * pc, mp(mi, 0u), mp(mi, 1u), (mf & 1u) != 0u, has_trans, mp(mi, 2u), mp(mi, 3u));
 }
 
@@ -1429,7 +1478,10 @@ fn shade_normal(r: Node, color: vec3f, spec: f32, rough: f32, metal: bool, has_t
     nd.rspec = spec; nd.trans = 0.0; nd.tdiff = 0.0; nd.tspec = 0.0; nd.pnorm = r.ron; nd.pdot = r.rod;
     nd.prdir = r.dir; nd.rdir = r.dir;
     if (nd.alpha2 <= FTINY) { nd.specfl |= SP_PURE; }
-    if (r.flat) { nd.specfl |= SP_FLAT; }
+    // a texfunc's perturbed normal (pack.rs allows textures on plastic/metal only)
+    let hastexture = dot(r.pert, r.pert) > FTINY * FTINY;
+    if (hastexture) { let pn = raynormal(r); nd.pnorm = pn.xyz; nd.pdot = pn.w; }
+    if (r.flat && !hastexture) { nd.specfl |= SP_FLAT; }
     if (nd.pdot < 0.001) { nd.pdot = 0.001; }
     var fest = 0.0;
     if ((nd.specfl & SP_PURE) != 0u && nd.rspec >= FRESTHRESH) {
@@ -1479,7 +1531,9 @@ fn shade_normal(r: Node, color: vec3f, spec: f32, rough: f32, metal: bool, has_t
     if ((nd.specfl & (SP_REFL | SP_PURE | SP_RBLT)) == (SP_REFL | SP_PURE)) {
         var c = rayorigin(r, REFLECTED, nd.scolor, true);
         if (c.weight > 0.0) {
-            c.dir = normalize(r.dir + nd.pnorm * (2.0 * nd.pdot));
+            var d = r.dir + nd.pnorm * (2.0 * nd.pdot);
+            if (hastexture && dot(d, r.ron) <= FTINY) { d = r.dir + r.ron * (2.0 * r.rod); }
+            c.dir = normalize(d);
             push(c);
         }
     }
@@ -1539,8 +1593,12 @@ fn m_glass(rin: Node, mi: u32, pc: vec3f) {
     var mc = mcol(mi);
     let hastrans = intens(mc) > 1e-15;
     if (hastrans) { mc = max(mc, vec3f(1e-15)); }
-    if (r.rod < 0.0) { r.ron = -r.ron; r.rod = -r.rod; }
-    let pdot = r.rod;
+    if (r.rod < 0.0) { r.ron = -r.ron; r.rod = -r.rod; r.pert = -r.pert; }
+    // a texfunc's perturbed normal (m_glass.rs)
+    let hastexture = dot(r.pert, r.pert) > FTINY * FTINY;
+    var pnorm = r.ron;
+    var pdot = r.rod;
+    if (hastexture) { let pn = raynormal(r); pnorm = pn.xyz; pdot = pn.w; }
     let rindex = mp(mi, 0u);
     let n2 = rindex * rindex;
     let cos2 = sqrt((1.0 - 1.0 / n2) + pdot * pdot / n2);
@@ -1551,12 +1609,19 @@ fn m_glass(rin: Node, mi: u32, pc: vec3f) {
     let dd = mc * mc;
     let rc = 0.5 * r1e * (1.0 + (1.0 - 2.0 * r1e) * dd) / (1.0 - r1e * r1e * dd) + 0.5 * r1m * (1.0 + (1.0 - 2.0 * r1m) * dd) / (1.0 - r1m * r1m * dd);
     var c = rayorigin(r, REFLECTED, rc, true);
-    if (c.weight > 0.0) { c.dir = normalize(r.dir + r.ron * (2.0 * pdot)); push(c); }
+    if (c.weight > 0.0) { c.dir = normalize(r.dir + pnorm * (2.0 * pdot)); push(c); }
     if (hastrans) {
         let tc = (0.5 * (1.0 - r1e) * (1.0 - r1e) * mc / (1.0 - r1e * r1e * mc * mc)
             + 0.5 * (1.0 - r1m) * (1.0 - r1m) * mc / (1.0 - r1m * r1m * mc * mc)) * pc;
         var t = rayorigin(r, TRANS, tc, true);
-        if (t.weight > 0.0) { t.dir = r.dir; push(t); }
+        if (t.weight > 0.0) {
+            t.dir = r.dir;
+            if (hastexture && (r.crtype & (SHADOW | AMBIENT)) == 0u) {
+                let d = r.dir + r.pert * (2.0 * (1.0 - rindex));
+                if (length(d) > 0.0) { t.dir = normalize(d); }
+            }
+            push(t);
+        }
     }
 }
 
@@ -1629,7 +1694,9 @@ fn rayshade(r: Node, m: u32) { rayshade_mat(r, mat_of(m)); }
 fn rayshade_mat(r: Node, mi: u32) {
     let mt = mtype(mi);
     var pc = vec3f(1.0);
-    if (mt != M_VOID) { pc = raytexture(mi, r); }
+    var rt = r;
+    // (pert accumulates: a mixture's part inherits the perturbation of a texture before it)
+    if (mt != M_VOID) { let tx = raytexture(mi, r); pc = tx.pc; rt.pert = r.pert + tx.pert; }
     var nd = nd_none();
 //#if ORIENT
     // the orientation frame of ashik2/plastic2 (one call site), for the surface as the
@@ -1644,7 +1711,7 @@ fn rayshade_mat(r: Node, mi: u32) {
     switch mt {
         case 0u: { raytrans(r); }
 //#if NORMAL
-        case 1u: { nd = m_normal(r, mi, pc); }
+        case 1u: { nd = m_normal(rt, mi, pc); }
 //#endif
 //#if GLASS
         case 2u: { m_glass(r, mi, pc); }
@@ -1659,6 +1726,9 @@ fn rayshade_mat(r: Node, mi: u32) {
 //#if ANISO
         case 8u: { nd = m_aniso(r, mi, pc, fr); }
 //#endif
+//#if MIX
+        case 9u: { raymixture(rt, mi); }
+//#endif
         default: { raytrans(r); }
     }
     // the one `direct` call of the path tracer (the CPU's materials call it last)
@@ -1672,7 +1742,7 @@ fn node_from(c: Item) -> Node {
     var r: Node;
     r.org = c.org; r.dir = c.dir; r.weight = c.weight; r.rlvl = c.rlvl; r.crtype = c.crtype; r.rmax = c.rmax;
     r.cext = c.cext; r.amb_depth = c.amb_depth; r.dist_before = c.dist_before; r.cp = c.cp;
-    r.rop = c.org; r.ron = -c.dir; r.rod = 1.0; r.rot = FHUGE; r.sdb = 0.0; r.surf = NONE; r.inst = NONE; r.kind = 0u; r.flat = false;
+    r.rop = c.org; r.ron = -c.dir; r.rod = 1.0; r.rot = FHUGE; r.sdb = 0.0; r.pert = vec3f(0.0); r.surf = NONE; r.inst = NONE; r.kind = 0u; r.flat = false;
     return r;
 }
 
@@ -1791,6 +1861,9 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
         if (it.kind == IT_GAUSST) { gausst_step(it); continue; }
 //#if ANISO
         if (it.kind == IT_AGAUSST) { agausst_step(it); continue; }
+//#endif
+//#if MIX
+        if (it.kind == IT_SHADE) { shade_step(it); continue; }
 //#endif
         if (!roulette(&it)) { continue; }
         raytrace(it, first, &o);

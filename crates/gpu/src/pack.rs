@@ -64,6 +64,10 @@ pub struct Features {
     pub ashik: bool,
     /// plastic2, metal2, trans2 (`m_aniso`).
     pub aniso: bool,
+    /// mixfunc (`raymixture`).
+    pub mix: bool,
+    /// texfunc (normal perturbation, `raynormal`).
+    pub tex: bool,
 }
 
 /// Everything the kernels read.
@@ -288,6 +292,10 @@ struct PatFuncs {
     sets: Vec<[u32; 4]>,
     /// Orientation sets `[3, fx, fy, fz]` of anisotropic materials, one `orient_value` case each.
     osets: Vec<[u32; 4]>,
+    /// Mixture coefficient sets `[1, f, 0, 0]` (mixfunc), one `mix_value` case each.
+    msets: Vec<[u32; 4]>,
+    /// Texture sets `[3, fx, fy, fz]` (texfunc), one `tex_value` case each.
+    tsets: Vec<[u32; 4]>,
     /// Data pattern sets (brightdata/colordata), `pat_value` cases `DSET_BASE + k`.
     dsets: Vec<DataSet>,
     /// Data arrays (`dat_interp{k}`): the array and its values' first word in OFF_PARG.
@@ -308,7 +316,7 @@ struct DataSet {
 /// Straight-line WGSL for one data array (data.rs `DataArray::eval`, its recursive
 /// `interp` unrolled over the dimensions and the 2^n corners): `dat_interp{k}(x0, ..)`
 /// reads the values at `OFF_PARG + base`, last dimension fastest.
-fn data_wgsl(k: usize, d: &candela_cal::data::DataArray, base: usize) -> String {
+pub fn data_wgsl(k: usize, d: &candela_cal::data::DataArray, base: usize) -> String {
     let nd = d.dims.len();
     let args: Vec<String> = (0..nd).map(|i| format!("x{i}: f32")).collect();
     let mut s = format!("/// Data array {k} ({nd} dimensions; data.rs `interp`, unrolled).\nfn dat_interp{k}({}) -> f32 {{\n", args.join(", "));
@@ -406,6 +414,24 @@ impl PatFuncs {
         }
         s.push_str("        default: { return vec3f(1.0); }\n    }\n}\n");
         for (k, (d, base)) in self.arrays.iter().enumerate() { s.push_str(&data_wgsl(k, d, *base)); }
+        if !self.msets.is_empty() {
+            s.push_str("\n/// The mixing coefficient of set `ms` for `env` (mixfunc, trace.rs `Mixfunc`);\n");
+            s.push_str("/// y = 0 if the evaluation fails, else 1.\n");
+            s.push_str("fn mix_value(ms: u32, env: ptr<function, CalEnv>) -> vec2f {\n    switch ms {\n");
+            for (i, st) in self.msets.iter().enumerate() {
+                s.push_str(&format!("        case {i}u: {{\n            let v = {}(env);\n            if ((*env).err != 0u || cal_bad(v)) {{ return vec2f(0.0); }}\n            return vec2f(v, 1.0);\n        }}\n", self.items[st[1] as usize].0));
+            }
+            s.push_str("        default: { return vec2f(0.0); }\n    }\n}\n");
+        }
+        if !self.tsets.is_empty() {
+            s.push_str("\n/// The perturbation (x, y, z) of texture set `ts` for `env` (texfunc); w = 0 if an\n/// evaluation fails, else 1.\n");
+            s.push_str("fn tex_value(ts: u32, env: ptr<function, CalEnv>) -> vec4f {\n    switch ts {\n");
+            for (i, st) in self.tsets.iter().enumerate() {
+                let f = |k: usize| &self.items[st[1 + k] as usize].0;
+                s.push_str(&format!("        case {i}u: {{\n            let c = vec3f({}(env), {}(env), {}(env));\n            if ((*env).err != 0u || cal_bad(c.x) || cal_bad(c.y) || cal_bad(c.z)) {{ return vec4f(0.0); }}\n            return vec4f(c, 1.0);\n        }}\n", f(0), f(1), f(2)));
+            }
+            s.push_str("        default: { return vec4f(0.0); }\n    }\n}\n");
+        }
         if !self.osets.is_empty() {
             s.push_str("\n/// The orientation vector (ux, uy, uz) of set `os` for `env` (m_aniso.rs `orient_frame`);\n");
             s.push_str("/// w = 0 if an evaluation fails (`eval_all` false), else 1.\n");
@@ -481,9 +507,20 @@ impl<'a> MatBuilder<'a> {
             ModKind::Brightfunc(f) => (f, 1usize, 1usize),
             ModKind::Colorfunc(f) => (f, 3, 3),
             ModKind::Datapat { data, f, ndim } => return self.data_pattern(p, data, f, *ndim),
-            _ => return Err(GpuError::Unsupported(format!("{} (patterns on the GPU: brightfunc, colorfunc, brightdata, colordata)", self.name(p)))),
+            ModKind::Texfunc(f) => {
+                // a texture (trace.rs Texfunc): word 7 = 1, the forward transform and its
+                // scale at 24..33 (identity without one)
+                self.feat.tex = true;
+                let mut r = self.func_record(p, f, 3, 3, 0, 3)?;
+                r[7] = 1;
+                let x = f.fxp.unwrap_or_else(candela_scene::Xform::identity);
+                for i in 0..3 { for j in 0..3 { r[24 + 3 * i + j] = fb(x.m[i][j]); } }
+                r[33] = fb(x.sca);
+                return Ok(r);
+            }
+            _ => return Err(GpuError::Unsupported(format!("{} (patterns on the GPU: brightfunc, colorfunc, brightdata, colordata, texfunc)", self.name(p)))),
         };
-        self.func_record(p, f, nfun, ff, false)
+        self.func_record(p, f, nfun, ff, 0, 0)
     }
 
     /// The record of a brightdata/colordata modifier `p` (trace.rs `Datapat`): like
@@ -536,7 +573,7 @@ impl<'a> MatBuilder<'a> {
     /// `orient_value` case, plus the function-to-world matrix (`ModFunc::fxp`,
     /// identity without one) at 24+3i+j.
     fn orient(&mut self, m: u32, f: &candela_render::func::ModFunc) -> Result<u32, GpuError> {
-        let mut r = self.func_record(m, f, 3, 3, true)?;
+        let mut r = self.func_record(m, f, 3, 3, 0, 1)?;
         let x = f.fxp.unwrap_or_else(candela_scene::Xform::identity);
         for i in 0..3 { for j in 0..3 { r[24 + 3 * i + j] = fb(x.m[i][j]); } }
         self.pats.push(r);
@@ -547,17 +584,20 @@ impl<'a> MatBuilder<'a> {
     /// `nfun` expressions (string arguments 0..nfun) of the function file named
     /// by string argument `ff`; `orient`: an orientation set (`orient_value`)
     /// instead of a pattern set (`pat_value`).
-    fn func_record(&mut self, p: u32, f: &candela_render::func::ModFunc, nfun: usize, ff: usize, orient: bool) -> Result<[u32; PATW], GpuError> {
+    /// `first`: string argument of the first expression; `which`: 0 a pattern set
+    /// (`pat_value`), 1 an orientation set (`orient_value`), 2 a mixture coefficient
+    /// (`mix_value`).
+    fn func_record(&mut self, p: u32, f: &candela_render::func::ModFunc, nfun: usize, ff: usize, first: usize, which: u32) -> Result<[u32; PATW], GpuError> {
         let o = &self.rd.world.objects[p as usize];
         let file = o.sargs.get(ff).cloned().unwrap_or_default();
-        let srcs: Vec<String> = (0..nfun).map(|k| o.sargs.get(k).cloned().unwrap_or_default()).collect();
+        let srcs: Vec<String> = (0..nfun).map(|k| o.sargs.get(first + k).cloned().unwrap_or_default()).collect();
         let mut r = [0u32; PATW];
         let mut set = [nfun as u32, 0, 0, 0];
         for k in 0..nfun {
             r[1 + k] = self.function(p, &file, &srcs[k], &f.exprs[k], f.fargs.len())?;
             set[1 + k] = r[1 + k];
         }
-        let sets = if orient { &mut self.funcs.osets } else { &mut self.funcs.sets };
+        let sets = match which { 1 => &mut self.funcs.osets, 2 => &mut self.funcs.msets, 3 => &mut self.funcs.tsets, _ => &mut self.funcs.sets };
         let si = match sets.iter().position(|s| *s == set) {
             Some(i) => i as u32,
             None => { sets.push(set); sets.len() as u32 - 1 }
@@ -600,9 +640,20 @@ impl<'a> MatBuilder<'a> {
             let md = self.rd.mods.get(m).ok_or_else(|| GpuError::Unsupported(format!("modifier {}", self.name(m))))?;
             if md.is_material() {
                 if mat == NONE { mat = m; } else { break; }
+            } else if let ModKind::Mixfunc { .. } = md.kind {
+                // a mixture shades like a material; its own modifiers are not applied
+                // (the CPU's raymixture shades each part with its own chain); a texture
+                // before it perturbs both parts (they inherit the ray's pert)
+                if let Some(&pp) = pats.first() {
+                    if !matches!(self.rd.mods.get(pp).map(|x| &x.kind), Some(ModKind::Texfunc(_))) {
+                        return Err(GpuError::Unsupported(format!("{} modified by {} (a pattern other than a texture before a mixture)", self.name(m), self.name(pp))));
+                    }
+                }
+                mat = m;
+                break;
             } else {
-                if !matches!(md.kind, ModKind::Brightfunc(_) | ModKind::Colorfunc(_) | ModKind::Datapat { .. }) {
-                    return Err(GpuError::Unsupported(format!("{} (patterns on the GPU: brightfunc, colorfunc, brightdata, colordata)", self.name(m))));
+                if !matches!(md.kind, ModKind::Brightfunc(_) | ModKind::Colorfunc(_) | ModKind::Datapat { .. } | ModKind::Texfunc(_)) {
+                    return Err(GpuError::Unsupported(format!("{} (patterns on the GPU: brightfunc, colorfunc, brightdata, colordata, texfunc)", self.name(m))));
                 }
                 // one pattern per material (the kernel evaluates one, straight-line)
                 if !pats.is_empty() { return Err(GpuError::Unsupported(format!("more than one pattern on {} ({} and {})", self.name(m0), self.name(pats[0]), self.name(m)))); }
@@ -652,6 +703,33 @@ impl<'a> MatBuilder<'a> {
                 r[10] = fb(a.upow); r[11] = fb(a.vpow);
                 r[12] = self.orient(mat, &a.f)?;
             }
+            ModKind::Mixfunc { fore, back, f } => {
+                // mixfunc (trace.rs `raymixture`): the parts' GPU materials (each its own
+                // chain) and the coefficient function record; shaded as two queued items
+                self.feat.mix = true;
+                r[0] = 9;
+                let mut parts = [NONE; 2];
+                for (k, &pm) in [*fore, *back].iter().enumerate() {
+                    let gm = self.resolve(pm)?;
+                    // shadow rays through a mixture are blocked on the GPU: only parts
+                    // that block them on the CPU too (plastic/metal without trans, the
+                    // anisotropic types, whose shadow rays stop even for trans2, mixtures of them)
+                    let opaque = gm != NONE && match self.mats[gm as usize][0] { 1 => self.mats[gm as usize][2] & 2 == 0, 7..=9 => true, _ => false };
+                    if !opaque {
+                        return Err(GpuError::Unsupported(format!("{} with a transparent, void or emitting part ({})", self.name(mat), if pm == NONE { "void".to_string() } else { self.name(pm) })));
+                    }
+                    // a texture before the mixture: the parts must use the perturbed normal
+                    if !pats.is_empty() && !(self.mats[gm as usize][0] == 1 && self.mats[gm as usize][2] & 2 == 0) {
+                        return Err(GpuError::Unsupported(format!("{} under {} with a part other than plastic/metal ({})", self.name(mat), self.name(pats[0]), self.name(pm))));
+                    }
+                    parts[k] = gm;
+                }
+                r[12] = parts[0];
+                r[13] = parts[1];
+                let rec = self.func_record(mat, f, 1, 3, 2, 2)?;
+                self.pats.push(rec);
+                r[14] = self.pats.len() as u32 - 1;
+            }
             ModKind::Aniso(a) => {
                 // plastic2/metal2/trans2 (m_aniso.rs): flags metal | trans << 1, spec, urough,
                 // vrough, trans, tspec, orientation record
@@ -663,6 +741,11 @@ impl<'a> MatBuilder<'a> {
                 r[12] = self.orient(mat, &a.f)?;
             }
             _ => return Err(GpuError::Unsupported(format!("material {}", self.name(mat)))),
+        }
+        if let Some(&tp) = pats.first() {
+            if matches!(self.rd.mods.get(tp).map(|m| &m.kind), Some(ModKind::Texfunc(_))) && !(r[0] == 1 && r[2] & 2 == 0) && !matches!(r[0], 2 | 4..=6 | 9) {
+                return Err(GpuError::Unsupported(format!("{} on {} (textures on the GPU: plastic, metal, glass, emitters)", self.name(tp), self.name(mat))));
+            }
         }
         let i = self.mats.len() as u32;
         self.mats.push(r);

@@ -11,7 +11,12 @@ fn pattern_module() -> String {
     let code = candela_cal::wgsl::generate(&lib, &[("patf0", &a), ("patf1", &b)]).expect("generate");
     let mut s = code.source;
     s.push_str("fn pat_args(env: ptr<function, CalEnv>, base: u32, na: u32) {\n    (*env).nargs = na;\n    if (na > 0u) { (*env).arg[0] = bitcast<f32>(D[OFF_PARG + base]); }\n}\n");
-    s.push_str("fn pat_value(ps: u32, env: ptr<function, CalEnv>) -> vec3f {\n    switch ps {\n        case 0u: { return vec3f(patf0(env)); }\n        case 1u: { return vec3f(patf0(env), patf1(env), patf1(env)); }\n        default: { return vec3f(1.0); }\n    }\n}\n");
+    s.push_str("fn pat_value(ps: u32, env: ptr<function, CalEnv>) -> vec3f {\n    switch ps {\n        case 0u: { return vec3f(patf0(env)); }\n        case 1u: { return vec3f(patf0(env), patf1(env), patf1(env)); }\n        case 1000u: { return vec3f(dat_interp0(patf0(env), patf1(env), 0.5)); }\n        default: { return vec3f(1.0); }\n    }\n}\n");
+    // a 3-D data array as pack.rs uploads it (values at OFF_PARG + 0)
+    let d = candela_cal::data::DataArray::parse("3\n0 1 2\n0 2 3\n-1 1 2\n1 2 3 4 5 6 7 8 9 10 11 12").expect("data");
+    s.push_str(&candela_gpu::pack::data_wgsl(0, &d, 0));
+    s.push_str("fn tex_value(ts: u32, env: ptr<function, CalEnv>) -> vec4f { return vec4f(patf0(env), 0.0, patf1(env), 1.0); }\n");
+    s.push_str("fn mix_value(ms: u32, env: ptr<function, CalEnv>) -> vec2f { return vec2f(patf0(env), 1.0); }\n");
     s.push_str("fn orient_value(os: u32, env: ptr<function, CalEnv>) -> vec4f {\n    switch os {\n        case 0u: { return vec4f(patf0(env), patf1(env), 0.0, 1.0); }\n        default: { return vec4f(0.0); }\n    }\n}\n");
     s
 }
@@ -24,11 +29,11 @@ fn compiles_with_all_features() {
     };
     let mut pk = Packed::default();
     pk.feat = Features { poly: true, sphere: true, cone: true, ring: true, mesh: true, inst: true, normal: true,
-        glass: true, dielectric: true, calpat: true, calpat_shadow: true, calpat_src: true, ashik: true, aniso: true };
+        glass: true, dielectric: true, calpat: true, calpat_shadow: true, calpat_src: true, ashik: true, aniso: true, mix: true, tex: true };
     pk.calpat = pattern_module();
     let src = generate(&pk, &KernelOpts { bench: true, ..KernelOpts::default() });
     assert!(src.contains("fn pat_value(") && src.contains("fn ray_env("), "pattern functions missing from the kernel");
-    for f in ["fn m_ashik(", "fn m_aniso(", "fn orient_frame(", "fn agausst_step("] { assert!(src.contains(f), "{f} missing from the kernel"); }
+    for f in ["fn m_ashik(", "fn m_aniso(", "fn orient_frame(", "fn agausst_step(", "fn raymixture(", "fn dat_interp", "fn texture("] { assert!(src.contains(f), "{f} missing from the kernel"); }
     let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
     let _m = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("all"), source: wgpu::ShaderSource::Wgsl(src.into()) });
     if let Some(e) = pollster::block_on(scope.pop()) { panic!("{e}"); }
