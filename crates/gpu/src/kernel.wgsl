@@ -1714,7 +1714,7 @@ fn rayshade_mat(r: Node, mi: u32) {
         case 1u: { nd = m_normal(rt, mi, pc); }
 //#endif
 //#if GLASS
-        case 2u: { m_glass(r, mi, pc); }
+        case 2u: { m_glass(rt, mi, pc); }
 //#endif
 //#if DIELECTRIC
         case 3u: { m_dielectric(r, mi, pc); }

@@ -13,8 +13,11 @@
 //! 2-D file, two filter functions, coordinates from Px/Pz reaching past both ends
 //! of the grid: the extrapolation and taper of data.rs);
 //!
-//! and surfaces of ashik2, plastic2, metal2 and trans2 (orientation from
-//! aniso.cal-like expressions of the test's own function file).
+//! surfaces of ashik2, plastic2, metal2 and trans2 (orientation from
+//! aniso.cal-like expressions of the test's own function file); a `texfunc` on a
+//! pure-specular plastic patch and on a glass pane (between the data light and some
+//! sensors: shadow rays through a textured pane); a sphere of `mixfunc` (metal and
+//! plastic by an Rdot expression) under the same texture, as the porsche of rt_inst.
 //!
 //! Checks: at -ab 0 with a fixed seed the GPU gives the CPU's values to 1e-4
 //! relative (irradiance sensors with -I, radiance rays onto every surface and the
@@ -36,6 +39,8 @@ vx = 1; vy = if(Px, 0.5, -0.5); vz = 0;
 corr(v) = v * (1 + 0.2 * Dz * Dz);
 corr2(v) = 0.5 + v * v;
 cx = Px * 20 + 45; cy = Pz * 25;
+bx = arg(1) * sin(Px * 7); by = arg(1) * cos(Py * 5); bz = 0.02;
+mixc = 0.04 + 0.96 * exp(-6 * Rdot);
 ang_t = acos(Dz) * 180 / PI;
 ang_p = mod(atan2(Dy, Dx) * 180 / PI + 360, 360);
 ";
@@ -170,6 +175,56 @@ t2mat polygon t2pane
 0
 0
 12 -1.5 -1 1.5  .5 -1 1.5  .5 .9 1.5  -1.5 .9 1.5
+
+void texfunc bumps
+4 bx by bz mat.cal
+0
+1 0.15
+
+bumps plastic bumpy
+0
+0
+5 .6 .5 .4 .04 0
+
+bumpy polygon bumppatch
+0
+0
+12 3 -3.5 .002  4.5 -3.5 .002  4.5 -.5 .002  3 -.5 .002
+
+bumps glass bglass
+0
+0
+3 .8 .8 .8
+
+bglass polygon bpane
+0
+0
+12 1 2.5 .2  3.5 2.5 .2  3.5 2.5 2  1 2.5 2
+
+void metal mirrorish
+0
+0
+5 .8 .8 .8 .95 0
+
+void plastic mixdiff
+0
+0
+5 .3 .5 .3 0 .1
+
+void mixfunc mixmat
+4 mirrorish mixdiff mixc mat.cal
+0
+0
+
+mixmat texfunc mbumps
+4 bx by bz mat.cal
+0
+1 0.1
+
+mbumps sphere mixball
+0
+0
+4 0 2.5 .5 .5
 ";
 
 fn scene_dir(tag: &str) -> PathBuf {
@@ -260,6 +315,7 @@ fn view_rays() -> Vec<(DVec3, DVec3)> {
         let d = DVec3::new(a.cos(), a.sin(), -0.3);
         v.push((DVec3::new(-3.5, 1.5, 0.6) - d.normalize() * 2.0, d));
         v.push((DVec3::new(2.5, 1.0, 0.8) - d.normalize() * 2.5, d));
+        v.push((DVec3::new(0.2, 2.45, 0.55) - d.normalize() * 2.0, d));
     }
     v
 }
