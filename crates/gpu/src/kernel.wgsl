@@ -199,6 +199,7 @@ struct Best {
     rod: f32,
     normal: vec3f,  // world (rebased frame) geometric normal
     kind: u32,
+    sn: vec3f,      // a mesh's smoothed normal, world frame (zero: none)
 }
 
 fn rank(m: u32) -> u32 {
@@ -220,9 +221,9 @@ fn better(b: Best, t: f32, rod: f32, m: u32) -> bool {
     return mn > mo;
 }
 
-struct LHit { ok: bool, t: f32, n: vec3f }
+struct LHit { ok: bool, t: f32, n: vec3f, sn: vec3f }   // sn: a mesh's interpolated normal (zero: none)
 
-fn no_hit() -> LHit { return LHit(false, 0.0, vec3f(0.0)); }
+fn no_hit() -> LHit { return LHit(false, 0.0, vec3f(0.0), vec3f(0.0)); }
 
 // inface: crossing test in the plane of the dominant axis
 fn inface(p: vec3f, first: u32, nv: u32, axis: u32) -> bool {
@@ -257,7 +258,7 @@ fn hit_polygon(i: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
     let t = (dot(org, n) - df(b + 3u)) / rdot;
     if (t <= eps || t > tmax + eps) { return no_hit(); }
     if (!inface(org + dir * t, D[b + 4u], D[b + 5u], D[b + 6u])) { return no_hit(); }
-    return LHit(true, t, n);
+    return LHit(true, t, n, vec3f(0.0));
 }
 
 fn quadratic(a: f32, b: f32, c: f32) -> vec3f {
@@ -303,7 +304,7 @@ fn hit_sphere(i: u32, inward: bool, org: vec3f, dir: vec3f, tmax: f32, eps: f32)
     if (t0 > eps) { t = t0; } else if (t1 > eps) { t = t1; }
     if (t < 0.0 || t > tmax + eps) { return no_hit(); }
     let rr = select(s.w, -s.w, inward);
-    return LHit(true, t, (org + dir * t - s.xyz) / rr);
+    return LHit(true, t, (org + dir * t - s.xyz) / rr, vec3f(0.0));
 }
 
 fn hit_cone(i: u32, kind: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
@@ -336,7 +337,7 @@ fn hit_cone(i: u32, kind: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> L
             n = radial / r0;
         }
         if (inward) { n = -n; }
-        return LHit(true, t, normalize(n));
+        return LHit(true, t, normalize(n), vec3f(0.0));
     }
     return no_hit();
 }
@@ -352,7 +353,7 @@ fn hit_ring(i: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
     let pn = dot(p, n);
     let d2 = dot(p, p) - pn * pn;
     if (d2 > r1 * r1 || d2 < r0 * r0) { return no_hit(); }
-    return LHit(true, t, n);
+    return LHit(true, t, n, vec3f(0.0));
 }
 
 fn hit_meshtri(i: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
@@ -375,7 +376,15 @@ fn hit_meshtri(i: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
     let b2 = (d00 * d21 - d01 * d20) / den;
     let e = 1e-6;
     if (b1 < -e || b2 < -e || b1 + b2 > 1.0 + e) { return no_hit(); }
-    return LHit(true, t, n);
+    // Phong smoothing (World::intersect): the vertex normals interpolated, if all three exist
+    let n0 = dv3(OFF_MNRM + 3u * D[b]); let n1 = dv3(OFF_MNRM + 3u * D[b + 1u]); let n2 = dv3(OFF_MNRM + 3u * D[b + 2u]);
+    var sn = vec3f(0.0);
+    if (any(n0 != vec3f(0.0)) && any(n1 != vec3f(0.0)) && any(n2 != vec3f(0.0))) {
+        let m = n0 * (1.0 - b1 - b2) + n1 * b1 + n2 * b2;
+        let l = length(m);
+        if (l > 0.0) { sn = m / l; }
+    }
+    return LHit(true, t, n, sn);
 }
 
 /// One primitive (not an instance) by global surface index.
@@ -456,7 +465,7 @@ fn traverse_inst(root: u32, org: vec3f, dir: vec3f, ovr: u32, inst: u32, skip: u
             let rod = -dot(dir, h.n);
             if (!better(*b, h.t, rod, m)) { continue; }
             (*b).t = h.t; (*b).surf = si; (*b).inst = inst; (*b).modifier = m; (*b).rod = rod;
-            (*b).normal = h.n; (*b).kind = D[OFF_SURF + 4u * si];
+            (*b).normal = h.n; (*b).kind = D[OFF_SURF + 4u * si]; (*b).sn = h.sn;
         }
     }
 }
@@ -470,7 +479,7 @@ fn xf_vec(base: u32, v: vec3f) -> vec3f {
 
 /// Nearest hit in the world (`World::intersect`), rebased frame.
 fn world_intersect(org: vec3f, dir: vec3f, tmax: f32, skip: u32, skip_inst: u32) -> Best {
-    var b = Best(tmax, NONE, NONE, NONE, 1.0, vec3f(0.0), 0u);
+    var b = Best(tmax, NONE, NONE, NONE, 1.0, vec3f(0.0), 0u, vec3f(0.0));
     var stack: array<u32, STACK>;
     var sp = 1u;
     stack[0] = 0u;
@@ -505,7 +514,7 @@ fn world_intersect(org: vec3f, dir: vec3f, tmax: f32, skip: u32, skip_inst: u32)
                 let len = length(ld);
                 if (len == 0.0) { continue; }
                 ld = ld / len;
-                var sub = Best(b.t * len, NONE, NONE, NONE, 1.0, vec3f(0.0), 0u);
+                var sub = Best(b.t * len, NONE, NONE, NONE, 1.0, vec3f(0.0), 0u, vec3f(0.0));
                 traverse_inst(D[ib + 24u], lo, ld, D[ib + 25u], ii, skip, skip_inst, P.eps * len, &sub);
                 if (sub.surf != NONE) {
                     let tw = sub.t / len;
@@ -513,6 +522,7 @@ fn world_intersect(org: vec3f, dir: vec3f, tmax: f32, skip: u32, skip_inst: u32)
                     let rod = -dot(dir, nw);
                     if (better(b, tw, rod, sub.modifier)) {
                         b = sub; b.t = tw; b.normal = nw; b.rod = rod;
+                        if (any(sub.sn != vec3f(0.0))) { b.sn = normalize(xf_vec(ib + 12u, sub.sn)); }
                     }
                 }
                 continue;
@@ -524,7 +534,7 @@ fn world_intersect(org: vec3f, dir: vec3f, tmax: f32, skip: u32, skip_inst: u32)
             let m = D[OFF_SURF + 4u * si + 3u];
             let rod = -dot(dir, h.n);
             if (!better(b, h.t, rod, m)) { continue; }
-            b.t = h.t; b.surf = si; b.inst = NONE; b.modifier = m; b.rod = rod; b.normal = h.n; b.kind = kind;
+            b.t = h.t; b.surf = si; b.inst = NONE; b.modifier = m; b.rod = rod; b.normal = h.n; b.kind = kind; b.sn = h.sn;
         }
     }
     return b;
@@ -755,7 +765,7 @@ fn raynormal(r: Node) -> vec4f {
 fn pat_node(org: vec3f, dir: vec3f, rop: vec3f, ron: vec3f, rod: f32, rot: f32, dist_before: f32, sdb: f32, inst: u32) -> Node {
     var r: Node;
     r.org = org; r.dir = dir; r.rop = rop; r.ron = ron; r.rod = rod; r.rot = rot; r.dist_before = dist_before;
-    r.sdb = sdb; r.pert = vec3f(0.0); r.inst = inst; r.surf = NONE; r.kind = 0u; r.flat = false; r.weight = 1.0; r.rlvl = 0; r.crtype = SHADOW;
+    r.sdb = sdb; r.pert = vec3f(0.0); r.smoothed = false; r.inst = inst; r.surf = NONE; r.kind = 0u; r.flat = false; r.weight = 1.0; r.rlvl = 0; r.crtype = SHADOW;
     r.rmax = 0.0; r.cext = vec3f(0.0); r.amb_depth = 0; r.cp = vec3f(1.0);
     return r;
 }
@@ -891,7 +901,8 @@ struct Node {
     amb_depth: i32,
     dist_before: f32,
     sdb: f32,        // shadow_dist_before (Ray): distance along the shadow chain before this node
-    pert: vec3f,     // normal perturbation of a texfunc (Ray::pert), zero without one
+    pert: vec3f,     // normal perturbation (Ray::pert): a texfunc's, a smoothed mesh's; zero without
+    smoothed: bool,  // the hit has a smoothed mesh normal (`smoothed` of the CPU's materials)
     cp: vec3f,       // multiplier of this node's value (coefficients x extinction)
     surf: u32,
     inst: u32,
@@ -1118,6 +1129,7 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, 
 //#if CALPAT_SHADOW
         if (mt == M_NORMAL || mt == M_GLASS || mt == M_DIELECTRIC) { let tx = raytexture(mi, hn); pcs = tx.pc; perts = tx.pert; }
 //#endif
+        perts += smooth_pert(h);
         if (mt == M_VOID) {
         } else if (mt == M_NORMAL) {
             let mf = D[OFF_MAT + 16u * mi + 2u];
@@ -1616,7 +1628,7 @@ fn m_glass(rin: Node, mi: u32, pc: vec3f) {
         var t = rayorigin(r, TRANS, tc, true);
         if (t.weight > 0.0) {
             t.dir = r.dir;
-            if (hastexture && (r.crtype & (SHADOW | AMBIENT)) == 0u) {
+            if (hastexture && (r.crtype & (SHADOW | AMBIENT)) == 0u && !r.smoothed) {
                 let d = r.dir + r.pert * (2.0 * (1.0 - rindex));
                 if (length(d) > 0.0) { t.dir = normalize(d); }
             }
@@ -1742,8 +1754,16 @@ fn node_from(c: Item) -> Node {
     var r: Node;
     r.org = c.org; r.dir = c.dir; r.weight = c.weight; r.rlvl = c.rlvl; r.crtype = c.crtype; r.rmax = c.rmax;
     r.cext = c.cext; r.amb_depth = c.amb_depth; r.dist_before = c.dist_before; r.cp = c.cp;
-    r.rop = c.org; r.ron = -c.dir; r.rod = 1.0; r.rot = FHUGE; r.sdb = 0.0; r.pert = vec3f(0.0); r.surf = NONE; r.inst = NONE; r.kind = 0u; r.flat = false;
+    r.rop = c.org; r.ron = -c.dir; r.rod = 1.0; r.rot = FHUGE; r.sdb = 0.0; r.pert = vec3f(0.0); r.smoothed = false; r.surf = NONE; r.inst = NONE; r.kind = 0u; r.flat = false;
     return r;
+}
+
+/// Phong smoothing as a perturbation of the geometric normal (`localhit`): the smoothed
+/// normal turned to the geometric normal's side, minus it; zero without one.
+fn smooth_pert(h: Best) -> vec3f {
+    if (all(h.sn == vec3f(0.0))) { return vec3f(0.0); }
+    let sn = select(h.sn, -h.sn, dot(h.sn, h.normal) < 0.0);
+    return sn - h.normal;
 }
 
 /// Trace one ray (`raytrace`): nearest surface, or a distant source, or nothing.
@@ -1755,6 +1775,8 @@ fn raytrace(c: Item, primary: bool, o: ptr<function, RayOut>) {
         r.rot = h.t; r.rop = r.org + r.dir * h.t; r.ron = h.normal; r.rod = h.rod;
         r.surf = h.surf; r.inst = h.inst; r.kind = h.kind;
         r.flat = h.kind == K_POLY || h.kind == K_RING;
+        r.pert = smooth_pert(h);
+        r.smoothed = any(h.sn != vec3f(0.0));
         if (primary) {
             (*o).dist = h.t; (*o).point = r.rop; (*o).normal = h.normal;
             (*o).obj = D[OFF_SURF + 4u * h.surf + 2u]; (*o).modifier = h.modifier; (*o).surf = h.surf; (*o).inst = h.inst;

@@ -32,6 +32,8 @@ pub struct Offsets {
     pub ring: u32,
     pub mtri: u32,
     pub mvert: u32,
+    /// Mesh vertex normals (3 words each, zero where the mesh has none).
+    pub mnrm: u32,
     pub inst: u32,
     pub modmap: u32,
     pub mat: u32,
@@ -221,6 +223,10 @@ pub fn pack_geometry(world: &World) -> Result<Packed, GpuError> {
         let sh = shift(gi);
         for v in &g.mesh_verts { b.v(DVec3::from_array(v.p) - sh); }
     }
+    off.mnrm = b.d.len() as u32;
+    for g in &world.geoms {
+        for v in &g.mesh_verts { b.v(DVec3::from_array(v.n)); }
+    }
     off.inst = b.d.len() as u32;
     for inst in &world.geoms[0].instances {
         // world(rebased) -> local: (p + C)·inv ; local -> world(rebased): p·fwd - C
@@ -333,6 +339,7 @@ pub fn data_wgsl(k: usize, d: &candela_cal::data::DataArray, base: usize) -> Str
     }
     // the corner tree: level l's coefficient is the product of the chosen c's before it;
     // a subtree whose coefficient is within FTINY of 0 gives 0 (interp's first test)
+    #[allow(clippy::too_many_arguments)]
     fn tree(l: usize, nd: usize, coef: &str, off: &str, base: usize, stride: &[usize], out: &mut String, tmp: &mut usize) -> String {
         let mut parts = Vec::new();
         for (bi, c) in [("0", format!("a{l}")), ("1", format!("b{l}"))] {
@@ -719,7 +726,8 @@ impl<'a> MatBuilder<'a> {
                         return Err(GpuError::Unsupported(format!("{} with a transparent, void or emitting part ({})", self.name(mat), if pm == NONE { "void".to_string() } else { self.name(pm) })));
                     }
                     // a texture before the mixture: the parts must use the perturbed normal
-                    if !pats.is_empty() && !(self.mats[gm as usize][0] == 1 && self.mats[gm as usize][2] & 2 == 0) {
+                    let plain = self.mats[gm as usize][0] == 1 && self.mats[gm as usize][2] & 2 == 0;
+                    if !pats.is_empty() && !plain {
                         return Err(GpuError::Unsupported(format!("{} under {} with a part other than plastic/metal ({})", self.name(mat), self.name(pats[0]), self.name(pm))));
                     }
                     parts[k] = gm;

@@ -78,10 +78,10 @@ pub fn generate(pk: &Packed, o: &KernelOpts) -> String {
     let consts = format!(
         "const OFF_SURF: u32 = {}u;\nconst OFF_PRIM: u32 = {}u;\nconst OFF_POLY: u32 = {}u;\nconst OFF_VERT: u32 = {}u;\n\
          const OFF_SPHERE: u32 = {}u;\nconst OFF_CONE: u32 = {}u;\nconst OFF_RING: u32 = {}u;\nconst OFF_MTRI: u32 = {}u;\n\
-         const OFF_MVERT: u32 = {}u;\nconst OFF_INST: u32 = {}u;\nconst OFF_MODMAP: u32 = {}u;\nconst OFF_MAT: u32 = {}u;\n\
+         const OFF_MVERT: u32 = {}u;\nconst OFF_MNRM: u32 = {}u;\nconst OFF_INST: u32 = {}u;\nconst OFF_MODMAP: u32 = {}u;\nconst OFF_MAT: u32 = {}u;\n\
          const OFF_PAT: u32 = {}u;\nconst OFF_SRC: u32 = {}u;\nconst OFF_PARG: u32 = {}u;\nconst WG: u32 = {}u;\nconst MAXSTACK: u32 = {}u;\nconst MAXITEMS: u32 = {}u;\n\
          const CENTRE: vec3f = vec3f({:?}, {:?}, {:?});\n",
-        off.surf, off.prim, off.poly, off.vert, off.sphere, off.cone, off.ring, off.mtri, off.mvert, off.inst,
+        off.surf, off.prim, off.poly, off.vert, off.sphere, off.cone, off.ring, off.mtri, off.mvert, off.mnrm, off.inst,
         off.modmap, off.mat, off.pat, off.src, off.parg, o.workgroup, o.stack, o.max_items,
         pk.centre.x as f32, pk.centre.y as f32, pk.centre.z as f32);
     // the scene's pattern functions (candela_cal::wgsl), only with the render kernel

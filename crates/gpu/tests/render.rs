@@ -3,8 +3,8 @@
 //! One fixture per scene and process (`fixture`, a `OnceLock`): the scene is
 //! loaded and the render kernel compiled once (about a minute on lavapipe) and
 //! shared by the hit-distance, direct-only and Monte Carlo checks of that scene.
-//! The default set (CI) is cornell_box; tutorial_room, room_jugs and manhattan
-//! (kernel compiles of minutes, 712 s for manhattan) run only with
+//! The default set (CI) is cornell_box; tutorial_room, room_jugs, manhattan, rt_inst
+//! and rt_mesh (kernel compiles of minutes, 712 s for manhattan) run only with
 //! `CANDELA_FULL_GPU=1` and otherwise print "not run in CI".
 //!
 //! * hit distances: GPU `cast` kernel vs `World::intersect` (see common::hit_check);
@@ -181,3 +181,13 @@ fn mc_tutorial_room() { monte_carlo("tutorial_room", true, None); }
 fn mc_room_jugs() { monte_carlo("room_jugs", true, None); }
 #[test]
 fn mc_manhattan() { monte_carlo("manhattan", true, None); }
+// spotlights, ashik2, brightdata, mixfunc and texfunc (porsche of tmesh.cal) in instances
+#[test]
+fn direct_rt_inst() { direct_only("rt_inst", true); }
+#[test]
+fn mc_rt_inst() { monte_carlo("rt_inst", true, None); }
+// brightdata light on mesh instances
+#[test]
+fn direct_rt_mesh() { direct_only("rt_mesh", true); }
+#[test]
+fn mc_rt_mesh() { monte_carlo("rt_mesh", true, None); }

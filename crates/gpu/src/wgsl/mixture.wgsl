@@ -17,7 +17,7 @@ fn push_shade(r: Node, mi: u32, f: f32) {
     it.weight = r.weight * f; it.cp = r.cp * f;
     it.rlvl = r.rlvl; it.crtype = r.crtype; it.rmax = r.rmax; it.cext = r.cext; it.amb_depth = r.amb_depth;
     it.dist_before = r.dist_before; it.vb = vec3f(r.sdb, 0.0, 0.0); it.vd = r.pert;
-    it.skip = r.surf; it.skip_inst = r.inst; it.n = r.kind | select(0u, 256u, r.flat); it.k = mi;
+    it.skip = r.surf; it.skip_inst = r.inst; it.n = r.kind | select(0u, 256u, r.flat) | select(0u, 512u, r.smoothed); it.k = mi;
     it.vc = r.org; it.roul = 0u;
     push(it);
 }
@@ -28,7 +28,7 @@ fn shade_step(it: Item) {
     r.org = it.vc; r.dir = it.dir; r.rop = it.org; r.ron = it.va; r.rod = it.alpha2; r.rot = it.prot;
     r.weight = it.weight; r.rlvl = it.rlvl; r.crtype = it.crtype; r.rmax = it.rmax; r.cext = it.cext;
     r.amb_depth = it.amb_depth; r.dist_before = it.dist_before; r.sdb = it.vb.x; r.pert = it.vd; r.cp = it.cp;
-    r.surf = it.skip; r.inst = it.skip_inst; r.kind = it.n & 255u; r.flat = (it.n & 256u) != 0u;
+    r.surf = it.skip; r.inst = it.skip_inst; r.kind = it.n & 255u; r.flat = (it.n & 256u) != 0u; r.smoothed = (it.n & 512u) != 0u;
     rayshade_mat(r, it.k);
 }
 
