@@ -320,21 +320,36 @@ fn view_rays() -> Vec<(DVec3, DVec3)> {
     v
 }
 
+/// The scene at -ab 0 (seed 5) and -ab 2 (seed 11) with one GPU kernel for both
+/// (`with_params`), built once per process: the two tests would otherwise compile the
+/// same kernel at the same time on lavapipe.
+struct Fixture { direct: Renderer, mc: Renderer, gpu_direct: GpuBackend, gpu_mc: GpuBackend }
+
+fn fixture() -> Option<&'static Fixture> {
+    static F: std::sync::OnceLock<Option<Fixture>> = std::sync::OnceLock::new();
+    F.get_or_init(|| {
+        if !common::gpu_ok() { return None; }
+        let direct = renderer_in(&scene_dir("direct"), SCENE, 0, 5);
+        let mc = renderer_in(&scene_dir("mc"), SCENE, 2, 11);
+        let gpu_direct = GpuBackend::new(&direct, AdapterPolicy::AllowSoftware).unwrap_or_else(|e| panic!("GPU backend refused the scene: {e}"));
+        let gpu_mc = gpu_direct.with_params(&mc);
+        Some(Fixture { direct, mc, gpu_direct, gpu_mc })
+    }).as_ref()
+}
+
 #[test]
 fn materials_gpu_vs_cpu_direct() {
-    if !common::gpu_ok() { return; }
-    let dir = scene_dir("direct");
-    let rd = renderer_in(&dir, SCENE, 0, 5);
     let t0 = std::time::Instant::now();
-    let g = GpuBackend::new(&rd, AdapterPolicy::AllowSoftware).unwrap_or_else(|e| panic!("GPU backend refused the scene: {e}"));
-    let cpu = CpuBackend::new(&rd);
+    let Some(f) = fixture() else { return };
+    let (rd, g) = (&f.direct, &f.gpu_direct);
+    let cpu = CpuBackend::new(rd);
     let sr = prim(&sensors());
-    let gi = run(&g, &sr, TraceMode::IrradianceAtOrigin);
+    let gi = run(g, &sr, TraceMode::IrradianceAtOrigin);
     eprintln!("kernel compile + first batch {:.1}s", t0.elapsed().as_secs_f64());
     let ci = run(&cpu, &sr, TraceMode::IrradianceAtOrigin);
     compare("irradiance sensors", &gi, &ci);
     let vr = prim(&view_rays());
-    let (gv, cv) = (run(&g, &vr, TraceMode::Value), run(&cpu, &vr, TraceMode::Value));
+    let (gv, cv) = (run(g, &vr, TraceMode::Value), run(&cpu, &vr, TraceMode::Value));
     compare("radiance rays", &gv, &cv);
     // the ring spotlight seen from inside its cone (15° half angle about the aim, which
     // is 16.7° off the vertical toward +x: views at 10..30°) is bright, from outside black
@@ -352,16 +367,14 @@ fn materials_gpu_vs_cpu_direct() {
 /// per-sensor Welch z (criterion of render.rs `monte_carlo`).
 #[test]
 fn materials_gpu_vs_cpu_mc() {
-    if !common::gpu_ok() { return; }
-    let dir = scene_dir("mc");
-    let rd = renderer_in(&dir, SCENE, 2, 11);
-    let g = GpuBackend::new(&rd, AdapterPolicy::AllowSoftware).unwrap_or_else(|e| panic!("GPU backend refused the scene: {e}"));
-    let cpu = CpuBackend::new(&rd);
+    let Some(f) = fixture() else { return };
+    let (rd, g) = (&f.mc, &f.gpu_mc);
+    let cpu = CpuBackend::new(rd);
     let sens = sensors();
     let reps = 8usize;
     let mut rays = Vec::new();
     for k in 0..reps { for (i, &(o, d)) in sens.iter().enumerate() { rays.push(PrimaryRay { org: o, dir: d, rmax: 0.0, index: (k * 100_000 + i) as u64 }); } }
-    let gv = run(&g, &rays, TraceMode::IrradianceAtOrigin);
+    let gv = run(g, &rays, TraceMode::IrradianceAtOrigin);
     let rays_c: Vec<PrimaryRay> = rays.iter().map(|r| PrimaryRay { index: r.index + 50_000, ..*r }).collect();
     let cv = run(&cpu, &rays_c, TraceMode::IrradianceAtOrigin);
     let n = sens.len();
