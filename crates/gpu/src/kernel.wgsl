@@ -54,11 +54,15 @@ const M_DIELECTRIC: u32 = 3u;
 const M_LIGHT: u32 = 4u;
 const M_ILLUM: u32 = 5u;
 const M_GLOW: u32 = 6u;
+const M_ASHIK: u32 = 7u;
+const M_ANISO: u32 = 8u;
+const M_MIX: u32 = 9u;
 
 // source flags (source.rs)
 const SDISTANT: u32 = 1u;
 const SFLAT: u32 = 2u;
 const SCIR: u32 = 4u;
+const SSPOT: u32 = 16u;
 const SPROX: u32 = 32u;
 const SSKIP: u32 = 64u;
 
@@ -204,6 +208,7 @@ struct Best {
     rod: f32,
     normal: vec3f,  // world (rebased frame) geometric normal
     kind: u32,
+    sn: vec3f,      // a mesh's smoothed normal, world frame (zero: none)
 }
 
 fn rank(m: u32) -> u32 {
@@ -225,9 +230,9 @@ fn better(b: Best, t: f32, rod: f32, m: u32) -> bool {
     return mn > mo;
 }
 
-struct LHit { ok: bool, t: f32, n: vec3f }
+struct LHit { ok: bool, t: f32, n: vec3f, sn: vec3f }   // sn: a mesh's interpolated normal (zero: none)
 
-fn no_hit() -> LHit { return LHit(false, 0.0, vec3f(0.0)); }
+fn no_hit() -> LHit { return LHit(false, 0.0, vec3f(0.0), vec3f(0.0)); }
 
 // inface: crossing test in the plane of the dominant axis
 fn inface(p: vec3f, first: u32, nv: u32, axis: u32) -> bool {
@@ -262,7 +267,7 @@ fn hit_polygon(i: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
     let t = (dot(org, n) - df(b + 3u)) / rdot;
     if (t <= eps || t > tmax + eps) { return no_hit(); }
     if (!inface(org + dir * t, D[b + 4u], D[b + 5u], D[b + 6u])) { return no_hit(); }
-    return LHit(true, t, n);
+    return LHit(true, t, n, vec3f(0.0));
 }
 
 fn quadratic(a: f32, b: f32, c: f32) -> vec3f {
@@ -285,12 +290,30 @@ fn quadratic(a: f32, b: f32, c: f32) -> vec3f {
 fn hit_sphere(i: u32, inward: bool, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
     let s = vec4f(dv3(OFF_SPHERE + 4u * i), df(OFF_SPHERE + 4u * i + 3u));
     let oc = org - s.xyz;
-    let q = quadratic(dot(dir, dir), 2.0 * dot(dir, oc), dot(oc, oc) - s.w * s.w);
+    // the stable quadratic (roots q/a and c/q: exact near-zero roots for rays leaving the
+    // surface) with its discriminant b² - ac computed as a·(r² - |l|²), l = oc - dir·b/a
+    // the closest approach: no cancellation of |oc|² (the plain b² - ac loses ~12 bits
+    // of f32 at grazing hits from afar)
+    let a = dot(dir, dir);
+    let hb = dot(oc, dir);
+    let c = dot(oc, oc) - s.w * s.w;
+    let l = oc - dir * (hb / a);
+    let disc = (s.w * s.w - dot(l, l)) * a;
+    if (disc < 0.0) { return no_hit(); }
+    let sq = sqrt(disc);
+    let q = -(hb + select(-sq, sq, hb >= 0.0));
+    var r0 = 0.0; var r1 = 0.0;
+    // a ray that starts on the sphere within f32 rounding (c ~ 0: a child of a hit on
+    // it) has the root c/q ~ 0 at itself: dropped, the other root is the real one
+    // (f32 put it above eps on grazing shadow rays; the CPU's f64 never sees it)
+    let onsurf = abs(c) <= 1e-6 * s.w * (length(org) + 2.0 * s.w);
+    if (q != 0.0) { r0 = q / a; r1 = select(c / q, -1.0, onsurf); }
+    let t0 = min(r0, r1); let t1 = max(r0, r1);
     var t = -1.0;
-    if (q.z > 0.0 && q.x > eps) { t = q.x; } else if (q.z > 1.0 && q.y > eps) { t = q.y; }
+    if (t0 > eps) { t = t0; } else if (t1 > eps) { t = t1; }
     if (t < 0.0 || t > tmax + eps) { return no_hit(); }
-    let a = select(s.w, -s.w, inward);
-    return LHit(true, t, (org + dir * t - s.xyz) / a);
+    let rr = select(s.w, -s.w, inward);
+    return LHit(true, t, (org + dir * t - s.xyz) / rr, vec3f(0.0));
 }
 
 fn hit_cone(i: u32, kind: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
@@ -323,7 +346,7 @@ fn hit_cone(i: u32, kind: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> L
             n = radial / r0;
         }
         if (inward) { n = -n; }
-        return LHit(true, t, normalize(n));
+        return LHit(true, t, normalize(n), vec3f(0.0));
     }
     return no_hit();
 }
@@ -339,7 +362,7 @@ fn hit_ring(i: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
     let pn = dot(p, n);
     let d2 = dot(p, p) - pn * pn;
     if (d2 > r1 * r1 || d2 < r0 * r0) { return no_hit(); }
-    return LHit(true, t, n);
+    return LHit(true, t, n, vec3f(0.0));
 }
 
 fn hit_meshtri(i: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
@@ -362,7 +385,15 @@ fn hit_meshtri(i: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
     let b2 = (d00 * d21 - d01 * d20) / den;
     let e = 1e-6;
     if (b1 < -e || b2 < -e || b1 + b2 > 1.0 + e) { return no_hit(); }
-    return LHit(true, t, n);
+    // Phong smoothing (World::intersect): the vertex normals interpolated, if all three exist
+    let n0 = dv3(OFF_MNRM + 3u * D[b]); let n1 = dv3(OFF_MNRM + 3u * D[b + 1u]); let n2 = dv3(OFF_MNRM + 3u * D[b + 2u]);
+    var sn = vec3f(0.0);
+    if (any(n0 != vec3f(0.0)) && any(n1 != vec3f(0.0)) && any(n2 != vec3f(0.0))) {
+        let m = n0 * (1.0 - b1 - b2) + n1 * b1 + n2 * b2;
+        let l = length(m);
+        if (l > 0.0) { sn = m / l; }
+    }
+    return LHit(true, t, n, sn);
 }
 
 /// One primitive (not an instance) by global surface index.
@@ -443,7 +474,7 @@ fn traverse_inst(root: u32, org: vec3f, dir: vec3f, ovr: u32, inst: u32, skip: u
             let rod = -dot(dir, h.n);
             if (!better(*b, h.t, rod, m)) { continue; }
             (*b).t = h.t; (*b).surf = si; (*b).inst = inst; (*b).modifier = m; (*b).rod = rod;
-            (*b).normal = h.n; (*b).kind = D[OFF_SURF + 4u * si];
+            (*b).normal = h.n; (*b).kind = D[OFF_SURF + 4u * si]; (*b).sn = h.sn;
         }
     }
 }
@@ -457,7 +488,7 @@ fn xf_vec(base: u32, v: vec3f) -> vec3f {
 
 /// Nearest hit in the world (`World::intersect`), rebased frame.
 fn world_intersect(org: vec3f, dir: vec3f, tmax: f32, skip: u32, skip_inst: u32) -> Best {
-    var b = Best(tmax, NONE, NONE, NONE, 1.0, vec3f(0.0), 0u);
+    var b = Best(tmax, NONE, NONE, NONE, 1.0, vec3f(0.0), 0u, vec3f(0.0));
     var stack: array<u32, STACK>;
     var sp = 1u;
     stack[0] = 0u;
@@ -492,7 +523,7 @@ fn world_intersect(org: vec3f, dir: vec3f, tmax: f32, skip: u32, skip_inst: u32)
                 let len = length(ld);
                 if (len == 0.0) { continue; }
                 ld = ld / len;
-                var sub = Best(b.t * len, NONE, NONE, NONE, 1.0, vec3f(0.0), 0u);
+                var sub = Best(b.t * len, NONE, NONE, NONE, 1.0, vec3f(0.0), 0u, vec3f(0.0));
                 traverse_inst(D[ib + 24u], lo, ld, D[ib + 25u], ii, skip, skip_inst, P.eps * len, &sub);
                 if (sub.surf != NONE) {
                     let tw = sub.t / len;
@@ -500,6 +531,7 @@ fn world_intersect(org: vec3f, dir: vec3f, tmax: f32, skip: u32, skip_inst: u32)
                     let rod = -dot(dir, nw);
                     if (better(b, tw, rod, sub.modifier)) {
                         b = sub; b.t = tw; b.normal = nw; b.rod = rod;
+                        if (any(sub.sn != vec3f(0.0))) { b.sn = normalize(xf_vec(ib + 12u, sub.sn)); }
                     }
                 }
                 continue;
@@ -511,7 +543,7 @@ fn world_intersect(org: vec3f, dir: vec3f, tmax: f32, skip: u32, skip_inst: u32)
             let m = D[OFF_SURF + 4u * si + 3u];
             let rod = -dot(dir, h.n);
             if (!better(b, h.t, rod, m)) { continue; }
-            b.t = h.t; b.surf = si; b.inst = NONE; b.modifier = m; b.rod = rod; b.normal = h.n; b.kind = kind;
+            b.t = h.t; b.surf = si; b.inst = NONE; b.modifier = m; b.rod = rod; b.normal = h.n; b.kind = kind; b.sn = h.sn;
         }
     }
     return b;
@@ -627,7 +659,7 @@ fn mp(mi: u32, k: u32) -> f32 { return df(OFF_MAT + 16u * mi + 7u + k); }
 // (lavapipe's loop limiter counts loops that masked-off lanes pass, see PatFuncs).
 //{{CALPAT}}
 
-const PATW: u32 = 24u;
+const PATW: u32 = 36u;
 
 /// The channels function-file pattern `pi` sees for node `r` (func.rs `RayEnv::new`
 /// and `channel`): D, N, P, T, Rdot, S, Tx.., I.., J.., K.., Ts in function space
@@ -688,28 +720,81 @@ fn pattern(pi: u32, r: Node) -> vec3f {
 /// (`rayshade_mat`, `srcvalue`, `shadow_trans`): each call site inlines every
 /// generated function, so the last two are compiled only where the scene needs them
 /// (CALPAT_SRC: a sampled source has a pattern; CALPAT_SHADOW: a patterned material transmits).
-fn raytexture(mi: u32, r: Node) -> vec3f {
-    var pc = vec3f(1.0);
+fn raytexture(mi: u32, r: Node) -> Tex {
+    var t = Tex(vec3f(1.0), vec3f(0.0));
 //#if CALPAT
     let pi = D[OFF_MAT + 16u * mi + 1u];
-    if (pi != NONE) { pc = pattern(pi, r); }
+    if (pi != NONE) {
+//#if TEX
+        if (D[OFF_PAT + PATW * pi + 7u] == 1u) { t.pert = texture(pi, r); return t; }
 //#endif
-    return pc;
+        t.pc = pattern(pi, r);
+    }
+//#endif
+    return t;
+}
+
+/// What `raytexture` gives a material: the pattern factor (pcol) and the normal
+/// perturbation (pert) of a texfunc.
+struct Tex { pc: vec3f, pert: vec3f }
+
+//#if TEX
+/// A texfunc's perturbation for node `r` (`shade_one`, Texfunc arm): the three
+/// functions (generated `tex_value`), mapped by the modifier's forward transform over
+/// its scale (record words 24..32, 33), then by the hit instance's (over its scale);
+/// zero if an evaluation fails (the CPU counts an error and leaves pert).
+fn texture(pi: u32, r: Node) -> vec3f {
+    var env = ray_env(pi, r);
+    let tv = tex_value(D[OFF_PAT + PATW * pi], &env);
+    if (tv.w == 0.0) { return vec3f(0.0); }
+    let b = OFF_PAT + PATW * pi + 24u;
+    var p = (dv3(b) * tv.x + dv3(b + 3u) * tv.y + dv3(b + 6u) * tv.z) / df(b + 9u);
+//#if INST
+    if (r.inst != NONE) {
+        let ib = OFF_INST + 28u * r.inst;
+        p = xf_vec(ib + 12u, p) / length(xf_vec(ib + 12u, vec3f(1.0, 0.0, 0.0)));
+    }
+//#endif
+    return p;
+}
+//#endif
+
+/// The perturbed normal and its cosine with the ray (`Ray::normal`, Radiance's `raynormal`).
+fn raynormal(r: Node) -> vec4f {
+    let n0 = r.ron + r.pert;
+    let l = length(n0);
+    if (l == 0.0) { return vec4f(r.ron, r.rod); }
+    var n = n0 / l;
+    var nd = -dot(n, r.dir);
+    if ((nd > 0.0) != (r.rod > 0.0)) { n += r.dir * (2.0 * nd); nd = -nd; }
+    return vec4f(n, nd);
 }
 
 /// A node for a pattern evaluated off the ray tree (source potential, shadow chain).
 fn pat_node(org: vec3f, dir: vec3f, rop: vec3f, ron: vec3f, rod: f32, rot: f32, dist_before: f32, sdb: f32, inst: u32) -> Node {
     var r: Node;
     r.org = org; r.dir = dir; r.rop = rop; r.ron = ron; r.rod = rod; r.rot = rot; r.dist_before = dist_before;
-    r.sdb = sdb; r.inst = inst; r.surf = NONE; r.kind = 0u; r.flat = false; r.weight = 1.0; r.rlvl = 0; r.crtype = SHADOW;
+    r.sdb = sdb; r.pert = vec3f(0.0); r.smoothed = false; r.inst = inst; r.surf = NONE; r.kind = 0u; r.flat = false; r.weight = 1.0; r.rlvl = 0; r.crtype = SHADOW;
     r.rmax = 0.0; r.cext = vec3f(0.0); r.amb_depth = 0; r.cp = vec3f(1.0);
     return r;
 }
 
 // ---------------------------------------------------------------- sources
-// source record (28 words): flags, obj, surf, mat, sloc(3), snorm(3), ss0(3), ss1(3), ss2v(3), ss2, srad, prox, transillum, weak, pad...
-fn sflags(s: u32) -> u32 { return D[OFF_SRC + 28u * s]; }
-fn sb(s: u32) -> u32 { return OFF_SRC + 28u * s; }
+// source record (SRCW words): flags, obj, surf, mat, sloc(3), snorm(3), ss0(3), ss1(3), ss2v(3), ss2, srad, prox, transillum, weak, pad...
+// 25 spot siz, 26..28 spot aim, 29 spot flen, 30..32 aim - C (spotout_distant's point)
+const SRCW: u32 = 36u;
+fn sflags(s: u32) -> u32 { return D[OFF_SRC + SRCW * s]; }
+fn sb(s: u32) -> u32 { return OFF_SRC + SRCW * s; }
+
+/// A distant spotlight source is outside its cone as seen from `org` (`spotout_distant`).
+fn spotout_distant(b: u32, org: vec3f, dir: vec3f) -> bool {
+    let vd = dv3(b + 30u) - org;
+    let d = dot(dir, vd);
+    return PI * (dot(vd, vd) - d * d) > df(b + 25u);
+}
+
+/// The spotlight cone test of `m_light`: direction `dir` (toward the source) is outside.
+fn spot_out(siz: f32, aim: vec3f, dir: vec3f) -> bool { return siz < 2.0 * PI * (1.0 + dot(aim, dir)); }
 
 /// A ray that escaped: which distant source does it hit (`Sources::sourcehit`)? NONE if none.
 fn sourcehit(dir: vec3f, crtype: u32) -> u32 {
@@ -734,6 +819,8 @@ fn sourcehit(dir: vec3f, crtype: u32) -> u32 {
 const IT_RAY: u32 = 0u;        // a ray to trace; `roul` set: roulette decided when popped
 const IT_HEMI: u32 = 1u;       // an ambient hemisphere: generates its samples one by one
 const IT_GAUSST: u32 = 2u;     // gaussamp's transmitted sample, drawn when popped
+const IT_AGAUSST: u32 = 3u;    // agaussamp's transmitted sample (plastic2 family), drawn when popped
+const IT_SHADE: u32 = 4u;      // a mixture's part: shade the node with a material (mixture.wgsl)
 
 struct Item {
     kind: u32,
@@ -823,6 +910,8 @@ struct Node {
     amb_depth: i32,
     dist_before: f32,
     sdb: f32,        // shadow_dist_before (Ray): distance along the shadow chain before this node
+    pert: vec3f,     // normal perturbation (Ray::pert): a texfunc's, a smoothed mesh's; zero without
+    smoothed: bool,  // the hit has a smoothed mesh normal (`smoothed` of the CPU's materials)
     cp: vec3f,       // multiplier of this node's value (coefficients x extinction)
     surf: u32,
     inst: u32,
@@ -930,6 +1019,24 @@ struct NormDat {
     pdot: f32,
     prdir: vec3f,
     rdir: vec3f,
+    kind: u32,      // direct-light coefficient (`dircoef`): 0 dirnorm, 1 dirashik, 2 diraniso, ND_NONE none
+    u: vec3f,       // ashik2/aniso: orientation frame
+    v: vec3f,
+    ua: f32,        // aniso: roughness along u, across; ashik2: the exponents
+    va: f32,
+}
+
+const ND_NONE: u32 = 0xffu;
+
+/// The material's direct-light coefficient (the CPU passes a closure to `direct`).
+fn dircoef(np: NormDat, ldir: vec3f, omega: f32) -> vec3f {
+//#if ASHIK
+    if (np.kind == 1u) { return dirashik(np, ldir, omega); }
+//#endif
+//#if ANISO
+    if (np.kind == 2u) { return diraniso(np, ldir, omega); }
+//#endif
+    return dirnorm(np, ldir, omega);
 }
 
 fn fresne(ci: f32) -> f32 { return exp(-5.85 * ci) - 0.00287989916; }
@@ -984,8 +1091,10 @@ fn srcvalue(sn: u32, org: vec3f, dir: vec3f, db: f32) -> vec3f {
         if (-dot(dir, h.n) < 0.0) { return vec3f(0.0); }   // back of the emitter
         sr.rop = org + dir * h.t; sr.ron = h.n; sr.rod = -dot(dir, h.n); sr.rot = h.t;
     }
+    // m_light on the source: a spotlight material's cone
+    if (mtype(mi) == M_LIGHT && D[OFF_MAT + 16u * mi + 2u] == 1u && spot_out(mp(mi, 0u), dv3(OFF_MAT + 16u * mi + 8u), dir)) { return vec3f(0.0); }
 //#if CALPAT_SRC
-    return mcol(mi) * raytexture(mi, sr);
+    return mcol(mi) * raytexture(mi, sr).pc;
 //#endif
     return mcol(mi);
 }
@@ -1025,9 +1134,11 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, 
         // the pattern of a material that may transmit (one call site: see raytexture);
         // evaluated even where the CPU returns before raytexture (no side effects)
         var pcs = vec3f(1.0);
+        var perts = vec3f(0.0);
 //#if CALPAT_SHADOW
-        if (mt == M_NORMAL || mt == M_GLASS || mt == M_DIELECTRIC) { pcs = raytexture(mi, hn); }
+        if (mt == M_NORMAL || mt == M_GLASS || mt == M_DIELECTRIC) { let tx = raytexture(mi, hn); pcs = tx.pc; perts = tx.pert; }
 //#endif
+        perts += smooth_pert(h);
         if (mt == M_VOID) {
         } else if (mt == M_NORMAL) {
             let mf = D[OFF_MAT + 16u * mi + 2u];
@@ -1048,7 +1159,11 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, 
             var mc = mcol(mi);
             if (intens(mc) <= 1e-15) { return vec3f(0.0); }
             mc = max(mc, vec3f(1e-15));
-            if (rod < 0.0) { rod = -rod; }
+            // the perturbed normal's cosine with a texfunc (m_glass.rs)
+            var hf = hn;
+            hf.pert = perts;
+            if (rod < 0.0) { rod = -rod; hf.ron = -hf.ron; hf.rod = -hf.rod; hf.pert = -perts; }
+            if (dot(perts, perts) > FTINY * FTINY) { rod = raynormal(hf).w; }
             let rindex = mp(mi, 0u);
             let n2 = rindex * rindex;
             let cos2 = sqrt((1.0 - 1.0 / n2) + rod * rod / n2);
@@ -1144,9 +1259,19 @@ fn direct_sample(r: Node, np: NormDat, sn: u32, ct: vec3i, sz: vec3i, nparts: u3
     let s = sample_dir(sn, ct, sz, r.rop, nparts, &d);
     if (s.w == 0.0) { return; }
     let dir = s.xyz;
-    let dom = s.w;
-    if ((f & SDISTANT) == 0u && (f & SPROX) != 0u && d > df(b + 21u)) { return; }
-    let coef = dirnorm(np, dir, dom);
+    var dom = s.w;
+    if ((f & SDISTANT) != 0u) {
+        if ((f & SSPOT) != 0u && spotout_distant(b, r.rop, dir)) { return; }
+    } else {
+        if ((f & SPROX) != 0u && d > df(b + 21u)) { return; }
+        if ((f & SSPOT) != 0u) {
+            if (spot_out(df(b + 25u), dv3(b + 26u), dir)) { return; }
+            dom *= d * d;
+            let dd = d + df(b + 29u);
+            dom /= dd * dd;
+        }
+    }
+    let coef = dircoef(np, dir, dom);
     if (intens(coef) <= 0.0) { return; }
     let db = r.dist_before + r.rot;
     let srccol = srcvalue(sn, r.rop, dir, db);
@@ -1173,12 +1298,10 @@ fn direct(r: Node, np: NormDat) {
             if (dist2(r.rop, dv3(b + 4u)) > pr * pr) { continue; }
         }
         let whole_ct = vec3i(0); let whole_sz = vec3i(MAXSPART);
-        if (P.ds <= FTINY || (f & SFLAT) == 0u || (f & SDISTANT) != 0u) {
-            direct_sample(r, np, sn, whole_ct, whole_sz, 1u);
-            continue;
-        }
-        // flat source: flt_partit, iteratively; first ipass counts leaves, second samples
-        if (dot(r.rop - dv3(b + 4u), dv3(b + 7u)) <= 0.0) { continue; }
+        // flat sources with -ds: flt_partit, iteratively; others one whole partition
+        // (a leaf at once: mp < 2), so `direct_sample` has one call site
+        let split = !(P.ds <= FTINY || (f & SFLAT) == 0u || (f & SDISTANT) != 0u);
+        if (split && dot(r.rop - dv3(b + 4u), dv3(b + 7u)) <= 0.0) { continue; }
         var dv2 = 2.0 * r.weight / P.ds;
         dv2 *= dv2;
         let ss0 = dv3(b + 10u); let ss1 = dv3(b + 13u);
@@ -1192,7 +1315,7 @@ fn direct(r: Node, np: NormDat) {
             var s_d: array<vec3f, 8>;  // du2, dv2, mp
             var s_ct: array<vec3i, 8>; var s_sz: array<vec3i, 8>;
             var top = 1;
-            s_cent[0] = dv3(b + 4u); s_u[0] = ss0; s_v[0] = ss1; s_d[0] = vec3f(du2_0, dv2_0, f32(MAXSPART));
+            s_cent[0] = dv3(b + 4u); s_u[0] = ss0; s_v[0] = ss1; s_d[0] = vec3f(du2_0, dv2_0, select(1.0, f32(MAXSPART), split));
             s_ct[0] = whole_ct; s_sz[0] = whole_sz;
             while (top > 0) {
                 work++;
@@ -1367,23 +1490,32 @@ fn gausst_step(g: Item) {
 }
 
 // -------- materials
-fn m_normal(rin: Node, mi: u32, pc: vec3f) {
+/// plastic, metal, trans (`m_normal`); returns the direct-light data (`ND_NONE`: no `direct`).
+fn m_normal(rin: Node, mi: u32, pc: vec3f) -> NormDat {
     var r = rin;
     let mf = D[OFF_MAT + 16u * mi + 2u];
     let has_trans = (mf & 2u) != 0u;
-    if (r.rod < 0.0 && (P.flags & 2u) == 0u) { raytrans(r); return; }
+    if (r.rod < 0.0 && (P.flags & 2u) == 0u) { raytrans(r); return nd_none(); }
     // pc: raytexture, before the flip (rayshade_mat)
-    if (r.rod < 0.0) { r.ron = -r.ron; r.rod = -r.rod; }
-    shade_normal(r, mcol(mi) * pc, mp(mi, 0u), mp(mi, 1u), (mf & 1u) != 0u, has_trans, mp(mi, 2u), mp(mi, 3u));
+    if (r.rod < 0.0) { r.ron = -r.ron; r.rod = -r.rod; r.pert = -r.pert; }
+    return shade_normal(r, mcol(mi) * pc, mp(mi, 0u), mp(mi, 1u), (mf & 1u) != 0u, has_trans, mp(mi, 2u), mp(mi, 3u));
 }
 
-fn shade_normal(r: Node, color: vec3f, spec: f32, rough: f32, metal: bool, has_trans: bool, trans: f32, tsp: f32) {
+/// No direct lighting to compute (a NormDat of kind ND_NONE).
+fn nd_none() -> NormDat { var nd: NormDat; nd.kind = ND_NONE; return nd; }
+
+/// `shade_normal`; the caller runs `direct` with the returned data (one call site
+/// per kernel entry: lavapipe inlines every call, and `direct` is large).
+fn shade_normal(r: Node, color: vec3f, spec: f32, rough: f32, metal: bool, has_trans: bool, trans: f32, tsp: f32) -> NormDat {
     var nd: NormDat;
     nd.mcolor = color; nd.scolor = vec3f(0.0); nd.specfl = 0u; nd.alpha2 = rough * rough; nd.rdiff = 0.0;
     nd.rspec = spec; nd.trans = 0.0; nd.tdiff = 0.0; nd.tspec = 0.0; nd.pnorm = r.ron; nd.pdot = r.rod;
     nd.prdir = r.dir; nd.rdir = r.dir;
     if (nd.alpha2 <= FTINY) { nd.specfl |= SP_PURE; }
-    if (r.flat) { nd.specfl |= SP_FLAT; }
+    // a texfunc's perturbed normal (pack.rs allows textures on plastic/metal only)
+    let hastexture = dot(r.pert, r.pert) > FTINY * FTINY;
+    if (hastexture) { let pn = raynormal(r); nd.pnorm = pn.xyz; nd.pdot = pn.w; }
+    if (r.flat && !hastexture) { nd.specfl |= SP_FLAT; }
     if (nd.pdot < 0.001) { nd.pdot = 0.001; }
     var fest = 0.0;
     if ((nd.specfl & SP_PURE) != 0u && nd.rspec >= FRESTHRESH) {
@@ -1412,11 +1544,12 @@ fn shade_normal(r: Node, color: vec3f, spec: f32, rough: f32, metal: bool, has_t
         }
         if ((nd.specfl & SP_PURE) == 0u && P.st >= nd.rspec - FTINY) { nd.specfl |= SP_RBLT; }
     }
-    // stack order (LIFO): direct now; then queue, last first: back ambient,
-    // front ambient, gaussamp transmitted, (gaussamp reflected drawn now),
-    // pure reflection, pure transmission.
+    // stack order (LIFO): queue, last first: back ambient, front ambient,
+    // gaussamp transmitted, (gaussamp reflected drawn now), pure reflection, pure
+    // transmission; direct by the caller (draws no random numbers at -dj 0).
+    var dodirect = false;
     if (!((nd.specfl & SP_PURE) != 0u && nd.rdiff <= FTINY && nd.tdiff <= FTINY)) {
-        direct(r, nd);
+        dodirect = true;
         if (nd.tdiff > FTINY) {
             let a = select(nd.mcolor * nd.tdiff, nd.mcolor * nd.trans, (nd.specfl & SP_TBLT) != 0u);
             multambient(a, r, -nd.pnorm);
@@ -1432,7 +1565,9 @@ fn shade_normal(r: Node, color: vec3f, spec: f32, rough: f32, metal: bool, has_t
     if ((nd.specfl & (SP_REFL | SP_PURE | SP_RBLT)) == (SP_REFL | SP_PURE)) {
         var c = rayorigin(r, REFLECTED, nd.scolor, true);
         if (c.weight > 0.0) {
-            c.dir = normalize(r.dir + nd.pnorm * (2.0 * nd.pdot));
+            var d = r.dir + nd.pnorm * (2.0 * nd.pdot);
+            if (hastexture && dot(d, r.ron) <= FTINY) { d = r.dir + r.ron * (2.0 * r.rod); }
+            c.dir = normalize(d);
             push(c);
         }
     }
@@ -1444,6 +1579,8 @@ fn shade_normal(r: Node, color: vec3f, spec: f32, rough: f32, metal: bool, has_t
             push(c);
         }
     }
+    if (!dodirect) { nd.kind = ND_NONE; }
+    return nd;
 }
 
 /// Sample the Gaussian lobes (`gaussamp`, -ss <= 1.5: one sample each).
@@ -1490,8 +1627,12 @@ fn m_glass(rin: Node, mi: u32, pc: vec3f) {
     var mc = mcol(mi);
     let hastrans = intens(mc) > 1e-15;
     if (hastrans) { mc = max(mc, vec3f(1e-15)); }
-    if (r.rod < 0.0) { r.ron = -r.ron; r.rod = -r.rod; }
-    let pdot = r.rod;
+    if (r.rod < 0.0) { r.ron = -r.ron; r.rod = -r.rod; r.pert = -r.pert; }
+    // a texfunc's perturbed normal (m_glass.rs)
+    let hastexture = dot(r.pert, r.pert) > FTINY * FTINY;
+    var pnorm = r.ron;
+    var pdot = r.rod;
+    if (hastexture) { let pn = raynormal(r); pnorm = pn.xyz; pdot = pn.w; }
     let rindex = mp(mi, 0u);
     let n2 = rindex * rindex;
     let cos2 = sqrt((1.0 - 1.0 / n2) + pdot * pdot / n2);
@@ -1502,12 +1643,19 @@ fn m_glass(rin: Node, mi: u32, pc: vec3f) {
     let dd = mc * mc;
     let rc = 0.5 * r1e * (1.0 + (1.0 - 2.0 * r1e) * dd) / (1.0 - r1e * r1e * dd) + 0.5 * r1m * (1.0 + (1.0 - 2.0 * r1m) * dd) / (1.0 - r1m * r1m * dd);
     var c = rayorigin(r, REFLECTED, rc, true);
-    if (c.weight > 0.0) { c.dir = normalize(r.dir + r.ron * (2.0 * pdot)); push(c); }
+    if (c.weight > 0.0) { c.dir = normalize(r.dir + pnorm * (2.0 * pdot)); push(c); }
     if (hastrans) {
         let tc = (0.5 * (1.0 - r1e) * (1.0 - r1e) * mc / (1.0 - r1e * r1e * mc * mc)
             + 0.5 * (1.0 - r1m) * (1.0 - r1m) * mc / (1.0 - r1m * r1m * mc * mc)) * pc;
         var t = rayorigin(r, TRANS, tc, true);
-        if (t.weight > 0.0) { t.dir = r.dir; push(t); }
+        if (t.weight > 0.0) {
+            t.dir = r.dir;
+            if (hastexture && (r.crtype & (SHADOW | AMBIENT)) == 0u && !r.smoothed) {
+                let d = r.dir + r.pert * (2.0 * (1.0 - rindex));
+                if (length(d) > 0.0) { t.dir = normalize(d); }
+            }
+            push(t);
+        }
     }
 }
 
@@ -1566,6 +1714,7 @@ fn m_light(r: Node, mi: u32, pc: vec3f) {
     if (mt == M_ILLUM) { raytrans(r); return; }
     if (!((P.flags & 1u) != 0u || distglow(mi, r.dist_before + r.rot))) { return; }
     if (r.rod < 0.0) { if ((P.flags & 2u) == 0u) { raytrans(r); } return; }
+    if (mt == M_LIGHT && D[OFF_MAT + 16u * mi + 2u] == 1u && spot_out(mp(mi, 0u), dv3(OFF_MAT + 16u * mi + 8u), r.dir)) { return; }
     gather(r.cp * mcol(mi) * pc);
 }
 
@@ -1579,29 +1728,64 @@ fn rayshade(r: Node, m: u32) { rayshade_mat(r, mat_of(m)); }
 fn rayshade_mat(r: Node, mi: u32) {
     let mt = mtype(mi);
     var pc = vec3f(1.0);
-    if (mt != M_VOID) { pc = raytexture(mi, r); }
+    var rt = r;
+    // (pert accumulates: a mixture's part inherits the perturbation of a texture before it)
+    if (mt != M_VOID) { let tx = raytexture(mi, r); pc = tx.pc; rt.pert = r.pert + tx.pert; }
+    var nd = nd_none();
+//#if ORIENT
+    // the orientation frame of ashik2/plastic2 (one call site), for the surface as the
+    // material sees it (flipped when seen from behind with -bv+; unused if it transmits)
+    var fr: Frame;
+    if (mt == M_ASHIK || mt == M_ANISO) {
+        var rf = r;
+        if (r.rod < 0.0) { rf.ron = -r.ron; rf.rod = -r.rod; }
+        fr = orient_frame(D[OFF_MAT + 16u * mi + 12u], rf, rf.ron);
+    }
+//#endif
     switch mt {
         case 0u: { raytrans(r); }
 //#if NORMAL
-        case 1u: { m_normal(r, mi, pc); }
+        case 1u: { nd = m_normal(rt, mi, pc); }
 //#endif
 //#if GLASS
-        case 2u: { m_glass(r, mi, pc); }
+        case 2u: { m_glass(rt, mi, pc); }
 //#endif
 //#if DIELECTRIC
         case 3u: { m_dielectric(r, mi, pc); }
 //#endif
         case 4u, 5u, 6u: { m_light(r, mi, pc); }
+//#if ASHIK
+        case 7u: { nd = m_ashik(r, mi, pc, fr); }
+//#endif
+//#if ANISO
+        case 8u: { nd = m_aniso(r, mi, pc, fr); }
+//#endif
+//#if MIX
+        case 9u: { raymixture(rt, mi); }
+//#endif
         default: { raytrans(r); }
     }
+    // the one `direct` call of the path tracer (the CPU's materials call it last)
+    if (nd.kind != ND_NONE) { direct(r, nd); }
 }
+
+// material families in their own files (crates/gpu/src/wgsl/), kept by their //#if blocks
+//{{MATERIALS}}
 
 fn node_from(c: Item) -> Node {
     var r: Node;
     r.org = c.org; r.dir = c.dir; r.weight = c.weight; r.rlvl = c.rlvl; r.crtype = c.crtype; r.rmax = c.rmax;
     r.cext = c.cext; r.amb_depth = c.amb_depth; r.dist_before = c.dist_before; r.cp = c.cp;
-    r.rop = c.org; r.ron = -c.dir; r.rod = 1.0; r.rot = FHUGE; r.sdb = 0.0; r.surf = NONE; r.inst = NONE; r.kind = 0u; r.flat = false;
+    r.rop = c.org; r.ron = -c.dir; r.rod = 1.0; r.rot = FHUGE; r.sdb = 0.0; r.pert = vec3f(0.0); r.smoothed = false; r.surf = NONE; r.inst = NONE; r.kind = 0u; r.flat = false;
     return r;
+}
+
+/// Phong smoothing as a perturbation of the geometric normal (`localhit`): the smoothed
+/// normal turned to the geometric normal's side, minus it; zero without one.
+fn smooth_pert(h: Best) -> vec3f {
+    if (all(h.sn == vec3f(0.0))) { return vec3f(0.0); }
+    let sn = select(h.sn, -h.sn, dot(h.sn, h.normal) < 0.0);
+    return sn - h.normal;
 }
 
 /// Trace one ray (`raytrace`): nearest surface, or a distant source, or nothing.
@@ -1613,6 +1797,8 @@ fn raytrace(c: Item, primary: bool, o: ptr<function, RayOut>) {
         r.rot = h.t; r.rop = r.org + r.dir * h.t; r.ron = h.normal; r.rod = h.rod;
         r.surf = h.surf; r.inst = h.inst; r.kind = h.kind;
         r.flat = h.kind == K_POLY || h.kind == K_RING;
+        r.pert = smooth_pert(h);
+        r.smoothed = any(h.sn != vec3f(0.0));
         if (primary) {
             (*o).dist = h.t; (*o).point = r.rop; (*o).normal = h.normal;
             (*o).obj = D[OFF_SURF + 4u * h.surf + 2u]; (*o).modifier = h.modifier; (*o).surf = h.surf; (*o).inst = h.inst;
@@ -1690,7 +1876,8 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
             r.rod = 1.0;
             o.dist = r.rot; o.point = r.rop; o.normal = r.ron;
             mute = tk != 0u;
-            shade_normal(r, vec3f(PI), 0.0, 0.0, false, false, 0.0, 0.0);
+            let nd = shade_normal(r, vec3f(PI), 0.0, 0.0, false, false, 0.0, 0.0);
+            direct(r, nd);
         } else {
             mute = tk != 0u;
             push(c);
@@ -1716,6 +1903,12 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
         mute = (it.roul & 2u) != 0u;
         if (it.kind == IT_HEMI) { hemi_step(it); continue; }
         if (it.kind == IT_GAUSST) { gausst_step(it); continue; }
+//#if ANISO
+        if (it.kind == IT_AGAUSST) { agausst_step(it); continue; }
+//#endif
+//#if MIX
+        if (it.kind == IT_SHADE) { shade_step(it); continue; }
+//#endif
         if (!roulette(&it)) { continue; }
         raytrace(it, first, &o);
         first = false;
