@@ -251,8 +251,7 @@ impl Names {
 pub(crate) const EOF: i32 = -1;
 
 pub(crate) fn is_id(c: i32) -> bool {
-    c >= 0
-        && c < 128
+    (0..128).contains(&c)
         && ((c as u8).is_ascii_alphanumeric() || c == b'_' as i32 || c == b'.' as i32 || c == CNTXMARK as i32)
 }
 fn is_alpha(c: i32) -> bool {

@@ -444,24 +444,22 @@ impl<'a> ItemGen<'a> {
             let n = self.node(id)?;
             // bodies of cached nodes and functions, visited once
             match n {
-                Node::Var(_, body) => {
-                    if seen.insert((id, false)) {
+                Node::Var(_, body)
+                    if seen.insert((id, false)) => {
                         stack.push((body, Fr::Global));
                     }
-                }
                 Node::Local(_, def) => {
                     frame_of.insert(id, fr);
                     if seen.insert((id, false)) {
                         stack.push((def, fr));
                     }
                 }
-                Node::Call(f, _) => {
-                    if funcs_seen.insert(f) {
+                Node::Call(f, _)
+                    if funcs_seen.insert(f) => {
                         if let Some(func) = self.prog.funcs.get(f as usize) {
                             stack.push((func.body, Fr::Func(f)));
                         }
                     }
-                }
                 _ => {}
             }
             for c in self.children(n)? {

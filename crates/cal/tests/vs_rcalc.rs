@@ -185,7 +185,7 @@ fn number_format_vs_rcalc() {
 }
 
 fn rand_expr(rng: &mut Rng, depth: u32) -> String {
-    if depth == 0 || rng.next() % 4 == 0 {
+    if depth == 0 || rng.next().is_multiple_of(4) {
         return match rng.next() % 6 {
             0 => "$1".into(),
             1 => "$2".into(),

@@ -31,7 +31,7 @@ pub fn main(argv: &[String]) -> i32 {
                     let code = load::exit_code(&e);
                     // -e file: messages are appended there (with Radiance's banner)
                     match efile.as_deref().and_then(|f| std::fs::OpenOptions::new().create(true).append(true).open(f).ok()) {
-                        Some(mut f) => { let _ = write!(f, "{banner}{e}\n"); }
+                        Some(mut f) => { let _ = writeln!(f, "{banner}{e}"); }
                         None => eprintln!("{e}"),
                     }
                     code

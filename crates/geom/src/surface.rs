@@ -242,7 +242,7 @@ pub fn hit_cone(co: &ConeRec, kind: SurfKind, org: DVec3, dir: DVec3, tmax: f64)
         }
         if inward { n = -n; }
         let l2 = n.dot(n);
-        if l2 > 1.0 + FTINY || l2 < 1.0 - FTINY { n *= 1.0 / (0.5 + 0.5 * l2); }
+        if !(1.0 - FTINY..=1.0 + FTINY).contains(&l2) { n *= 1.0 / (0.5 + 0.5 * l2); }
         return Some(LocalHit { t, normal: n, bary: [0.0; 2] });
     }
     None

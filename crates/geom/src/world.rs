@@ -169,10 +169,7 @@ impl World {
         let inv = DVec3::new(1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z);
         let mut stack = [(0u32, 0.0f64); 64];
         let mut sp = 0;
-        match ray_box(&g.bvh.nodes[0], org, inv, best.t + FTINY) {
-            Some(t0) => { stack[0] = (0, t0); sp = 1; }
-            None => {}
-        }
+        if let Some(t0) = ray_box(&g.bvh.nodes[0], org, inv, best.t + FTINY) { stack[0] = (0, t0); sp = 1; }
         while sp > 0 {
             sp -= 1;
             let (ni, tnear) = stack[sp];
@@ -323,7 +320,7 @@ impl Builder {
             let modifier = o.modifier.map(|m| m as u32).unwrap_or(NONE);
             let obj = id as u32;
             match o.otype {
-                ObjType::Source => { if top { self.distant.push(obj); } }
+                ObjType::Source if top => { self.distant.push(obj); }
                 ObjType::Polygon => {
                     let nv0 = o.fargs.len() / 3;
                     let mut vs: Vec<[f64; 3]> = (0..nv0).map(|i| [o.fargs[3 * i], o.fargs[3 * i + 1], o.fargs[3 * i + 2]]).collect();

@@ -174,8 +174,8 @@ impl Engine {
     fn new(ctx: GpuContext, pk: Packed, opts: KernelOpts) -> Result<Engine, GpuError> {
         let dev = &ctx.device;
         let lim = dev.limits();
-        let nbytes = (pk.data.len() * 4).max((pk.nodes.len() * 16) as usize) as u64;
-        if nbytes > lim.max_storage_buffer_binding_size as u64 || nbytes > lim.max_buffer_size {
+        let nbytes = (pk.data.len() * 4).max(pk.nodes.len() * 16) as u64;
+        if nbytes > lim.max_storage_buffer_binding_size || nbytes > lim.max_buffer_size {
             return Err(GpuError::Unsupported(format!("scene needs a {nbytes}-byte buffer, device allows {}", lim.max_storage_buffer_binding_size)));
         }
         let src = generate(&pk, &opts);
@@ -211,7 +211,7 @@ impl Engine {
         // threads per dispatch: enough to fill a large GPU (an H100 holds ~270k threads)
         let soft = crate::device::is_software(&ctx.info);
         let mut batch: usize = std::env::var("CANDELA_GPU_BATCH").ok().and_then(|s| s.parse().ok()).unwrap_or(if soft { 1 << 14 } else { 1 << 17 });
-        let maxb = (lim.max_storage_buffer_binding_size as u64).min(lim.max_buffer_size) / (item * opts.stack as u64);
+        let maxb = lim.max_storage_buffer_binding_size.min(lim.max_buffer_size) / (item * opts.stack as u64);
         batch = batch.min(maxb as usize).max(1);
         let ssize = if opts.render { item * opts.stack as u64 * batch as u64 } else { 16 };
         let stack = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("stack"), size: ssize, usage: wgpu::BufferUsages::STORAGE, mapped_at_creation: false });

@@ -49,7 +49,7 @@ fn fixture(case: &'static str) -> Option<&'static Fixture> {
     static ALL: OnceLock<Mutex<HashMap<&'static str, &'static Cell>>> = OnceLock::new();
     let cell: &'static Cell = {
         let mut m = ALL.get_or_init(Default::default).lock().unwrap_or_else(|e| e.into_inner());
-        *m.entry(case).or_insert_with(|| Box::leak(Box::new(Cell::default())))
+        m.entry(case).or_insert_with(|| Box::leak(Box::new(Cell::default())))
     };
     cell.get_or_init(|| {
         if !gpu_ok() { return None; }

@@ -563,7 +563,7 @@ mod tests {
         assert_eq!(setcolr(0.0, 0.0, 0.0), [0, 0, 0, 0]);
         assert_eq!(setcolr(1.0, 0.5, 0.25), [128, 64, 32, 129]);
         assert_eq!(setcolr(-1.0, 0.5, 0.0), [0, 128, 0, 128]);
-        assert_eq!(colr_color([128, 64, 32, 129]), [1.00390625, 0.50390625, 0.25390625]);
+        assert_eq!(colr_color([128, 64, 32, 129]), [1.003_906_3, 0.50390625, 0.25390625]);
         assert_eq!(colr_color([5, 5, 5, 0]), [0.0; 3]);
         assert_eq!(frexp(1.0), (0.5, 1));
         assert_eq!(frexp(0.75), (0.75, 0));

@@ -306,7 +306,7 @@ fn garbage_input_errors_without_panic() {
     // a valid tiny flat picture
     let ok = b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 1 +X 2\n\x80\x40\x20\x81\x00\x00\x00\x00";
     let p = read_picture(&ok[..]).unwrap();
-    assert_eq!(p.rgb()[0], [1.00390625, 0.50390625, 0.25390625]);
+    assert_eq!(p.rgb()[0], [1.003_906_3, 0.50390625, 0.25390625]);
     let mut rest = Vec::new();
     (&ok[..]).read_to_end(&mut rest).unwrap();
 }

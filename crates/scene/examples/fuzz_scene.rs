@@ -267,7 +267,7 @@ fn main() {
             let r = catch_unwind(AssertUnwindSafe(|| match kind {
                 Kind::Rad => {
                     // --selftest: a planted bug, to show that panics are caught and reported
-                    assert!(!(selftest && dd.len() % 97 == 0), "planted self-test panic");
+                    assert!(!(selftest && dd.len().is_multiple_of(97)), "planted self-test panic");
                     let mut p = Parser::new(dir);
                     p.parse_bytes(dd, "fuzz.rad", dir).is_ok()
                 }

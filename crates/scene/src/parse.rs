@@ -252,7 +252,7 @@ impl Parser {
         let s = w.word()?;
         if !is_int(&s) { return None; }
         let n: i64 = s.parse().ok()?;
-        if n < 0 || n > (1 << 28) { return None; }
+        if !(0..=(1 << 28)).contains(&n) { return None; }
         Some(n as usize)
     }
 
@@ -329,7 +329,7 @@ pub fn check_args(o: &Object) -> Result<()> {
     let ns = o.sargs.len();
     let nf = o.fargs.len();
     let ok = match o.otype {
-        Polygon => ns == 0 && nf >= 9 && nf % 3 == 0,
+        Polygon => ns == 0 && nf >= 9 && nf.is_multiple_of(3),
         Sphere | Bubble => ns == 0 && nf == 4,
         Cone | Cup => ns == 0 && nf == 8,
         Cylinder | Tube => ns == 0 && nf == 7,
@@ -461,7 +461,7 @@ mod tests {
     #[test]
     fn garbage_is_an_error_not_a_panic() {
         let mut data = vec![0u8, 255, 3, 7, 10, 13];
-        data.extend(std::iter::repeat(b'x').take(10_000_000));
+        data.extend(std::iter::repeat_n(b'x', 10_000_000));
         let mut p = Parser::new(Path::new("."));
         assert!(p.parse_bytes(&data, "g", Path::new(".")).is_err());
     }

@@ -166,11 +166,10 @@ fn sourcepoly(rd: &Renderer, view: &View, sn: usize) -> Option<Vec<P2>> {
     let vp = DVec3::from_array(view.vp);
     let [su, sv, sw] = s.ss;
     if s.flags & (SDISTANT | SFLAT) != 0 {
-        if s.flags & SDISTANT != 0 {
-            if view.vtype == ViewType::Parallel || s.srad >= 0.05 {
+        if s.flags & SDISTANT != 0
+            && (view.vtype == ViewType::Parallel || s.srad >= 0.05) {
                 return None;
             }
-        }
         if s.flags & SFLAT != 0 && (s.sloc - vp).dot(s.snorm) >= 0.0 {
             return None;
         }

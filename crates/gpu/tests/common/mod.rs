@@ -97,7 +97,7 @@ pub fn gpu_ok() -> bool {
 
 /// `CANDELA_FULL_GPU=1`: also run the expensive GPU cases (kernel compiles of
 /// 1 to 12 minutes each on lavapipe). Without it they print why they did not run.
-pub fn full() -> bool { std::env::var("CANDELA_FULL_GPU").map_or(false, |v| v == "1") }
+pub fn full() -> bool { std::env::var("CANDELA_FULL_GPU").is_ok_and(|v| v == "1") }
 
 /// True if `test` may run; otherwise prints the "not run in CI" line.
 pub fn gate(test: &str, expensive: bool) -> bool {
