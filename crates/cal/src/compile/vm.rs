@@ -72,6 +72,12 @@ pub(crate) enum Oc {
     JnpAdd,
     /// jump `d` ops unless `r[a] - r[b] > 0`
     JnpSub,
+    /// jump `d` ops if `r[a] > 0`
+    Jp,
+    /// jump `d` ops if `r[a] + r[b] > 0`
+    JpAdd,
+    /// jump `d` ops if `r[a] - r[b] > 0`
+    JpSub,
     /// jump `d` ops
     Jmp,
     /// global cache `a`: hit: `r[d]` = value, skip `b` ops; miss: mark
@@ -88,6 +94,14 @@ pub(crate) enum Oc {
     Sel,
     /// `r[d]` = tree evaluation of node `a`
     Tree,
+    /// nothing (only while optimising: removed before the code runs)
+    Nop,
+    // Pairs of arithmetic ops (the first one's result `t` read only by the
+    // second): `t = r[a] x r[b]`, then `r[d] = t y r[c]` (`..L`) or
+    // `r[d] = r[c] y t` (`..R`); A/S/M/D = + - * / (no division first).
+    AAL, AAR, ASL, ASR, AML, AMR, ADL, ADR,
+    SAL, SAR, SSL, SSR, SML, SMR, SDL, SDR,
+    MAL, MAR, MSL, MSR, MML, MMR, MDL, MDR,
 }
 
 /// One operation: opcode, errno mask (`errno &= m` first: 0 resets), library
@@ -161,8 +175,9 @@ fn wide(o: &Op) -> usize {
 fn transparent(x: &Op) -> bool {
     use Oc::*;
     match x.o {
-        Mov | Neg | Add | Sub | Mul | DivNC | Jmp | VarChk | VarEnd | VarRead | LocChk | LocEnd => true,
-        Jnp | JnpAdd | JnpSub => x.m == 0xff,
+        Mov | Neg | Add | Sub | Mul | DivNC | Jmp | VarChk | VarEnd | VarRead | LocChk | LocEnd | Nop => true,
+        Jnp | JnpAdd | JnpSub | Jp | JpAdd | JpSub => x.m == 0xff,
+        _ if is_pair(x.o) => true,
         _ => false,
     }
 }
@@ -171,12 +186,82 @@ fn resets_first(x: &Op) -> bool {
     use Oc::*;
     match x.o {
         ClrE => true,
-        Pow | Sqrt | Exp | Sin | Cos | Acos | Un | Wrap | AcosBound | Bound | Sel | Jnp | JnpAdd | JnpSub => x.m == 0,
+        _ if has_mask(x.o) => x.m == 0,
         _ => false,
     }
 }
 fn is_jump(x: &Op) -> bool {
-    matches!(x.o, Oc::DivChk | Oc::Jnp | Oc::JnpAdd | Oc::JnpSub | Oc::Jmp | Oc::VarChk | Oc::LocChk | Oc::Sel)
+    matches!(x.o, Oc::DivChk | Oc::Jnp | Oc::JnpAdd | Oc::JnpSub | Oc::Jp | Oc::JpAdd | Oc::JpSub | Oc::Jmp | Oc::VarChk | Oc::LocChk | Oc::Sel)
+}
+/// Ops that start with `errno &= m`.
+fn has_mask(o: Oc) -> bool {
+    use Oc::*;
+    matches!(o, Pow | Sqrt | Exp | Sin | Cos | Acos | Un | Wrap | AcosBound | Bound | Sel | Jnp | JnpAdd | JnpSub | Jp | JpAdd | JpSub)
+}
+fn is_pair(o: Oc) -> bool {
+    (Oc::AAL as u8..=Oc::MDR as u8).contains(&(o as u8))
+}
+/// The pair op for `t = a x b` (`x`: Add, Sub or Mul) followed by `t y c`
+/// (`left`) or `c y t` (`y`: Add, Sub, Mul or DivNC).
+fn pair(x: Oc, y: Oc, left: bool) -> Option<Oc> {
+    use Oc::*;
+    const T: [Oc; 24] = [AAL, AAR, ASL, ASR, AML, AMR, ADL, ADR, SAL, SAR, SSL, SSR, SML, SMR, SDL, SDR, MAL, MAR, MSL, MSR, MML, MMR, MDL, MDR];
+    let i = match x {
+        Add => 0,
+        Sub => 1,
+        Mul => 2,
+        _ => return None,
+    };
+    let j = match y {
+        Add => 0,
+        Sub => 1,
+        Mul => 2,
+        DivNC => 3,
+        _ => return None,
+    };
+    Some(T[i * 8 + j * 2 + (!left) as usize])
+}
+/// Registers op `x` reads.
+fn reads(x: &Op, f: &mut impl FnMut(u16)) {
+    use Oc::*;
+    match x.o {
+        Ret | Mov | Neg | Sqrt | Exp | Sin | Cos | Acos | Un | Wrap | Jnp | Jp | Sel => f(x.a),
+        VarArgK | DivChk | VarEnd | LocEnd => f(x.b),
+        Add | Sub | Mul | Div | DivNC | Pow | JnpAdd | JnpSub | JpAdd | JpSub => {
+            f(x.a);
+            f(x.b)
+        }
+        AcosBound | Bound => {
+            f(x.a);
+            f(x.b);
+            f(x.c)
+        }
+        ClrE | Jmp | VarChk | LocChk | VarRead | Tree | Nop => {}
+        _ => {
+            // pairs
+            f(x.a);
+            f(x.b);
+            f(x.c)
+        }
+    }
+}
+/// The register op `x` may write.
+fn writes(x: &Op) -> Option<u16> {
+    use Oc::*;
+    match x.o {
+        Ret | VarArgK | ClrE | Jnp | JnpAdd | JnpSub | Jp | JpAdd | JpSub | Jmp | Nop => None,
+        _ => Some(x.d),
+    }
+}
+/// The forward jump offset of `x`, if it has one.
+fn jump_off(x: &mut Op) -> Option<&mut u16> {
+    use Oc::*;
+    match x.o {
+        Jmp | Jnp | JnpAdd | JnpSub | Jp | JpAdd | JpSub => Some(&mut x.d),
+        DivChk => Some(&mut x.a),
+        VarChk | LocChk => Some(&mut x.b),
+        _ => None,
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, Hash)]
@@ -654,7 +739,7 @@ fn succs(o: &Op, pc: usize, out: &mut Vec<usize>) {
     match o.o {
         Oc::Ret => {}
         Oc::Jmp => out.push(n + o.d as usize),
-        Oc::Jnp | Oc::JnpAdd | Oc::JnpSub => out.extend([n, n + o.d as usize]),
+        Oc::Jnp | Oc::JnpAdd | Oc::JnpSub | Oc::Jp | Oc::JpAdd | Oc::JpSub => out.extend([n, n + o.d as usize]),
         Oc::DivChk => out.extend([n, n + o.a as usize]),
         Oc::VarChk | Oc::LocChk => out.extend([n, n + o.b as usize]),
         Oc::Sel => out.extend((0..o.b as usize).map(|i| n + i)),
@@ -662,68 +747,169 @@ fn succs(o: &Op, pc: usize, out: &mut Vec<usize>) {
     }
 }
 
-/// Clean-up of one root's code: cache checks that always miss and stores
-/// nobody reads (`pure`: the root is the program's only one and all of it is
-/// linear code, so no other evaluation looks at the caches during this one),
-/// then `errno = 0` ops whose value is overwritten before it is read.
-fn optimise(code: &mut Vec<Op>, pure: bool) {
-    let n = code.len();
-    let mut keep = vec![true; n];
-    if pure {
-        // per cache: positions of ops that look at it
-        let key = |o: &Op| match o.o {
-            Oc::VarChk | Oc::VarEnd | Oc::VarRead | Oc::VarArgK => Some(Cache::Var(wide(o) as u32)),
-            Oc::LocChk | Oc::LocEnd => Some(Cache::Loc(wide(o) as u32)),
-            _ => None,
-        };
-        // caches whose stored value may be looked at (the first computation
-        // of each has no check: see `Gen::cached`)
-        let mut seen: HashMap<Cache, ()> = HashMap::new();
-        let mut needed: HashMap<Cache, ()> = HashMap::new();
-        for o in code.iter() {
-            let Some(c) = key(o) else { continue };
-            let first = seen.insert(c, ()).is_none();
-            match o.o {
-                Oc::VarChk | Oc::LocChk | Oc::VarRead => {
-                    needed.insert(c, ());
+/// Positions some op jumps to (other than by falling through).
+fn targets(code: &[Op]) -> Vec<bool> {
+    let mut t = vec![false; code.len() + 1];
+    let mut sc = Vec::new();
+    for (pc, o) in code.iter().enumerate() {
+        succs(o, pc, &mut sc);
+        for &s in &sc {
+            if s != pc + 1 || o.o == Oc::Sel {
+                if let Some(x) = t.get_mut(s) {
+                    *x = true;
                 }
-                Oc::VarArgK if !first => {
-                    needed.insert(c, ());
-                }
-                _ => {}
-            }
-        }
-        let mut seen: HashMap<Cache, ()> = HashMap::new();
-        for (i, o) in code.iter_mut().enumerate() {
-            let Some(c) = key(o) else { continue };
-            let first = seen.insert(c, ()).is_none();
-            if needed.contains_key(&c) {
-                continue;
-            }
-            match o.o {
-                Oc::VarEnd | Oc::LocEnd if o.d == o.b => keep[i] = false,
-                Oc::VarEnd | Oc::LocEnd => *o = op(Oc::Mov, o.d as u32, o.b as u32, 0),
-                // the first (only) evaluation: just its errno reset
-                Oc::VarArgK if first => *o = op(Oc::ClrE, 0, 0, 0),
-                _ => {}
             }
         }
     }
-    // errno liveness, backwards (live: the value may be read later)
+    t
+}
+
+/// Drop the `Nop`s, jumps re-aimed.
+fn compact(code: &mut Vec<Op>) {
+    let n = code.len();
+    let mut newpos = vec![0u32; n + 1];
+    let mut k = 0u32;
+    for i in 0..n {
+        newpos[i] = k;
+        k += (code[i].o != Oc::Nop) as u32;
+    }
+    newpos[n] = k;
+    let old = std::mem::take(code);
+    for (i, mut o) in old.into_iter().enumerate() {
+        if o.o == Oc::Nop {
+            continue;
+        }
+        if let Some(off) = jump_off(&mut o) {
+            *off = (newpos[(i + 1 + *off as usize).min(n)] - newpos[i] - 1) as u16;
+        }
+        code.push(o);
+    }
+}
+
+/// Clean-up of one root's code: cache checks that always miss and stores
+/// nobody reads (`pure`: the root is the program's only one and all of it is
+/// linear code, so no other evaluation looks at the caches during this one),
+/// then `errno = 0` ops whose value is overwritten before it is read, then
+/// fusions of neighbouring ops.
+fn optimise(code: &mut Vec<Op>, pure: bool) {
+    if pure {
+        static_caches(code);
+    }
+    errno_liveness(code);
+    compact(code);
+    sink_clears(code);
+    compact(code);
+    neg_jumps(code);
+    compact(code);
+    hoist_moves(code);
+    compact(code);
+    pairs(code);
+    compact(code);
+}
+
+/// In a pure root: per cache, whether it is set at each of its ops is known
+/// from the code alone (a forward pass over the paths: set on none or on all
+/// of them); where it is for all of its ops, the cache itself goes: checks
+/// that must miss are dropped, stores become moves, and an argument cache's
+/// first evaluation becomes its `errno = 0` (later ones nothing).
+fn static_caches(code: &mut [Op]) {
+    let key = |o: &Op| match o.o {
+        Oc::VarChk | Oc::VarEnd | Oc::VarRead | Oc::VarArgK => Some(Cache::Var(wide(o) as u32)),
+        Oc::LocChk | Oc::LocEnd => Some(Cache::Loc(wide(o) as u32)),
+        _ => None,
+    };
+    let mut ids: HashMap<Cache, usize> = HashMap::new();
+    let mut self_ref = HashSet::new();
+    for o in code.iter() {
+        if let Some(c) = key(o) {
+            let n = ids.len();
+            ids.entry(c).or_insert(n);
+            if o.o == Oc::VarRead {
+                self_ref.insert(c);
+            }
+        }
+    }
+    let (n, nk) = (code.len(), ids.len());
+    let nw = nk.div_ceil(64);
+    if nk == 0 || n.saturating_mul(nw) > 1 << 22 {
+        return;
+    }
+    // per op: caches maybe / certainly set before it
+    let mut maybe = vec![0u64; (n + 1) * nw];
+    let mut must = vec![0u64; (n + 1) * nw];
+    let mut reached = vec![false; n + 1];
+    reached[0] = true;
+    let mut ok = vec![true; nk];
+    for c in &self_ref {
+        ok[ids[c]] = false;
+    }
+    let mut sc = Vec::new();
+    let (mut m_out, mut u_out) = (vec![0u64; nw], vec![0u64; nw]);
+    for pc in 0..n {
+        if !reached[pc] {
+            continue;
+        }
+        let o = &code[pc];
+        m_out.copy_from_slice(&maybe[pc * nw..(pc + 1) * nw]);
+        u_out.copy_from_slice(&must[pc * nw..(pc + 1) * nw]);
+        if let Some(c) = key(o) {
+            let k = ids[&c];
+            let (w, b) = (k / 64, 1u64 << (k % 64));
+            let (mb, mu) = (m_out[w] & b != 0, u_out[w] & b != 0);
+            match o.o {
+                Oc::VarChk | Oc::LocChk if mb => ok[k] = false,
+                Oc::VarArgK if mb && !mu => ok[k] = false,
+                _ => {}
+            }
+            if o.o != Oc::LocChk {
+                m_out[w] |= b;
+                u_out[w] |= b;
+            }
+        }
+        succs(o, pc, &mut sc);
+        for &s in &sc {
+            let s = s.min(n);
+            let (mi, ui) = (&mut maybe[s * nw..(s + 1) * nw], &mut must[s * nw..(s + 1) * nw]);
+            if !reached[s] {
+                reached[s] = true;
+                mi.copy_from_slice(&m_out);
+                ui.copy_from_slice(&u_out);
+            } else {
+                mi.iter_mut().zip(&m_out).for_each(|(a, b)| *a |= b);
+                ui.iter_mut().zip(&u_out).for_each(|(a, b)| *a &= b);
+            }
+        }
+    }
+    for pc in 0..n {
+        let o = code[pc];
+        let Some(c) = key(&o) else { continue };
+        let k = ids[&c];
+        if !ok[k] {
+            continue;
+        }
+        let set = maybe[pc * nw + k / 64] & (1 << (k % 64)) != 0;
+        code[pc] = match o.o {
+            Oc::VarEnd | Oc::LocEnd if o.d != o.b => op(Oc::Mov, o.d as u32, o.b as u32, 0),
+            Oc::VarArgK if reached[pc] && !set => op(Oc::ClrE, 0, 0, 0),
+            _ => op(Oc::Nop, 0, 0, 0),
+        };
+    }
+}
+
+/// `errno` liveness, backwards (live: the value may be read later): drop
+/// `errno = 0` ops whose value nobody reads.
+fn errno_liveness(code: &mut [Op]) {
+    let n = code.len();
     let mut live_in = vec![true; n + 1];
     let mut sc = Vec::new();
     for pc in (0..n).rev() {
         let o = &code[pc];
-        if !keep[pc] {
-            live_in[pc] = live_in[pc + 1];
-            continue;
-        }
         succs(o, pc, &mut sc);
         let out = sc.iter().any(|&s| live_in.get(s).copied().unwrap_or(true));
         live_in[pc] = match o.o {
             Oc::ClrE => {
                 if !out {
-                    keep[pc] = false;
+                    code[pc].o = Oc::Nop;
                 }
                 false
             }
@@ -733,27 +919,168 @@ fn optimise(code: &mut Vec<Op>, pure: bool) {
             _ => true,
         };
     }
-    // compaction, jumps re-aimed
-    let mut newpos = vec![0u32; n + 1];
-    let mut k = 0u32;
-    for i in 0..n {
-        newpos[i] = k;
-        k += keep[i] as u32;
-    }
-    newpos[n] = k;
-    let old = std::mem::take(code);
-    for (i, mut o) in old.into_iter().enumerate() {
-        if !keep[i] {
+}
+
+/// `errno = 0` followed (on its only path) by ops that leave `errno` alone,
+/// then an op that starts with `errno &= m`: that one does the reset.
+fn sink_clears(code: &mut [Op]) {
+    let t = targets(code);
+    for i in 0..code.len() {
+        if code[i].o != Oc::ClrE {
             continue;
         }
-        let re = |off: u16| (newpos[i + 1 + off as usize] - newpos[i] - 1) as u16;
-        match o.o {
-            Oc::Jmp | Oc::Jnp | Oc::JnpAdd | Oc::JnpSub => o.d = re(o.d),
-            Oc::DivChk => o.a = re(o.a),
-            Oc::VarChk | Oc::LocChk => o.b = re(o.b),
-            _ => {}
+        let mut j = i + 1;
+        while j < code.len() && !t[j] && transparent(&code[j]) && !is_jump(&code[j]) {
+            j += 1;
         }
-        code.push(o);
+        if j < code.len() && !t[j] && has_mask(code[j].o) {
+            code[j].m = 0;
+            code[i].o = Oc::Nop;
+        }
+    }
+}
+
+/// How often each register is read in `code`.
+fn read_counts(code: &[Op]) -> Vec<u32> {
+    let mut n = vec![0u32; NREG];
+    for o in code {
+        reads(o, &mut |r| n[r as usize & RMASK] += 1);
+    }
+    n
+}
+
+/// `t = -x` read only by the next op `jump unless t + y > 0`: `y - x`.
+fn neg_jumps(code: &mut [Op]) {
+    let t = targets(code);
+    let nr = read_counts(code);
+    for i in 0..code.len().saturating_sub(1) {
+        let (x, j) = (code[i], code[i + 1]);
+        if x.o != Oc::Neg || t[i + 1] || nr[x.d as usize & RMASK] != 1 || !matches!(j.o, Oc::JnpAdd | Oc::JpAdd) || j.a == j.b {
+            continue;
+        }
+        let y = if j.a == x.d { j.b } else { j.a };
+        let o = if j.o == Oc::JnpAdd { Oc::JnpSub } else { Oc::JpSub };
+        code[i + 1] = Op { o, a: y, b: x.a, ..j };
+        code[i].o = Oc::Nop;
+    }
+}
+
+/// Per position: how many ops jump to it (other than by falling through).
+fn target_counts(code: &[Op], from: usize, to: usize, tc: &mut [u32]) {
+    let mut sc = Vec::new();
+    for (pc, o) in code.iter().enumerate().take(to).skip(from) {
+        succs(o, pc, &mut sc);
+        for &s in &sc {
+            if s != pc + 1 || o.o == Oc::Sel {
+                if let Some(x) = tc.get_mut(s) {
+                    *x += 1;
+                }
+            }
+        }
+    }
+}
+
+/// `if` with a one-move branch: `jump unless c; A; jump end; move d` becomes
+/// `move d; jump to end unless c; A` (and `jump unless c; move d; jump end;
+/// B` becomes `move d; jump to end if c; B`), where the other branch ends
+/// by writing `d` on all of its paths and does not read it, and nothing
+/// else jumps into the `if`.
+fn hoist_moves(code: &mut [Op]) {
+    let n = code.len();
+    let mut tc = vec![0u32; n + 1];
+    target_counts(code, 0, n, &mut tc);
+    let mut inner = vec![0u32; n + 1];
+    for i in 0..n {
+        let j0 = code[i];
+        let inv = match j0.o {
+            Oc::Jnp => Oc::Jp,
+            Oc::JnpAdd => Oc::JpAdd,
+            Oc::JnpSub => Oc::JpSub,
+            Oc::Jp => Oc::Jnp,
+            Oc::JpAdd => Oc::JnpAdd,
+            Oc::JpSub => Oc::JnpSub,
+            _ => continue,
+        };
+        let els = i + 1 + j0.d as usize;
+        // the jump over the else branch, just before it
+        if els < i + 3 || els >= n || code[els - 1].o != Oc::Jmp {
+            continue;
+        }
+        let end = els + code[els - 1].d as usize;
+        let mv = |k: usize| code[k].o == Oc::Mov;
+        // the branch that is not a move (first, last op), the move's position,
+        // the new conditional jump
+        let (body, m, jo) = if mv(els) && end == els + 1 {
+            ((i + 1, els - 2), els, j0.o)
+        } else if mv(i + 1) && els == i + 3 && end > els && end <= n {
+            ((els, end - 1), i + 1, inv)
+        } else {
+            continue;
+        };
+        let mo = code[m];
+        let d = mo.d;
+        let mut ok = mo.a != d && body.0 <= body.1;
+        reads(&j0, &mut |r| ok &= r != d);
+        // the body: no read of d, the last op writes d, no jump inside leaves it early
+        for k in body.0..=body.1 {
+            let mut o = code[k];
+            reads(&o, &mut |r| ok &= r != d);
+            if let Some(off) = jump_off(&mut o) {
+                ok &= k + 1 + (*off as usize) <= body.1;
+            }
+            ok &= o.o != Oc::Sel && o.o != Oc::Ret;
+        }
+        let last = code[body.1];
+        ok &= writes(&last) == Some(d) && !is_jump(&last) && last.o != Oc::DivChk;
+        if !ok {
+            continue;
+        }
+        // nothing from outside jumps into the region (but the jump to else)
+        target_counts(code, i, end, &mut inner);
+        let outside = (i + 1..end).any(|k| tc[k] != inner[k]);
+        (i..=end).for_each(|k| inner[k] = 0);
+        if outside {
+            continue;
+        }
+        let body_ops: Vec<Op> = code[body.0..=body.1].to_vec();
+        code[i] = mo;
+        code[i + 1] = Op { o: jo, d: body_ops.len() as u16, ..j0 };
+        code[i + 2..i + 2 + body_ops.len()].copy_from_slice(&body_ops);
+        for o in &mut code[i + 2 + body_ops.len()..end] {
+            *o = op(Oc::Nop, 0, 0, 0);
+        }
+        // the new jump goes to `end` like the dropped `Jmp` did
+        (i + 1..end).for_each(|k| tc[k] = 0);
+        target_counts(code, i + 2, end, &mut tc);
+    }
+}
+
+/// Neighbouring arithmetic ops, the first one's result read only by the
+/// second, become one pair op.
+fn pairs(code: &mut [Op]) {
+    let t = targets(code);
+    let nr = read_counts(code);
+    let mut i = 0;
+    while i + 1 < code.len() {
+        let (x, y) = (code[i], code[i + 1]);
+        let td = x.d;
+        if t[i + 1] || nr[td as usize & RMASK] != 1 || y.a == y.b {
+            i += 1;
+            continue;
+        }
+        let left = y.a == td;
+        if !left && y.b != td {
+            i += 1;
+            continue;
+        }
+        let Some(p) = pair(x.o, y.o, left) else {
+            i += 1;
+            continue;
+        };
+        let c = if left { y.b } else { y.a };
+        code[i] = Op { o: p, m: 0xff, l: LibFn::If, bad: false, d: y.d, a: x.a, b: x.b, c };
+        code[i + 1] = op(Oc::Nop, 0, 0, 0);
+        i += 2;
     }
 }
 
@@ -935,7 +1262,50 @@ impl Ctx<'_> {
                         pc += o.d as usize;
                     }
                 }
+                Oc::Jp => {
+                    errno &= o.m;
+                    if R!(a) > 0.0 {
+                        pc += o.d as usize;
+                    }
+                }
+                Oc::JpAdd => {
+                    errno &= o.m;
+                    if R!(a) + R!(b) > 0.0 {
+                        pc += o.d as usize;
+                    }
+                }
+                Oc::JpSub => {
+                    errno &= o.m;
+                    if R!(a) - R!(b) > 0.0 {
+                        pc += o.d as usize;
+                    }
+                }
                 Oc::Jmp => pc += o.d as usize,
+                Oc::Nop => {}
+                Oc::AAL => R!(d) = (R!(a) + R!(b)) + R!(c),
+                Oc::AAR => R!(d) = R!(c) + (R!(a) + R!(b)),
+                Oc::ASL => R!(d) = (R!(a) + R!(b)) - R!(c),
+                Oc::ASR => R!(d) = R!(c) - (R!(a) + R!(b)),
+                Oc::AML => R!(d) = (R!(a) + R!(b)) * R!(c),
+                Oc::AMR => R!(d) = R!(c) * (R!(a) + R!(b)),
+                Oc::ADL => R!(d) = (R!(a) + R!(b)) / R!(c),
+                Oc::ADR => R!(d) = R!(c) / (R!(a) + R!(b)),
+                Oc::SAL => R!(d) = (R!(a) - R!(b)) + R!(c),
+                Oc::SAR => R!(d) = R!(c) + (R!(a) - R!(b)),
+                Oc::SSL => R!(d) = (R!(a) - R!(b)) - R!(c),
+                Oc::SSR => R!(d) = R!(c) - (R!(a) - R!(b)),
+                Oc::SML => R!(d) = (R!(a) - R!(b)) * R!(c),
+                Oc::SMR => R!(d) = R!(c) * (R!(a) - R!(b)),
+                Oc::SDL => R!(d) = (R!(a) - R!(b)) / R!(c),
+                Oc::SDR => R!(d) = R!(c) / (R!(a) - R!(b)),
+                Oc::MAL => R!(d) = (R!(a) * R!(b)) + R!(c),
+                Oc::MAR => R!(d) = R!(c) + (R!(a) * R!(b)),
+                Oc::MSL => R!(d) = (R!(a) * R!(b)) - R!(c),
+                Oc::MSR => R!(d) = R!(c) - (R!(a) * R!(b)),
+                Oc::MML => R!(d) = (R!(a) * R!(b)) * R!(c),
+                Oc::MMR => R!(d) = R!(c) * (R!(a) * R!(b)),
+                Oc::MDL => R!(d) = (R!(a) * R!(b)) / R!(c),
+                Oc::MDR => R!(d) = R!(c) / (R!(a) * R!(b)),
                 Oc::VarChk => {
                     let k = wide(o);
                     let s = self.st.slots[k];
