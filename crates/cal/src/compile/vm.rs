@@ -140,7 +140,10 @@ pub(crate) struct Vm {
 pub(crate) struct Entry {
     root: NodeId,
     pc: u32,
-    loads: (u32, u32),
+    /// channel loads `loads[.0...1]`, then argument loads `loads[.1...2]`
+    loads: (u32, u32, u32),
+    /// the largest `n` of the argument loads
+    maxarg: i32,
 }
 
 /// Register `reg` = channel `n` or `arg(n)` (the latter present and finite,
@@ -720,16 +723,40 @@ pub(crate) fn build(code: &[E], pool: &[NodeId], roots: &[NodeId], depth: &[u32]
         }
         let mut seg = g.out.split_off(start);
         optimise(&mut seg, pure);
+        if !valid(&seg) {
+            continue;
+        }
         g.out.extend(seg);
         let l0 = loads.len() as u32;
         let mut ls: Vec<Load> = g.chans.iter().map(|(&n, &reg)| Load { reg, chan: true, n: n as i32 }).collect();
         ls.extend(g.args.iter().map(|(&n, &reg)| Load { reg, chan: false, n }));
         ls.sort_by_key(|l| (!l.chan, l.n));
+        let nchan = ls.iter().filter(|l| l.chan).count() as u32;
+        let maxarg = ls.iter().filter(|l| !l.chan).map(|l| l.n).max().unwrap_or(0);
         loads.extend(ls);
-        entries.push(Entry { root: r, pc: start as u32, loads: (l0, loads.len() as u32) });
+        entries.push(Entry { root: r, pc: start as u32, loads: (l0, l0 + nchan, loads.len() as u32), maxarg });
     }
     let consts = g.consts.iter().map(|(&b, &r)| (r, f64::from_bits(b))).collect();
     Vm { code: g.out, entries, loads, consts, id: NEXT_ID.fetch_add(1, Ordering::Relaxed) }
+}
+
+/// Whether a root's code `seg` stays inside itself and its register file:
+/// every op's successors are in `seg` (the last op is `Ret`), every register
+/// it reads or writes is below [`NREG`]. `exec` relies on it.
+fn valid(seg: &[Op]) -> bool {
+    let mut sc = Vec::new();
+    let mut ok = seg.last().is_some_and(|o| o.o == Oc::Ret);
+    for (pc, o) in seg.iter().enumerate() {
+        succs(o, pc, &mut sc);
+        ok &= sc.iter().all(|&s| s < seg.len()) && o.o != Oc::Nop;
+        reads(o, &mut |r| ok &= (r as usize) < NREG);
+        ok &= writes(o).is_none_or(|r| (r as usize) < NREG);
+        if o.o == Oc::Sel {
+            // `exec` goes straight to where the table's jumps go
+            ok &= o.b >= 1 && seg.get(pc + 1..=pc + o.b as usize).is_some_and(|t| t.iter().all(|j| j.o == Oc::Jmp));
+        }
+    }
+    ok
 }
 
 /// Successors of the op at `pc` (all jumps go forward).
@@ -1112,25 +1139,28 @@ impl Ctx<'_> {
         self.st.regs_id = 0;
         let env = self.env;
         for l in &vm.loads[e.loads.0 as usize..e.loads.1 as usize] {
-            regs[l.reg as usize] = if l.chan {
-                env.channel(l.n as usize)
-            } else {
-                if self.nargs == usize::MAX {
-                    self.nargs = env.nargs();
+            regs[l.reg as usize & RMASK] = env.channel(l.n as usize);
+        }
+        if e.loads.2 > e.loads.1 {
+            if self.nargs == usize::MAX {
+                self.nargs = env.nargs();
+            }
+            let nargs = self.nargs;
+            // a missing or bad argument: the tree does it exactly
+            let mut bad = e.maxarg > 0 && e.maxarg as usize > nargs;
+            if !bad {
+                for l in &vm.loads[e.loads.1 as usize..e.loads.2 as usize] {
+                    let v = if l.n < 1 { nargs as f64 } else { env.arg(l.n as usize) };
+                    bad |= !v.is_finite() & (l.n >= 1);
+                    regs[l.reg as usize & RMASK] = v;
                 }
-                if l.n < 1 {
-                    self.nargs as f64
-                } else {
-                    let v = if l.n as usize <= self.nargs { env.arg(l.n as usize) } else { f64::NAN };
-                    if !v.is_finite() && (self.checked || l.n as usize > self.nargs) {
-                        // a missing or bad argument: the tree does it exactly
-                        self.st.regs = regs;
-                        self.st.regs_id = vm.id;
-                        return self.ev(&GLOBAL, e.root);
-                    }
-                    v
-                }
-            };
+                bad &= self.checked;
+            }
+            if bad {
+                self.st.regs = regs;
+                self.st.regs_id = vm.id;
+                return self.ev(&GLOBAL, e.root);
+            }
         }
         let v = match <&mut [f64; NREG]>::try_from(&mut regs[..]) {
             Ok(r) => self.exec(&vm.code, e.pc as usize, r),
@@ -1141,19 +1171,24 @@ impl Ctx<'_> {
         v
     }
 
+    /// Run `code` from `pc`, the start of a root's code that [`valid`] accepted.
     fn exec(&mut self, code: &[Op], mut pc: usize, r: &mut [f64; NREG]) -> f64 {
         let checked = self.checked;
         let ep = self.epoch;
         let mut errno = self.errno;
+        let rp = r.as_mut_ptr();
         loop {
-            let o = &code[pc];
+            // SAFETY: a valid root's code only goes to ops of its own, and its
+            // registers are below NREG (see `valid`)
+            let o = unsafe { &*code.as_ptr().add(pc) };
             pc += 1;
             macro_rules! R {
                 ($f:ident) => {
-                    r[o.$f as usize & RMASK]
+                    *rp.add(o.$f as usize)
                 };
             }
-            match o.o {
+            #[allow(unused_unsafe)]
+            unsafe { match o.o {
                 Oc::Ret => {
                     self.errno = errno;
                     return R!(a);
@@ -1331,37 +1366,43 @@ impl Ctx<'_> {
                 Oc::VarRead => R!(d) = self.st.slots[wide(o)].1,
                 Oc::Sel => {
                     errno &= o.m;
-                    pc += self.sel(o, r, &mut errno);
+                    let a1 = R!(a);
+                    let i = lib_fns::c_int(a1 + 0.5) as i64;
+                    if a1 >= -0.5 && i >= 1 && i < o.b as i64 {
+                        // the table's jump `i` (a `Jmp`, see `valid`): where it goes
+                        let t = pc + i as usize;
+                        pc = t + 1 + (*code.as_ptr().add(t)).d as usize;
+                    } else {
+                        // the result (or an error) here, then the table's jump 0
+                        let (v, e) = self.sel_other(a1, o.b as u32);
+                        R!(d) = v;
+                        errno = e.unwrap_or(errno);
+                    }
                 }
                 Oc::Tree => {
                     self.errno = errno;
                     R!(d) = self.tree(o);
                     errno = self.errno;
                 }
-            }
+            } }
         }
     }
 
-    /// `select` on `r[a]` with `b` choices: how far to jump into the table.
+    /// `select(a1, ...)` with `n` choices where `a1` picks none of them:
+    /// the result, the new `errno` (if any).
     #[cold]
     #[inline(never)]
-    fn sel(&mut self, o: &Op, r: &mut [f64; NREG], errno: &mut u8) -> usize {
-        let n = o.b as u32;
-        let a1 = r[o.a as usize & RMASK];
+    fn sel_other(&mut self, a1: f64, n: u32) -> (f64, Option<u8>) {
         let i = lib_fns::c_int(a1 + 0.5) as i64;
-        let d = o.d as usize & RMASK;
         if a1 < -0.5 || a1.is_nan() || i >= n as i64 {
-            *errno = EDOM;
-            r[d] = 0.0;
+            (0.0, Some(EDOM))
         } else if i < 0 {
             self.set_fatal("Bad call to argument!");
-            r[d] = 0.0;
-        } else if i == 0 {
-            r[d] = (n - 1) as f64;
+            (0.0, None)
         } else {
-            return i as usize;
+            // i == 0: the number of choices
+            (((n - 1) as f64), None)
         }
-        0
     }
 
     #[cold]
