@@ -1113,14 +1113,21 @@ fn pairs(code: &mut [Op]) {
 
 #[inline(always)]
 fn lib_end(errno: &mut u8, checked: bool, v: f64) -> f64 {
-    if *errno == 0 && checked && !v.is_finite() {
-        *errno = if v.is_nan() { EDOM } else { ERANGE };
+    if v.is_finite() & (*errno == 0) {
+        return v;
     }
-    if *errno != 0 {
-        0.0
-    } else {
-        v
+    let (v, e) = lib_end_slow(*errno, checked, v);
+    *errno = e;
+    v
+}
+
+#[cold]
+#[inline(never)]
+fn lib_end_slow(mut errno: u8, checked: bool, v: f64) -> (f64, u8) {
+    if errno == 0 && checked && !v.is_finite() {
+        errno = if v.is_nan() { EDOM } else { ERANGE };
     }
+    (if errno != 0 { 0.0 } else { v }, errno)
 }
 
 impl Ctx<'_> {
@@ -1172,7 +1179,9 @@ impl Ctx<'_> {
     }
 
     /// Run `code` from `pc`, the start of a root's code that [`valid`] accepted.
-    fn exec(&mut self, code: &[Op], mut pc: usize, r: &mut [f64; NREG]) -> f64 {
+    fn exec(&mut self, code: &[Op], pc: usize, r: &mut [f64; NREG]) -> f64 {
+        let Some(start) = code.get(pc) else { return 0.0 };
+        let mut pc: *const Op = start;
         let checked = self.checked;
         let ep = self.epoch;
         let mut errno = self.errno;
@@ -1180,8 +1189,8 @@ impl Ctx<'_> {
         loop {
             // SAFETY: a valid root's code only goes to ops of its own, and its
             // registers are below NREG (see `valid`)
-            let o = unsafe { &*code.as_ptr().add(pc) };
-            pc += 1;
+            let o = unsafe { &*pc };
+            pc = unsafe { pc.add(1) };
             macro_rules! R {
                 ($f:ident) => {
                     *rp.add(o.$f as usize)
@@ -1221,7 +1230,7 @@ impl Ctx<'_> {
                     if den == 0.0 || den.is_nan() {
                         errno = ERANGE;
                         R!(d) = den;
-                        pc += o.a as usize;
+                        pc = pc.add(o.a as usize);
                     }
                 }
                 Oc::DivNC => R!(d) = R!(a) / R!(b),
@@ -1280,42 +1289,42 @@ impl Ctx<'_> {
                     errno &= o.m;
                     if R!(a) > 0.0 {
                     } else {
-                        pc += o.d as usize;
+                        pc = pc.add(o.d as usize);
                     }
                 }
                 Oc::JnpAdd => {
                     errno &= o.m;
                     if R!(a) + R!(b) > 0.0 {
                     } else {
-                        pc += o.d as usize;
+                        pc = pc.add(o.d as usize);
                     }
                 }
                 Oc::JnpSub => {
                     errno &= o.m;
                     if R!(a) - R!(b) > 0.0 {
                     } else {
-                        pc += o.d as usize;
+                        pc = pc.add(o.d as usize);
                     }
                 }
                 Oc::Jp => {
                     errno &= o.m;
                     if R!(a) > 0.0 {
-                        pc += o.d as usize;
+                        pc = pc.add(o.d as usize);
                     }
                 }
                 Oc::JpAdd => {
                     errno &= o.m;
                     if R!(a) + R!(b) > 0.0 {
-                        pc += o.d as usize;
+                        pc = pc.add(o.d as usize);
                     }
                 }
                 Oc::JpSub => {
                     errno &= o.m;
                     if R!(a) - R!(b) > 0.0 {
-                        pc += o.d as usize;
+                        pc = pc.add(o.d as usize);
                     }
                 }
-                Oc::Jmp => pc += o.d as usize,
+                Oc::Jmp => pc = pc.add(o.d as usize),
                 Oc::Nop => {}
                 Oc::AAL => R!(d) = (R!(a) + R!(b)) + R!(c),
                 Oc::AAR => R!(d) = R!(c) + (R!(a) + R!(b)),
@@ -1346,7 +1355,7 @@ impl Ctx<'_> {
                     let s = self.st.slots[k];
                     if s.0 == ep {
                         R!(d) = s.1;
-                        pc += o.b as usize;
+                        pc = pc.add(o.b as usize);
                     } else {
                         self.st.slots[k].0 = ep;
                     }
@@ -1355,7 +1364,7 @@ impl Ctx<'_> {
                     let s = self.st.slots[wide(o)];
                     if s.0 == ep {
                         R!(d) = s.1;
-                        pc += o.b as usize;
+                        pc = pc.add(o.b as usize);
                     }
                 }
                 Oc::VarEnd | Oc::LocEnd => {
@@ -1370,8 +1379,8 @@ impl Ctx<'_> {
                     let i = lib_fns::c_int(a1 + 0.5) as i64;
                     if a1 >= -0.5 && i >= 1 && i < o.b as i64 {
                         // the table's jump `i` (a `Jmp`, see `valid`): where it goes
-                        let t = pc + i as usize;
-                        pc = t + 1 + (*code.as_ptr().add(t)).d as usize;
+                        let t = pc.add(i as usize);
+                        pc = t.add(1 + (*t).d as usize);
                     } else {
                         // the result (or an error) here, then the table's jump 0
                         let (v, e) = self.sel_other(a1, o.b as u32);
