@@ -182,3 +182,20 @@ fn optimised_eval_matches_reference() {
     }
     assert!(checked > 5000, "{checked}");
 }
+
+/// A condition `x + k` fused into its jump is not computed any more: a later
+/// equal `x + k` must not reuse its register (found by the random test above
+/// with more cases).
+#[test]
+fn fused_condition_not_reused() {
+    let mut l = lib();
+    l.define("f2(x,y) = ((.5*A4)+2); A4=arg(4); fr(n) = if(n-1, fr(n-1)*2+1, 4);", "test").unwrap();
+    let x = l.compile("if(f2(1,Dy),(if(f2(1,6.41),fr(1.91),(1/8.72))*2),3)", None).unwrap();
+    let mut p = (*x.prog).clone();
+    p.set_code(false);
+    let y = Expr { prog: std::sync::Arc::new(p), root: x.root };
+    let env = SimpleEnv { chans: vec![0.5; 8], args: vec![1.0, 2.0, 3.0, 4.0] };
+    let (a, b) = (l.eval(&x, &env).unwrap(), l.eval(&y, &env).unwrap());
+    assert_eq!(a.to_bits(), b.to_bits(), "{a} {b}");
+    assert_eq!(a, 18.0);
+}

@@ -199,7 +199,7 @@ fn is_jump(x: &Op) -> bool {
 /// Ops that start with `errno &= m`.
 fn has_mask(o: Oc) -> bool {
     use Oc::*;
-    matches!(o, Pow | Sqrt | Exp | Sin | Cos | Acos | Un | Wrap | AcosBound | Bound | Sel | Jnp | JnpAdd | JnpSub | Jp | JpAdd | JpSub)
+    matches!(o, Pow | Sqrt | Exp | Sin | Cos | Acos | Un | Wrap | AcosBound | Bound | Sel | Jnp | JnpAdd | JnpSub | Jp | JpAdd | JpSub | Ret | Div | DivChk)
 }
 fn is_pair(o: Oc) -> bool {
     (Oc::AAL as u8..=Oc::MDR as u8).contains(&(o as u8))
@@ -546,6 +546,8 @@ impl Gen<'_> {
                 if let Some(last) = self.out.last().copied() {
                     if last.d as u32 == rc && matches!(last.o, Oc::Add | Oc::Sub) && self.out.len() > p + 1 && !self.consts.values().any(|&r| r == rc) {
                         self.out.pop();
+                        // rc is not computed now: nothing may reuse it
+                        self.dom.ops.retain(|_, r| *r != rc);
                         j = op(if last.o == Oc::Add { Oc::JnpAdd } else { Oc::JnpSub }, 0, last.a as u32, last.b as u32);
                     }
                 }
@@ -832,6 +834,68 @@ fn optimise(code: &mut Vec<Op>, pure: bool) {
     compact(code);
     pairs(code);
     compact(code);
+    tail_copies(code);
+    sink_clears(code);
+    compact(code);
+}
+
+/// Longest straight tail (up to its `Ret`) copied in place of a jump to it.
+const MAX_TAIL: usize = 8;
+
+/// A `Jmp` (not a `select` table entry) to a short straight tail that ends
+/// the root is replaced by a copy of the tail.
+fn tail_copies(code: &mut Vec<Op>) {
+    let n = code.len();
+    // per position: length of the straight tail from there (0: none)
+    let mut tail = vec![0usize; n + 1];
+    for pc in (0..n).rev() {
+        let o = &code[pc];
+        tail[pc] = if o.o == Oc::Ret {
+            1
+        } else if !is_jump(o) && tail[pc + 1] > 0 && tail[pc + 1] < MAX_TAIL {
+            tail[pc + 1] + 1
+        } else {
+            0
+        };
+    }
+    let mut table = vec![false; n];
+    for (pc, o) in code.iter().enumerate() {
+        if o.o == Oc::Sel {
+            table.iter_mut().skip(pc + 1).take(o.b as usize).for_each(|t| *t = true);
+        }
+    }
+    let copy = |pc: usize| {
+        let o = &code[pc];
+        let t = pc + 1 + o.d as usize;
+        (o.o == Oc::Jmp && !table[pc] && t < n && tail[t] > 0).then_some(t)
+    };
+    if (0..n).all(|pc| copy(pc).is_none()) {
+        return;
+    }
+    let mut newpos = vec![0usize; n + 1];
+    let mut k = 0;
+    for pc in 0..n {
+        newpos[pc] = k;
+        k += copy(pc).map_or(1, |t| tail[t]);
+    }
+    newpos[n] = k;
+    let mut out = Vec::with_capacity(k);
+    for pc in 0..n {
+        if let Some(t) = copy(pc) {
+            out.extend_from_slice(&code[t..t + tail[t]]);
+            continue;
+        }
+        let mut o = code[pc];
+        if let Some(off) = jump_off(&mut o) {
+            let to = newpos[(pc + 1 + *off as usize).min(n)] - newpos[pc] - 1;
+            if to > 0xffff {
+                return;
+            }
+            *off = to as u16;
+        }
+        out.push(o);
+    }
+    *code = out;
 }
 
 /// In a pure root: per cache, whether it is set at each of its ops is known
@@ -920,6 +984,31 @@ fn static_caches(code: &mut [Op]) {
             Oc::VarArgK if reached[pc] && !set => op(Oc::ClrE, 0, 0, 0),
             _ => op(Oc::Nop, 0, 0, 0),
         };
+    }
+    // the other caches: a store no later op on any path looks at is a move
+    // (backwards: caches whose stored value may be read later)
+    let mut live = vec![0u64; (n + 1) * nw];
+    let mut out = vec![0u64; nw];
+    for pc in (0..n).rev() {
+        let o = code[pc];
+        succs(&o, pc, &mut sc);
+        out.iter_mut().for_each(|w| *w = 0);
+        for &s in &sc {
+            let s = s.min(n);
+            out.iter_mut().zip(&live[s * nw..(s + 1) * nw]).for_each(|(a, b)| *a |= b);
+        }
+        if let Some(c) = key(&o) {
+            let k = ids[&c];
+            let (w, b) = (k / 64, 1u64 << (k % 64));
+            match o.o {
+                Oc::VarEnd | Oc::LocEnd if !ok[k] && !self_ref.contains(&c) && out[w] & b == 0 => {
+                    code[pc] = if o.d != o.b { op(Oc::Mov, o.d as u32, o.b as u32, 0) } else { op(Oc::Nop, 0, 0, 0) };
+                }
+                Oc::VarEnd | Oc::LocEnd => out[w] &= !b,
+                _ => out[w] |= b,
+            }
+        }
+        live[pc * nw..(pc + 1) * nw].copy_from_slice(&out);
     }
 }
 
@@ -1199,7 +1288,7 @@ impl Ctx<'_> {
             #[allow(unused_unsafe)]
             unsafe { match o.o {
                 Oc::Ret => {
-                    self.errno = errno;
+                    self.errno = errno & o.m;
                     return R!(a);
                 }
                 Oc::VarArgK => {
@@ -1217,6 +1306,7 @@ impl Ctx<'_> {
                 Oc::Sub => R!(d) = R!(a) - R!(b),
                 Oc::Mul => R!(d) = R!(a) * R!(b),
                 Oc::Div => {
+                    errno &= o.m;
                     let den = R!(b);
                     R!(d) = if den == 0.0 || den.is_nan() {
                         errno = ERANGE;
@@ -1226,6 +1316,7 @@ impl Ctx<'_> {
                     };
                 }
                 Oc::DivChk => {
+                    errno &= o.m;
                     let den = R!(b);
                     if den == 0.0 || den.is_nan() {
                         errno = ERANGE;
