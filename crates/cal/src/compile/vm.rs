@@ -140,8 +140,9 @@ pub(crate) struct Vm {
 pub(crate) struct Entry {
     root: NodeId,
     pc: u32,
-    /// channel loads `loads[.0...1]`, then argument loads `loads[.1...2]`
-    loads: (u32, u32, u32),
+    /// channel loads `loads[.0...1]`, then `arg(0)` loads `loads[.1...2]`,
+    /// then argument loads `loads[.2...3]`
+    loads: (u32, u32, u32, u32),
     /// the largest `n` of the argument loads
     maxarg: i32,
 }
@@ -734,9 +735,10 @@ pub(crate) fn build(code: &[E], pool: &[NodeId], roots: &[NodeId], depth: &[u32]
         ls.extend(g.args.iter().map(|(&n, &reg)| Load { reg, chan: false, n }));
         ls.sort_by_key(|l| (!l.chan, l.n));
         let nchan = ls.iter().filter(|l| l.chan).count() as u32;
+        let narg0 = ls.iter().filter(|l| !l.chan && l.n < 1).count() as u32;
         let maxarg = ls.iter().filter(|l| !l.chan).map(|l| l.n).max().unwrap_or(0);
         loads.extend(ls);
-        entries.push(Entry { root: r, pc: start as u32, loads: (l0, l0 + nchan, loads.len() as u32), maxarg });
+        entries.push(Entry { root: r, pc: start as u32, loads: (l0, l0 + nchan, l0 + nchan + narg0, loads.len() as u32), maxarg });
     }
     let consts = g.consts.iter().map(|(&b, &r)| (r, f64::from_bits(b))).collect();
     Vm { code: g.out, entries, loads, consts, id: NEXT_ID.fetch_add(1, Ordering::Relaxed) }
@@ -829,6 +831,7 @@ fn optimise(code: &mut Vec<Op>, pure: bool) {
     sink_clears(code);
     compact(code);
     neg_jumps(code);
+    div_checks(code);
     compact(code);
     hoist_moves(code);
     compact(code);
@@ -1096,6 +1099,19 @@ fn target_counts(code: &[Op], from: usize, to: usize, tc: &mut [u32]) {
     }
 }
 
+/// A denominator check that skips only the division after it (the
+/// numerator's code went away): one checked division.
+fn div_checks(code: &mut [Op]) {
+    let t = targets(code);
+    for i in 0..code.len().saturating_sub(1) {
+        let (x, y) = (code[i], code[i + 1]);
+        if x.o == Oc::DivChk && x.a == 1 && y.o == Oc::DivNC && y.d == x.d && y.b == x.b && !t[i + 1] {
+            code[i] = Op { o: Oc::Div, a: y.a, ..x };
+            code[i + 1].o = Oc::Nop;
+        }
+    }
+}
+
 /// `if` with a one-move branch: `jump unless c; A; jump end; move d` becomes
 /// `move d; jump to end unless c; A` (and `jump unless c; move d; jump end;
 /// B` becomes `move d; jump to end if c; B`), where the other branch ends
@@ -1237,20 +1253,24 @@ impl Ctx<'_> {
         for l in &vm.loads[e.loads.0 as usize..e.loads.1 as usize] {
             regs[l.reg as usize & RMASK] = env.channel(l.n as usize);
         }
-        if e.loads.2 > e.loads.1 {
+        if e.loads.3 > e.loads.1 {
             if self.nargs == usize::MAX {
                 self.nargs = env.nargs();
             }
             let nargs = self.nargs;
+            for l in &vm.loads[e.loads.1 as usize..e.loads.2 as usize] {
+                regs[l.reg as usize & RMASK] = nargs as f64;
+            }
             // a missing or bad argument: the tree does it exactly
             let mut bad = e.maxarg > 0 && e.maxarg as usize > nargs;
             if !bad {
-                for l in &vm.loads[e.loads.1 as usize..e.loads.2 as usize] {
-                    let v = if l.n < 1 { nargs as f64 } else { env.arg(l.n as usize) };
-                    bad |= !v.is_finite() & (l.n >= 1);
+                let mut fin = true;
+                for l in &vm.loads[e.loads.2 as usize..e.loads.3 as usize] {
+                    let v = env.arg(l.n as usize);
+                    fin &= v.is_finite();
                     regs[l.reg as usize & RMASK] = v;
                 }
-                bad &= self.checked;
+                bad = !fin & self.checked;
             }
             if bad {
                 self.st.regs = regs;
