@@ -199,3 +199,19 @@ fn fused_condition_not_reused() {
     assert_eq!(a.to_bits(), b.to_bits(), "{a} {b}");
     assert_eq!(a, 18.0);
 }
+
+/// A variable first computed in a division's numerator, which a zero
+/// denominator skips, is not known to be computed after the division.
+#[test]
+fn numerator_skipped_by_zero_denominator() {
+    let mut l = lib();
+    l.define("v = Dx*3 + Dy; A1 = arg(1);", "test").unwrap();
+    let x = l.compile("(v/Dz)^Dx + (v + A1)", None).unwrap();
+    let mut p = (*x.prog).clone();
+    p.set_code(false);
+    let y = Expr { prog: std::sync::Arc::new(p), root: x.root };
+    let env = SimpleEnv { chans: vec![1.0, 2.0, 0.0], args: vec![1.0] };
+    let (a, b) = (l.eval(&x, &env).unwrap(), l.eval(&y, &env).unwrap());
+    assert_eq!(a.to_bits(), b.to_bits(), "{a} {b}");
+    assert_eq!(a, 6.0);
+}

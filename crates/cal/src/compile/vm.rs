@@ -80,6 +80,13 @@ pub(crate) enum Oc {
     JpSub,
     /// jump `d` ops
     Jmp,
+    /// `r[e] = r[c]`, then as `Jnp`, `JnpAdd`, ... (a hoisted `if` branch)
+    MJnp,
+    MJnpAdd,
+    MJnpSub,
+    MJp,
+    MJpAdd,
+    MJpSub,
     /// global cache `a`: hit: `r[d]` = value, skip `b` ops; miss: mark
     VarChk,
     /// `r[d] = r[b]`, stored in global cache `a`
@@ -117,6 +124,8 @@ pub(crate) struct Op {
     a: u16,
     b: u16,
     c: u16,
+    /// second destination (`MJ..` ops)
+    e: u16,
 }
 
 /// Registers of a program's linear code (constants, loads and temporaries).
@@ -167,7 +176,7 @@ static NEXT_ID: AtomicU64 = AtomicU64::new(1);
 
 fn op(o: Oc, d: u32, a: u32, b: u32) -> Op {
     let bad = d > 0xffff || b > 0xffff;
-    Op { o, m: 0xff, l: LibFn::If, bad, d: d as u16, a: a as u16, b: b as u16, c: (a >> 16) as u16 }
+    Op { o, m: 0xff, l: LibFn::If, bad, d: d as u16, a: a as u16, b: b as u16, c: (a >> 16) as u16, e: 0 }
 }
 /// `a | c << 16` of an op (slot or node id).
 #[inline(always)]
@@ -180,7 +189,7 @@ fn transparent(x: &Op) -> bool {
     use Oc::*;
     match x.o {
         Mov | Neg | Add | Sub | Mul | DivNC | Jmp | VarChk | VarEnd | VarRead | LocChk | LocEnd | Nop => true,
-        Jnp | JnpAdd | JnpSub | Jp | JpAdd | JpSub => x.m == 0xff,
+        Jnp | JnpAdd | JnpSub | Jp | JpAdd | JpSub | MJnp | MJnpAdd | MJnpSub | MJp | MJpAdd | MJpSub => x.m == 0xff,
         _ if is_pair(x.o) => true,
         _ => false,
     }
@@ -195,12 +204,15 @@ fn resets_first(x: &Op) -> bool {
     }
 }
 fn is_jump(x: &Op) -> bool {
-    matches!(x.o, Oc::DivChk | Oc::Jnp | Oc::JnpAdd | Oc::JnpSub | Oc::Jp | Oc::JpAdd | Oc::JpSub | Oc::Jmp | Oc::VarChk | Oc::LocChk | Oc::Sel)
+    matches!(x.o, Oc::DivChk | Oc::Jnp | Oc::JnpAdd | Oc::JnpSub | Oc::Jp | Oc::JpAdd | Oc::JpSub | Oc::Jmp | Oc::VarChk | Oc::LocChk | Oc::Sel) || is_mj(x.o)
 }
 /// Ops that start with `errno &= m`.
 fn has_mask(o: Oc) -> bool {
     use Oc::*;
-    matches!(o, Pow | Sqrt | Exp | Sin | Cos | Acos | Un | Wrap | AcosBound | Bound | Sel | Jnp | JnpAdd | JnpSub | Jp | JpAdd | JpSub | Ret | Div | DivChk)
+    matches!(o, Pow | Sqrt | Exp | Sin | Cos | Acos | Un | Wrap | AcosBound | Bound | Sel | Jnp | JnpAdd | JnpSub | Jp | JpAdd | JpSub | Ret | Div | DivChk) || is_mj(o)
+}
+fn is_mj(o: Oc) -> bool {
+    matches!(o, Oc::MJnp | Oc::MJnpAdd | Oc::MJnpSub | Oc::MJp | Oc::MJpAdd | Oc::MJpSub)
 }
 fn is_pair(o: Oc) -> bool {
     (Oc::AAL as u8..=Oc::MDR as u8).contains(&(o as u8))
@@ -241,6 +253,15 @@ fn reads(x: &Op, f: &mut impl FnMut(u16)) {
             f(x.c)
         }
         ClrE | Jmp | VarChk | LocChk | VarRead | Tree | Nop => {}
+        MJnp | MJp => {
+            f(x.c);
+            f(x.a)
+        }
+        MJnpAdd | MJnpSub | MJpAdd | MJpSub => {
+            f(x.c);
+            f(x.a);
+            f(x.b)
+        }
         _ => {
             // pairs
             f(x.a);
@@ -254,6 +275,7 @@ fn writes(x: &Op) -> Option<u16> {
     use Oc::*;
     match x.o {
         Ret | VarArgK | ClrE | Jnp | JnpAdd | JnpSub | Jp | JpAdd | JpSub | Jmp | Nop => None,
+        MJnp | MJnpAdd | MJnpSub | MJp | MJpAdd | MJpSub => Some(x.e),
         _ => Some(x.d),
     }
 }
@@ -261,7 +283,7 @@ fn writes(x: &Op) -> Option<u16> {
 fn jump_off(x: &mut Op) -> Option<&mut u16> {
     use Oc::*;
     match x.o {
-        Jmp | Jnp | JnpAdd | JnpSub | Jp | JpAdd | JpSub => Some(&mut x.d),
+        Jmp | Jnp | JnpAdd | JnpSub | Jp | JpAdd | JpSub | MJnp | MJnpAdd | MJnpSub | MJp | MJpAdd | MJpSub => Some(&mut x.d),
         DivChk => Some(&mut x.a),
         VarChk | LocChk => Some(&mut x.b),
         _ => None,
@@ -460,10 +482,14 @@ impl Gen<'_> {
                 let rb = self.emit(b, None);
                 let d = self.dst(want);
                 let p = self.push(op(Oc::DivChk, d, 0, rb));
+                // the numerator's code is skipped by a zero denominator:
+                // what it computes is not known afterwards
+                let saved = self.dom.clone();
                 let ra = self.emit(a, None);
                 if self.out.len() == p + 1 {
                     self.out[p] = op(Oc::Div, d, ra, rb);
                 } else {
+                    self.dom = saved;
                     // a zero denominator skips the numerator and the division
                     self.push(op(Oc::DivNC, d, ra, rb));
                     self.patch(p, b'a');
@@ -771,6 +797,7 @@ fn succs(o: &Op, pc: usize, out: &mut Vec<usize>) {
         Oc::Ret => {}
         Oc::Jmp => out.push(n + o.d as usize),
         Oc::Jnp | Oc::JnpAdd | Oc::JnpSub | Oc::Jp | Oc::JpAdd | Oc::JpSub => out.extend([n, n + o.d as usize]),
+        _ if is_mj(o.o) => out.extend([n, n + o.d as usize]),
         Oc::DivChk => out.extend([n, n + o.a as usize]),
         Oc::VarChk | Oc::LocChk => out.extend([n, n + o.b as usize]),
         Oc::Sel => out.extend((0..o.b as usize).map(|i| n + i)),
@@ -1074,7 +1101,7 @@ fn neg_jumps(code: &mut [Op]) {
     let nr = read_counts(code);
     for i in 0..code.len().saturating_sub(1) {
         let (x, j) = (code[i], code[i + 1]);
-        if x.o != Oc::Neg || t[i + 1] || nr[x.d as usize & RMASK] != 1 || !matches!(j.o, Oc::JnpAdd | Oc::JpAdd) || j.a == j.b {
+        if x.o != Oc::Neg || t[i + 1] || nr[x.d as usize & RMASK] != 1 || !matches!(j.o, Oc::JnpAdd | Oc::JpAdd) || j.a == j.b || (j.a != x.d && j.b != x.d) {
             continue;
         }
         let y = if j.a == x.d { j.b } else { j.a };
@@ -1175,8 +1202,16 @@ fn hoist_moves(code: &mut [Op]) {
             continue;
         }
         let body_ops: Vec<Op> = code[body.0..=body.1].to_vec();
-        code[i] = mo;
-        code[i + 1] = Op { o: jo, d: body_ops.len() as u16, ..j0 };
+        let mj = match jo {
+            Oc::Jnp => Oc::MJnp,
+            Oc::JnpAdd => Oc::MJnpAdd,
+            Oc::JnpSub => Oc::MJnpSub,
+            Oc::Jp => Oc::MJp,
+            Oc::JpAdd => Oc::MJpAdd,
+            _ => Oc::MJpSub,
+        };
+        code[i] = op(Oc::Nop, 0, 0, 0);
+        code[i + 1] = Op { o: mj, d: body_ops.len() as u16, c: mo.a, e: d, ..j0 };
         code[i + 2..i + 2 + body_ops.len()].copy_from_slice(&body_ops);
         for o in &mut code[i + 2 + body_ops.len()..end] {
             *o = op(Oc::Nop, 0, 0, 0);
@@ -1210,7 +1245,7 @@ fn pairs(code: &mut [Op]) {
             continue;
         };
         let c = if left { y.b } else { y.a };
-        code[i] = Op { o: p, m: 0xff, l: LibFn::If, bad: false, d: y.d, a: x.a, b: x.b, c };
+        code[i] = Op { o: p, m: 0xff, l: LibFn::If, bad: false, d: y.d, a: x.a, b: x.b, c, e: 0 };
         code[i + 1] = op(Oc::Nop, 0, 0, 0);
         i += 2;
     }
@@ -1436,6 +1471,51 @@ impl Ctx<'_> {
                     }
                 }
                 Oc::Jmp => pc = pc.add(o.d as usize),
+                Oc::MJnp => {
+                    R!(e) = R!(c);
+                    errno &= o.m;
+                    if R!(a) > 0.0 {
+                    } else {
+                        pc = pc.add(o.d as usize);
+                    }
+                }
+                Oc::MJnpAdd => {
+                    R!(e) = R!(c);
+                    errno &= o.m;
+                    if R!(a) + R!(b) > 0.0 {
+                    } else {
+                        pc = pc.add(o.d as usize);
+                    }
+                }
+                Oc::MJnpSub => {
+                    R!(e) = R!(c);
+                    errno &= o.m;
+                    if R!(a) - R!(b) > 0.0 {
+                    } else {
+                        pc = pc.add(o.d as usize);
+                    }
+                }
+                Oc::MJp => {
+                    R!(e) = R!(c);
+                    errno &= o.m;
+                    if R!(a) > 0.0 {
+                        pc = pc.add(o.d as usize);
+                    }
+                }
+                Oc::MJpAdd => {
+                    R!(e) = R!(c);
+                    errno &= o.m;
+                    if R!(a) + R!(b) > 0.0 {
+                        pc = pc.add(o.d as usize);
+                    }
+                }
+                Oc::MJpSub => {
+                    R!(e) = R!(c);
+                    errno &= o.m;
+                    if R!(a) - R!(b) > 0.0 {
+                        pc = pc.add(o.d as usize);
+                    }
+                }
                 Oc::Nop => {}
                 Oc::AAL => R!(d) = (R!(a) + R!(b)) + R!(c),
                 Oc::AAR => R!(d) = R!(c) + (R!(a) + R!(b)),
