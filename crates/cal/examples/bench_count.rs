@@ -1,6 +1,6 @@
 //! `valgrind --tool=callgrind target/release/examples/bench_count [N [CASE [hand]]]`: N evaluations
 //! (default 20000) of each of bench.rs's three sky cases (or only `clear`, `inter`
-//! or `perez`: second argument), for repeatable
+//! or `perez`: second argument; `dx`: only the expression `Dx`), for repeatable
 //! instruction counts of the evaluator (`CalLibrary::eval` per case is in
 //! `run_case`; `hand` runs bench.rs's hand-written formulas instead). Also usable
 //! with `perf stat -e cycles:u` (user cycles, less sensitive to other load).
@@ -109,6 +109,13 @@ fn main() {
     let sky = lib.compile("skybr", Some(Path::new("skybright.cal"))).unwrap();
     let perez = lib.compile("skybright", Some(Path::new("perezlum.cal"))).unwrap();
     let use_hand = std::env::args().nth(3).is_some_and(|a| a == "hand");
+    if only.as_deref() == Some("dx") {
+        // the per-call fixed cost: bench.rs's `Dx` row
+        let e = lib.compile("Dx", None).unwrap();
+        let mut env = RayEnv { d: [0.0; 3], args: [1.0; 10], n: 10 };
+        println!("dx {}", run_case(&lib, &e, &mut env, n, None));
+        return;
+    }
     let cases: [(&str, &candela_cal::Expr, [f64; 10], usize, Hand); 3] = [
         ("clear", &sky, [1., 20., 0.2, 1.5, 0.3, 0.3, 0.905, 0., 0., 0.], 7, skybr_hand),
         ("inter", &sky, [4., 20., 0.2, 1.5, 0.3, 0.3, 0.905, 0., 0., 0.], 7, skybr_hand),

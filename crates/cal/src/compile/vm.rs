@@ -105,10 +105,10 @@ pub(crate) enum Oc {
     Nop,
     // Pairs of arithmetic ops (the first one's result `t` read only by the
     // second): `t = r[a] x r[b]`, then `r[d] = t y r[c]` (`..L`) or
-    // `r[d] = r[c] y t` (`..R`); A/S/M/D = + - * / (no division first).
-    AAL, AAR, ASL, ASR, AML, AMR, ADL, ADR,
-    SAL, SAR, SSL, SSR, SML, SMR, SDL, SDR,
-    MAL, MAR, MSL, MSR, MML, MMR, MDL, MDR,
+    // `r[d] = r[c] y t` (`..R`); x, y named Add Sub Mul Div (no division first).
+    AddAddL, AddAddR, AddSubL, AddSubR, AddMulL, AddMulR, AddDivL, AddDivR,
+    SubAddL, SubAddR, SubSubL, SubSubR, SubMulL, SubMulR, SubDivL, SubDivR,
+    MulAddL, MulAddR, MulSubL, MulSubR, MulMulL, MulMulR, MulDivL, MulDivR,
 }
 
 /// One operation: opcode, errno mask (`errno &= m` first: 0 resets), library
@@ -215,13 +215,13 @@ fn is_mj(o: Oc) -> bool {
     matches!(o, Oc::MJnp | Oc::MJnpAdd | Oc::MJnpSub | Oc::MJp | Oc::MJpAdd | Oc::MJpSub)
 }
 fn is_pair(o: Oc) -> bool {
-    (Oc::AAL as u8..=Oc::MDR as u8).contains(&(o as u8))
+    (Oc::AddAddL as u8..=Oc::MulDivR as u8).contains(&(o as u8))
 }
 /// The pair op for `t = a x b` (`x`: Add, Sub or Mul) followed by `t y c`
 /// (`left`) or `c y t` (`y`: Add, Sub, Mul or DivNC).
 fn pair(x: Oc, y: Oc, left: bool) -> Option<Oc> {
     use Oc::*;
-    const T: [Oc; 24] = [AAL, AAR, ASL, ASR, AML, AMR, ADL, ADR, SAL, SAR, SSL, SSR, SML, SMR, SDL, SDR, MAL, MAR, MSL, MSR, MML, MMR, MDL, MDR];
+    const T: [Oc; 24] = [AddAddL, AddAddR, AddSubL, AddSubR, AddMulL, AddMulR, AddDivL, AddDivR, SubAddL, SubAddR, SubSubL, SubSubR, SubMulL, SubMulR, SubDivL, SubDivR, MulAddL, MulAddR, MulSubL, MulSubR, MulMulL, MulMulR, MulDivL, MulDivR];
     let i = match x {
         Add => 0,
         Sub => 1,
@@ -904,8 +904,8 @@ fn tail_copies(code: &mut Vec<Op>) {
     }
     let mut newpos = vec![0usize; n + 1];
     let mut k = 0;
-    for pc in 0..n {
-        newpos[pc] = k;
+    for (pc, p) in newpos.iter_mut().enumerate().take(n) {
+        *p = k;
         k += copy(pc).map_or(1, |t| tail[t]);
     }
     newpos[n] = k;
@@ -1181,8 +1181,8 @@ fn hoist_moves(code: &mut [Op]) {
         let mut ok = mo.a != d && body.0 <= body.1;
         reads(&j0, &mut |r| ok &= r != d);
         // the body: no read of d, the last op writes d, no jump inside leaves it early
-        for k in body.0..=body.1 {
-            let mut o = code[k];
+        for (k, &o) in code.iter().enumerate().take(body.1 + 1).skip(body.0) {
+            let mut o = o;
             reads(&o, &mut |r| ok &= r != d);
             if let Some(off) = jump_off(&mut o) {
                 ok &= k + 1 + (*off as usize) <= body.1;
@@ -1517,30 +1517,30 @@ impl Ctx<'_> {
                     }
                 }
                 Oc::Nop => {}
-                Oc::AAL => R!(d) = (R!(a) + R!(b)) + R!(c),
-                Oc::AAR => R!(d) = R!(c) + (R!(a) + R!(b)),
-                Oc::ASL => R!(d) = (R!(a) + R!(b)) - R!(c),
-                Oc::ASR => R!(d) = R!(c) - (R!(a) + R!(b)),
-                Oc::AML => R!(d) = (R!(a) + R!(b)) * R!(c),
-                Oc::AMR => R!(d) = R!(c) * (R!(a) + R!(b)),
-                Oc::ADL => R!(d) = (R!(a) + R!(b)) / R!(c),
-                Oc::ADR => R!(d) = R!(c) / (R!(a) + R!(b)),
-                Oc::SAL => R!(d) = (R!(a) - R!(b)) + R!(c),
-                Oc::SAR => R!(d) = R!(c) + (R!(a) - R!(b)),
-                Oc::SSL => R!(d) = (R!(a) - R!(b)) - R!(c),
-                Oc::SSR => R!(d) = R!(c) - (R!(a) - R!(b)),
-                Oc::SML => R!(d) = (R!(a) - R!(b)) * R!(c),
-                Oc::SMR => R!(d) = R!(c) * (R!(a) - R!(b)),
-                Oc::SDL => R!(d) = (R!(a) - R!(b)) / R!(c),
-                Oc::SDR => R!(d) = R!(c) / (R!(a) - R!(b)),
-                Oc::MAL => R!(d) = (R!(a) * R!(b)) + R!(c),
-                Oc::MAR => R!(d) = R!(c) + (R!(a) * R!(b)),
-                Oc::MSL => R!(d) = (R!(a) * R!(b)) - R!(c),
-                Oc::MSR => R!(d) = R!(c) - (R!(a) * R!(b)),
-                Oc::MML => R!(d) = (R!(a) * R!(b)) * R!(c),
-                Oc::MMR => R!(d) = R!(c) * (R!(a) * R!(b)),
-                Oc::MDL => R!(d) = (R!(a) * R!(b)) / R!(c),
-                Oc::MDR => R!(d) = R!(c) / (R!(a) * R!(b)),
+                Oc::AddAddL => R!(d) = (R!(a) + R!(b)) + R!(c),
+                Oc::AddAddR => R!(d) = R!(c) + (R!(a) + R!(b)),
+                Oc::AddSubL => R!(d) = (R!(a) + R!(b)) - R!(c),
+                Oc::AddSubR => R!(d) = R!(c) - (R!(a) + R!(b)),
+                Oc::AddMulL => R!(d) = (R!(a) + R!(b)) * R!(c),
+                Oc::AddMulR => R!(d) = R!(c) * (R!(a) + R!(b)),
+                Oc::AddDivL => R!(d) = (R!(a) + R!(b)) / R!(c),
+                Oc::AddDivR => R!(d) = R!(c) / (R!(a) + R!(b)),
+                Oc::SubAddL => R!(d) = (R!(a) - R!(b)) + R!(c),
+                Oc::SubAddR => R!(d) = R!(c) + (R!(a) - R!(b)),
+                Oc::SubSubL => R!(d) = (R!(a) - R!(b)) - R!(c),
+                Oc::SubSubR => R!(d) = R!(c) - (R!(a) - R!(b)),
+                Oc::SubMulL => R!(d) = (R!(a) - R!(b)) * R!(c),
+                Oc::SubMulR => R!(d) = R!(c) * (R!(a) - R!(b)),
+                Oc::SubDivL => R!(d) = (R!(a) - R!(b)) / R!(c),
+                Oc::SubDivR => R!(d) = R!(c) / (R!(a) - R!(b)),
+                Oc::MulAddL => R!(d) = (R!(a) * R!(b)) + R!(c),
+                Oc::MulAddR => R!(d) = R!(c) + (R!(a) * R!(b)),
+                Oc::MulSubL => R!(d) = (R!(a) * R!(b)) - R!(c),
+                Oc::MulSubR => R!(d) = R!(c) - (R!(a) * R!(b)),
+                Oc::MulMulL => R!(d) = (R!(a) * R!(b)) * R!(c),
+                Oc::MulMulR => R!(d) = R!(c) * (R!(a) * R!(b)),
+                Oc::MulDivL => R!(d) = (R!(a) * R!(b)) / R!(c),
+                Oc::MulDivR => R!(d) = R!(c) / (R!(a) * R!(b)),
                 Oc::VarChk => {
                     let k = wide(o);
                     let s = self.st.slots[k];
