@@ -109,6 +109,8 @@ pub(crate) enum Oc {
     AddAddL, AddAddR, AddSubL, AddSubR, AddMulL, AddMulR, AddDivL, AddDivR,
     SubAddL, SubAddR, SubSubL, SubSubR, SubMulL, SubMulR, SubDivL, SubDivR,
     MulAddL, MulAddR, MulSubL, MulSubR, MulMulL, MulMulR, MulDivL, MulDivR,
+    /// `r[d] = r[a] * r[b] + r[c] * r[e]` (a `Mul` and a `MulAdd..` pair)
+    Dot2,
 }
 
 /// One operation: opcode, errno mask (`errno &= m` first: 0 resets), library
@@ -188,7 +190,7 @@ fn wide(o: &Op) -> usize {
 fn transparent(x: &Op) -> bool {
     use Oc::*;
     match x.o {
-        Mov | Neg | Add | Sub | Mul | DivNC | Jmp | VarChk | VarEnd | VarRead | LocChk | LocEnd | Nop => true,
+        Mov | Neg | Add | Sub | Mul | DivNC | Jmp | VarChk | VarEnd | VarRead | LocChk | LocEnd | Nop | Dot2 => true,
         Jnp | JnpAdd | JnpSub | Jp | JpAdd | JpSub | MJnp | MJnpAdd | MJnpSub | MJp | MJpAdd | MJpSub => x.m == 0xff,
         _ if is_pair(x.o) => true,
         _ => false,
@@ -253,6 +255,12 @@ fn reads(x: &Op, f: &mut impl FnMut(u16)) {
             f(x.c)
         }
         ClrE | Jmp | VarChk | LocChk | VarRead | Tree | Nop => {}
+        Dot2 => {
+            f(x.a);
+            f(x.b);
+            f(x.c);
+            f(x.e)
+        }
         MJnp | MJp => {
             f(x.c);
             f(x.a)
@@ -864,6 +872,8 @@ fn optimise(code: &mut Vec<Op>, pure: bool) {
     compact(code);
     pairs(code);
     compact(code);
+    dots(code);
+    compact(code);
     tail_copies(code);
     sink_clears(code);
     compact(code);
@@ -1251,6 +1261,31 @@ fn pairs(code: &mut [Op]) {
     }
 }
 
+/// `t = x * y` read only by the next op `t + u * v` (or `u * v + t`): one
+/// `Dot2` (the products are computed in either order, the sum is the same).
+fn dots(code: &mut [Op]) {
+    let t = targets(code);
+    let nr = read_counts(code);
+    for i in 0..code.len().saturating_sub(1) {
+        let (x, y) = (code[i], code[i + 1]);
+        if x.o != Oc::Mul || t[i + 1] || nr[x.d as usize & RMASK] != 1 || y.c != x.d {
+            continue;
+        }
+        let o = match y.o {
+            // t + u * v
+            Oc::MulAddR => Op { o: Oc::Dot2, d: y.d, a: x.a, b: x.b, c: y.a, e: y.b, ..x },
+            // u * v + t
+            Oc::MulAddL => Op { o: Oc::Dot2, d: y.d, a: y.a, b: y.b, c: x.a, e: x.b, ..x },
+            _ => continue,
+        };
+        if y.a == x.d || y.b == x.d {
+            continue;
+        }
+        code[i] = o;
+        code[i + 1].o = Oc::Nop;
+    }
+}
+
 #[inline(always)]
 fn lib_end(errno: &mut u8, checked: bool, v: f64) -> f64 {
     if v.is_finite() & (*errno == 0) {
@@ -1541,6 +1576,7 @@ impl Ctx<'_> {
                 Oc::MulMulR => R!(d) = R!(c) * (R!(a) * R!(b)),
                 Oc::MulDivL => R!(d) = (R!(a) * R!(b)) / R!(c),
                 Oc::MulDivR => R!(d) = R!(c) / (R!(a) * R!(b)),
+                Oc::Dot2 => R!(d) = R!(a) * R!(b) + R!(c) * R!(e),
                 Oc::VarChk => {
                     let k = wide(o);
                     let s = self.st.slots[k];
