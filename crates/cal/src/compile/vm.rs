@@ -1319,6 +1319,21 @@ impl Ctx<'_> {
         }
         let mut regs = std::mem::take(&mut self.st.regs);
         self.st.regs_id = 0;
+        let v = match <&mut [f64; NREG]>::try_from(&mut regs[..]) {
+            Ok(r) => self.load_and_exec(e, r),
+            Err(_) => None,
+        };
+        self.st.regs = regs;
+        self.st.regs_id = vm.id;
+        // None: a missing or bad argument, the tree does it exactly
+        v.unwrap_or_else(|| self.ev(&GLOBAL, e.root))
+    }
+
+    /// Read the channels and arguments root `e` uses into its registers and
+    /// run its code (`None`: an argument is missing, or bad in checked mode).
+    #[inline(always)]
+    fn load_and_exec(&mut self, e: Entry, regs: &mut [f64; NREG]) -> Option<f64> {
+        let vm = &self.prog.vm;
         let env = self.env;
         for l in &vm.loads[e.loads.0 as usize..e.loads.1 as usize] {
             regs[l.reg as usize & RMASK] = env.channel(l.n as usize);
@@ -1331,30 +1346,20 @@ impl Ctx<'_> {
             for l in &vm.loads[e.loads.1 as usize..e.loads.2 as usize] {
                 regs[l.reg as usize & RMASK] = nargs as f64;
             }
-            // a missing or bad argument: the tree does it exactly
-            let mut bad = e.maxarg > 0 && e.maxarg as usize > nargs;
-            if !bad {
-                let mut fin = true;
-                for l in &vm.loads[e.loads.2 as usize..e.loads.3 as usize] {
-                    let v = env.arg(l.n as usize);
-                    fin &= v.is_finite();
-                    regs[l.reg as usize & RMASK] = v;
-                }
-                bad = !fin & self.checked;
+            if e.maxarg > 0 && e.maxarg as usize > nargs {
+                return None;
             }
-            if bad {
-                self.st.regs = regs;
-                self.st.regs_id = vm.id;
-                return self.ev(&GLOBAL, e.root);
+            let mut fin = true;
+            for l in &vm.loads[e.loads.2 as usize..e.loads.3 as usize] {
+                let v = env.arg(l.n as usize);
+                fin &= v.is_finite();
+                regs[l.reg as usize & RMASK] = v;
+            }
+            if !fin & self.checked {
+                return None;
             }
         }
-        let v = match <&mut [f64; NREG]>::try_from(&mut regs[..]) {
-            Ok(r) => self.exec(&vm.code, e.pc as usize, r),
-            Err(_) => 0.0,
-        };
-        self.st.regs = regs;
-        self.st.regs_id = vm.id;
-        v
+        Some(self.exec(&vm.code, e.pc as usize, regs))
     }
 
     /// Run `code` from `pc`, the start of a root's code that [`valid`] accepted.
