@@ -877,6 +877,11 @@ fn optimise(code: &mut Vec<Op>, pure: bool) {
     tail_copies(code);
     sink_clears(code);
     compact(code);
+    // the copies' own neighbours
+    pairs(code);
+    compact(code);
+    dots(code);
+    compact(code);
 }
 
 /// Longest straight tail (up to its `Ret`) copied in place of a jump to it.
@@ -1105,6 +1110,62 @@ fn read_counts(code: &[Op]) -> Vec<u32> {
     n
 }
 
+/// Per register: whether every op that reads it reads it once, right after
+/// an arithmetic op that writes it (and nothing jumps to the reader): such a
+/// value lives only between two neighbours (in each copy of a copied tail).
+fn local_reads(code: &[Op]) -> Vec<bool> {
+    let t = targets(code);
+    let mut local = vec![true; NREG];
+    for (k, o) in code.iter().enumerate() {
+        let mut n = [0u8; 8];
+        let mut rs = [0u16; 8];
+        let mut m = 0;
+        reads(o, &mut |r| {
+            if m < 8 {
+                rs[m] = r;
+                m += 1;
+            }
+        });
+        for i in 0..m {
+            n[i] = rs[..m].iter().filter(|&&r| r == rs[i]).count() as u8;
+        }
+        for i in 0..m {
+            let r = rs[i];
+            let prev = k.checked_sub(1).map(|p| code[p]);
+            let ok = n[i] == 1
+                && !t[k]
+                && prev.is_some_and(|p| writes(&p) == Some(r) && (matches!(p.o, Oc::Add | Oc::Sub | Oc::Mul | Oc::Neg | Oc::Dot2) || is_pair(p.o)));
+            if !ok {
+                local[r as usize & RMASK] = false;
+            }
+        }
+    }
+    local
+}
+
+/// Whether register `t` is not read from `k` on (before it is written again
+/// or the root returns), following the straight code from `k`; where that
+/// reaches a jump, whether all of `t`'s reads are local ones.
+fn dead_from(code: &[Op], k: usize, t: u16, local: &[bool]) -> bool {
+    for o in &code[k.min(code.len())..] {
+        let mut read = false;
+        reads(o, &mut |r| read |= r == t);
+        if read {
+            return false;
+        }
+        if o.o == Oc::Ret {
+            return true;
+        }
+        if is_jump(o) {
+            break;
+        }
+        if writes(o) == Some(t) {
+            return true;
+        }
+    }
+    local[t as usize & RMASK]
+}
+
 /// `t = -x` read only by the next op `jump unless t + y > 0`: `y - x`.
 fn neg_jumps(code: &mut [Op]) {
     let t = targets(code);
@@ -1233,15 +1294,15 @@ fn hoist_moves(code: &mut [Op]) {
 }
 
 /// Neighbouring arithmetic ops, the first one's result read only by the
-/// second, become one pair op.
+/// second (see [`local_reads`]), become one pair op.
 fn pairs(code: &mut [Op]) {
     let t = targets(code);
-    let nr = read_counts(code);
+    let local = local_reads(code);
     let mut i = 0;
     while i + 1 < code.len() {
         let (x, y) = (code[i], code[i + 1]);
         let td = x.d;
-        if t[i + 1] || nr[td as usize & RMASK] != 1 || y.a == y.b {
+        if t[i + 1] || !dead_from(code, i + 2, td, &local) || y.a == y.b {
             i += 1;
             continue;
         }
@@ -1261,14 +1322,15 @@ fn pairs(code: &mut [Op]) {
     }
 }
 
-/// `t = x * y` read only by the next op `t + u * v` (or `u * v + t`): one
+/// `t = x * y` read only by the next op `t + u * v` (or `u * v + t`, see
+/// [`local_reads`]): one
 /// `Dot2` (the products are computed in either order, the sum is the same).
 fn dots(code: &mut [Op]) {
     let t = targets(code);
-    let nr = read_counts(code);
+    let local = local_reads(code);
     for i in 0..code.len().saturating_sub(1) {
         let (x, y) = (code[i], code[i + 1]);
-        if x.o != Oc::Mul || t[i + 1] || nr[x.d as usize & RMASK] != 1 || y.c != x.d {
+        if x.o != Oc::Mul || t[i + 1] || !dead_from(code, i + 2, x.d, &local) || y.c != x.d {
             continue;
         }
         let o = match y.o {
