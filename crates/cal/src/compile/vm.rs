@@ -72,8 +72,21 @@ pub(crate) enum Oc {
     JnpAdd,
     /// jump `d` ops unless `r[a] - r[b] > 0`
     JnpSub,
+    /// jump `d` ops if `r[a] > 0`
+    Jp,
+    /// jump `d` ops if `r[a] + r[b] > 0`
+    JpAdd,
+    /// jump `d` ops if `r[a] - r[b] > 0`
+    JpSub,
     /// jump `d` ops
     Jmp,
+    /// `r[e] = r[c]`, then as `Jnp`, `JnpAdd`, ... (a hoisted `if` branch)
+    MJnp,
+    MJnpAdd,
+    MJnpSub,
+    MJp,
+    MJpAdd,
+    MJpSub,
     /// global cache `a`: hit: `r[d]` = value, skip `b` ops; miss: mark
     VarChk,
     /// `r[d] = r[b]`, stored in global cache `a`
@@ -88,6 +101,16 @@ pub(crate) enum Oc {
     Sel,
     /// `r[d]` = tree evaluation of node `a`
     Tree,
+    /// nothing (only while optimising: removed before the code runs)
+    Nop,
+    // Pairs of arithmetic ops (the first one's result `t` read only by the
+    // second): `t = r[a] x r[b]`, then `r[d] = t y r[c]` (`..L`) or
+    // `r[d] = r[c] y t` (`..R`); x, y named Add Sub Mul Div (no division first).
+    AddAddL, AddAddR, AddSubL, AddSubR, AddMulL, AddMulR, AddDivL, AddDivR,
+    SubAddL, SubAddR, SubSubL, SubSubR, SubMulL, SubMulR, SubDivL, SubDivR,
+    MulAddL, MulAddR, MulSubL, MulSubR, MulMulL, MulMulR, MulDivL, MulDivR,
+    /// `r[d] = r[a] * r[b] + r[c] * r[e]` (a `Mul` and a `MulAdd..` pair)
+    Dot2,
 }
 
 /// One operation: opcode, errno mask (`errno &= m` first: 0 resets), library
@@ -103,6 +126,8 @@ pub(crate) struct Op {
     a: u16,
     b: u16,
     c: u16,
+    /// second destination (`MJ..` ops)
+    e: u16,
 }
 
 /// Registers of a program's linear code (constants, loads and temporaries).
@@ -126,7 +151,11 @@ pub(crate) struct Vm {
 pub(crate) struct Entry {
     root: NodeId,
     pc: u32,
-    loads: (u32, u32),
+    /// channel loads `loads[.0...1]`, then `arg(0)` loads `loads[.1...2]`,
+    /// then argument loads `loads[.2...3]`
+    loads: (u32, u32, u32, u32),
+    /// the largest `n` of the argument loads
+    maxarg: i32,
 }
 
 /// Register `reg` = channel `n` or `arg(n)` (the latter present and finite,
@@ -149,7 +178,7 @@ static NEXT_ID: AtomicU64 = AtomicU64::new(1);
 
 fn op(o: Oc, d: u32, a: u32, b: u32) -> Op {
     let bad = d > 0xffff || b > 0xffff;
-    Op { o, m: 0xff, l: LibFn::If, bad, d: d as u16, a: a as u16, b: b as u16, c: (a >> 16) as u16 }
+    Op { o, m: 0xff, l: LibFn::If, bad, d: d as u16, a: a as u16, b: b as u16, c: (a >> 16) as u16, e: 0 }
 }
 /// `a | c << 16` of an op (slot or node id).
 #[inline(always)]
@@ -161,8 +190,9 @@ fn wide(o: &Op) -> usize {
 fn transparent(x: &Op) -> bool {
     use Oc::*;
     match x.o {
-        Mov | Neg | Add | Sub | Mul | DivNC | Jmp | VarChk | VarEnd | VarRead | LocChk | LocEnd => true,
-        Jnp | JnpAdd | JnpSub => x.m == 0xff,
+        Mov | Neg | Add | Sub | Mul | DivNC | Jmp | VarChk | VarEnd | VarRead | LocChk | LocEnd | Nop | Dot2 => true,
+        Jnp | JnpAdd | JnpSub | Jp | JpAdd | JpSub | MJnp | MJnpAdd | MJnpSub | MJp | MJpAdd | MJpSub => x.m == 0xff,
+        _ if is_pair(x.o) => true,
         _ => false,
     }
 }
@@ -171,12 +201,101 @@ fn resets_first(x: &Op) -> bool {
     use Oc::*;
     match x.o {
         ClrE => true,
-        Pow | Sqrt | Exp | Sin | Cos | Acos | Un | Wrap | AcosBound | Bound | Sel | Jnp | JnpAdd | JnpSub => x.m == 0,
+        _ if has_mask(x.o) => x.m == 0,
         _ => false,
     }
 }
 fn is_jump(x: &Op) -> bool {
-    matches!(x.o, Oc::DivChk | Oc::Jnp | Oc::JnpAdd | Oc::JnpSub | Oc::Jmp | Oc::VarChk | Oc::LocChk | Oc::Sel)
+    matches!(x.o, Oc::DivChk | Oc::Jnp | Oc::JnpAdd | Oc::JnpSub | Oc::Jp | Oc::JpAdd | Oc::JpSub | Oc::Jmp | Oc::VarChk | Oc::LocChk | Oc::Sel) || is_mj(x.o)
+}
+/// Ops that start with `errno &= m`.
+fn has_mask(o: Oc) -> bool {
+    use Oc::*;
+    matches!(o, Pow | Sqrt | Exp | Sin | Cos | Acos | Un | Wrap | AcosBound | Bound | Sel | Jnp | JnpAdd | JnpSub | Jp | JpAdd | JpSub | Ret | Div | DivChk) || is_mj(o)
+}
+fn is_mj(o: Oc) -> bool {
+    matches!(o, Oc::MJnp | Oc::MJnpAdd | Oc::MJnpSub | Oc::MJp | Oc::MJpAdd | Oc::MJpSub)
+}
+fn is_pair(o: Oc) -> bool {
+    (Oc::AddAddL as u8..=Oc::MulDivR as u8).contains(&(o as u8))
+}
+/// The pair op for `t = a x b` (`x`: Add, Sub or Mul) followed by `t y c`
+/// (`left`) or `c y t` (`y`: Add, Sub, Mul or DivNC).
+fn pair(x: Oc, y: Oc, left: bool) -> Option<Oc> {
+    use Oc::*;
+    const T: [Oc; 24] = [AddAddL, AddAddR, AddSubL, AddSubR, AddMulL, AddMulR, AddDivL, AddDivR, SubAddL, SubAddR, SubSubL, SubSubR, SubMulL, SubMulR, SubDivL, SubDivR, MulAddL, MulAddR, MulSubL, MulSubR, MulMulL, MulMulR, MulDivL, MulDivR];
+    let i = match x {
+        Add => 0,
+        Sub => 1,
+        Mul => 2,
+        _ => return None,
+    };
+    let j = match y {
+        Add => 0,
+        Sub => 1,
+        Mul => 2,
+        DivNC => 3,
+        _ => return None,
+    };
+    Some(T[i * 8 + j * 2 + (!left) as usize])
+}
+/// Registers op `x` reads.
+fn reads(x: &Op, f: &mut impl FnMut(u16)) {
+    use Oc::*;
+    match x.o {
+        Ret | Mov | Neg | Sqrt | Exp | Sin | Cos | Acos | Un | Wrap | Jnp | Jp | Sel => f(x.a),
+        VarArgK | DivChk | VarEnd | LocEnd => f(x.b),
+        Add | Sub | Mul | Div | DivNC | Pow | JnpAdd | JnpSub | JpAdd | JpSub => {
+            f(x.a);
+            f(x.b)
+        }
+        AcosBound | Bound => {
+            f(x.a);
+            f(x.b);
+            f(x.c)
+        }
+        ClrE | Jmp | VarChk | LocChk | VarRead | Tree | Nop => {}
+        Dot2 => {
+            f(x.a);
+            f(x.b);
+            f(x.c);
+            f(x.e)
+        }
+        MJnp | MJp => {
+            f(x.c);
+            f(x.a)
+        }
+        MJnpAdd | MJnpSub | MJpAdd | MJpSub => {
+            f(x.c);
+            f(x.a);
+            f(x.b)
+        }
+        _ => {
+            // pairs
+            f(x.a);
+            f(x.b);
+            f(x.c)
+        }
+    }
+}
+/// The register op `x` may write.
+fn writes(x: &Op) -> Option<u16> {
+    use Oc::*;
+    match x.o {
+        Ret | VarArgK | ClrE | Jnp | JnpAdd | JnpSub | Jp | JpAdd | JpSub | Jmp | Nop => None,
+        MJnp | MJnpAdd | MJnpSub | MJp | MJpAdd | MJpSub => Some(x.e),
+        _ => Some(x.d),
+    }
+}
+/// The forward jump offset of `x`, if it has one.
+fn jump_off(x: &mut Op) -> Option<&mut u16> {
+    use Oc::*;
+    match x.o {
+        Jmp | Jnp | JnpAdd | JnpSub | Jp | JpAdd | JpSub | MJnp | MJnpAdd | MJnpSub | MJp | MJpAdd | MJpSub => Some(&mut x.d),
+        DivChk => Some(&mut x.a),
+        VarChk | LocChk => Some(&mut x.b),
+        _ => None,
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, Hash)]
@@ -371,10 +490,14 @@ impl Gen<'_> {
                 let rb = self.emit(b, None);
                 let d = self.dst(want);
                 let p = self.push(op(Oc::DivChk, d, 0, rb));
+                // the numerator's code is skipped by a zero denominator:
+                // what it computes is not known afterwards
+                let saved = self.dom.clone();
                 let ra = self.emit(a, None);
                 if self.out.len() == p + 1 {
                     self.out[p] = op(Oc::Div, d, ra, rb);
                 } else {
+                    self.dom = saved;
                     // a zero denominator skips the numerator and the division
                     self.push(op(Oc::DivNC, d, ra, rb));
                     self.patch(p, b'a');
@@ -458,6 +581,8 @@ impl Gen<'_> {
                 if let Some(last) = self.out.last().copied() {
                     if last.d as u32 == rc && matches!(last.o, Oc::Add | Oc::Sub) && self.out.len() > p + 1 && !self.consts.values().any(|&r| r == rc) {
                         self.out.pop();
+                        // rc is not computed now: nothing may reuse it
+                        self.dom.ops.retain(|_, r| *r != rc);
                         j = op(if last.o == Oc::Add { Oc::JnpAdd } else { Oc::JnpSub }, 0, last.a as u32, last.b as u32);
                     }
                 }
@@ -635,16 +760,41 @@ pub(crate) fn build(code: &[E], pool: &[NodeId], roots: &[NodeId], depth: &[u32]
         }
         let mut seg = g.out.split_off(start);
         optimise(&mut seg, pure);
+        if !valid(&seg) {
+            continue;
+        }
         g.out.extend(seg);
         let l0 = loads.len() as u32;
         let mut ls: Vec<Load> = g.chans.iter().map(|(&n, &reg)| Load { reg, chan: true, n: n as i32 }).collect();
         ls.extend(g.args.iter().map(|(&n, &reg)| Load { reg, chan: false, n }));
         ls.sort_by_key(|l| (!l.chan, l.n));
+        let nchan = ls.iter().filter(|l| l.chan).count() as u32;
+        let narg0 = ls.iter().filter(|l| !l.chan && l.n < 1).count() as u32;
+        let maxarg = ls.iter().filter(|l| !l.chan).map(|l| l.n).max().unwrap_or(0);
         loads.extend(ls);
-        entries.push(Entry { root: r, pc: start as u32, loads: (l0, loads.len() as u32) });
+        entries.push(Entry { root: r, pc: start as u32, loads: (l0, l0 + nchan, l0 + nchan + narg0, loads.len() as u32), maxarg });
     }
     let consts = g.consts.iter().map(|(&b, &r)| (r, f64::from_bits(b))).collect();
     Vm { code: g.out, entries, loads, consts, id: NEXT_ID.fetch_add(1, Ordering::Relaxed) }
+}
+
+/// Whether a root's code `seg` stays inside itself and its register file:
+/// every op's successors are in `seg` (the last op is `Ret`), every register
+/// it reads or writes is below [`NREG`]. `exec` relies on it.
+fn valid(seg: &[Op]) -> bool {
+    let mut sc = Vec::new();
+    let mut ok = seg.last().is_some_and(|o| o.o == Oc::Ret);
+    for (pc, o) in seg.iter().enumerate() {
+        succs(o, pc, &mut sc);
+        ok &= sc.iter().all(|&s| s < seg.len()) && o.o != Oc::Nop;
+        reads(o, &mut |r| ok &= (r as usize) < NREG);
+        ok &= writes(o).is_none_or(|r| (r as usize) < NREG);
+        if o.o == Oc::Sel {
+            // `exec` goes straight to where the table's jumps go
+            ok &= o.b >= 1 && seg.get(pc + 1..=pc + o.b as usize).is_some_and(|t| t.iter().all(|j| j.o == Oc::Jmp));
+        }
+    }
+    ok
 }
 
 /// Successors of the op at `pc` (all jumps go forward).
@@ -654,7 +804,8 @@ fn succs(o: &Op, pc: usize, out: &mut Vec<usize>) {
     match o.o {
         Oc::Ret => {}
         Oc::Jmp => out.push(n + o.d as usize),
-        Oc::Jnp | Oc::JnpAdd | Oc::JnpSub => out.extend([n, n + o.d as usize]),
+        Oc::Jnp | Oc::JnpAdd | Oc::JnpSub | Oc::Jp | Oc::JpAdd | Oc::JpSub => out.extend([n, n + o.d as usize]),
+        _ if is_mj(o.o) => out.extend([n, n + o.d as usize]),
         Oc::DivChk => out.extend([n, n + o.a as usize]),
         Oc::VarChk | Oc::LocChk => out.extend([n, n + o.b as usize]),
         Oc::Sel => out.extend((0..o.b as usize).map(|i| n + i)),
@@ -662,68 +813,264 @@ fn succs(o: &Op, pc: usize, out: &mut Vec<usize>) {
     }
 }
 
-/// Clean-up of one root's code: cache checks that always miss and stores
-/// nobody reads (`pure`: the root is the program's only one and all of it is
-/// linear code, so no other evaluation looks at the caches during this one),
-/// then `errno = 0` ops whose value is overwritten before it is read.
-fn optimise(code: &mut Vec<Op>, pure: bool) {
-    let n = code.len();
-    let mut keep = vec![true; n];
-    if pure {
-        // per cache: positions of ops that look at it
-        let key = |o: &Op| match o.o {
-            Oc::VarChk | Oc::VarEnd | Oc::VarRead | Oc::VarArgK => Some(Cache::Var(wide(o) as u32)),
-            Oc::LocChk | Oc::LocEnd => Some(Cache::Loc(wide(o) as u32)),
-            _ => None,
-        };
-        // caches whose stored value may be looked at (the first computation
-        // of each has no check: see `Gen::cached`)
-        let mut seen: HashMap<Cache, ()> = HashMap::new();
-        let mut needed: HashMap<Cache, ()> = HashMap::new();
-        for o in code.iter() {
-            let Some(c) = key(o) else { continue };
-            let first = seen.insert(c, ()).is_none();
-            match o.o {
-                Oc::VarChk | Oc::LocChk | Oc::VarRead => {
-                    needed.insert(c, ());
+/// Positions some op jumps to (other than by falling through).
+fn targets(code: &[Op]) -> Vec<bool> {
+    let mut t = vec![false; code.len() + 1];
+    let mut sc = Vec::new();
+    for (pc, o) in code.iter().enumerate() {
+        succs(o, pc, &mut sc);
+        for &s in &sc {
+            if s != pc + 1 || o.o == Oc::Sel {
+                if let Some(x) = t.get_mut(s) {
+                    *x = true;
                 }
-                Oc::VarArgK if !first => {
-                    needed.insert(c, ());
-                }
-                _ => {}
-            }
-        }
-        let mut seen: HashMap<Cache, ()> = HashMap::new();
-        for (i, o) in code.iter_mut().enumerate() {
-            let Some(c) = key(o) else { continue };
-            let first = seen.insert(c, ()).is_none();
-            if needed.contains_key(&c) {
-                continue;
-            }
-            match o.o {
-                Oc::VarEnd | Oc::LocEnd if o.d == o.b => keep[i] = false,
-                Oc::VarEnd | Oc::LocEnd => *o = op(Oc::Mov, o.d as u32, o.b as u32, 0),
-                // the first (only) evaluation: just its errno reset
-                Oc::VarArgK if first => *o = op(Oc::ClrE, 0, 0, 0),
-                _ => {}
             }
         }
     }
-    // errno liveness, backwards (live: the value may be read later)
+    t
+}
+
+/// Drop the `Nop`s, jumps re-aimed.
+fn compact(code: &mut Vec<Op>) {
+    let n = code.len();
+    let mut newpos = vec![0u32; n + 1];
+    let mut k = 0u32;
+    for i in 0..n {
+        newpos[i] = k;
+        k += (code[i].o != Oc::Nop) as u32;
+    }
+    newpos[n] = k;
+    let old = std::mem::take(code);
+    for (i, mut o) in old.into_iter().enumerate() {
+        if o.o == Oc::Nop {
+            continue;
+        }
+        if let Some(off) = jump_off(&mut o) {
+            *off = (newpos[(i + 1 + *off as usize).min(n)] - newpos[i] - 1) as u16;
+        }
+        code.push(o);
+    }
+}
+
+/// Clean-up of one root's code: cache checks that always miss and stores
+/// nobody reads (`pure`: the root is the program's only one and all of it is
+/// linear code, so no other evaluation looks at the caches during this one),
+/// then `errno = 0` ops whose value is overwritten before it is read, then
+/// fusions of neighbouring ops.
+fn optimise(code: &mut Vec<Op>, pure: bool) {
+    if pure {
+        static_caches(code);
+    }
+    errno_liveness(code);
+    compact(code);
+    sink_clears(code);
+    compact(code);
+    neg_jumps(code);
+    div_checks(code);
+    compact(code);
+    hoist_moves(code);
+    compact(code);
+    pairs(code);
+    compact(code);
+    dots(code);
+    compact(code);
+    tail_copies(code);
+    sink_clears(code);
+    compact(code);
+    // the copies' own neighbours
+    pairs(code);
+    compact(code);
+    dots(code);
+    compact(code);
+}
+
+/// Longest straight tail (up to its `Ret`) copied in place of a jump to it.
+const MAX_TAIL: usize = 8;
+
+/// A `Jmp` (not a `select` table entry) to a short straight tail that ends
+/// the root is replaced by a copy of the tail.
+fn tail_copies(code: &mut Vec<Op>) {
+    let n = code.len();
+    // per position: length of the straight tail from there (0: none)
+    let mut tail = vec![0usize; n + 1];
+    for pc in (0..n).rev() {
+        let o = &code[pc];
+        tail[pc] = if o.o == Oc::Ret {
+            1
+        } else if !is_jump(o) && tail[pc + 1] > 0 && tail[pc + 1] < MAX_TAIL {
+            tail[pc + 1] + 1
+        } else {
+            0
+        };
+    }
+    let mut table = vec![false; n];
+    for (pc, o) in code.iter().enumerate() {
+        if o.o == Oc::Sel {
+            table.iter_mut().skip(pc + 1).take(o.b as usize).for_each(|t| *t = true);
+        }
+    }
+    let copy = |pc: usize| {
+        let o = &code[pc];
+        let t = pc + 1 + o.d as usize;
+        (o.o == Oc::Jmp && !table[pc] && t < n && tail[t] > 0).then_some(t)
+    };
+    if (0..n).all(|pc| copy(pc).is_none()) {
+        return;
+    }
+    let mut newpos = vec![0usize; n + 1];
+    let mut k = 0;
+    for (pc, p) in newpos.iter_mut().enumerate().take(n) {
+        *p = k;
+        k += copy(pc).map_or(1, |t| tail[t]);
+    }
+    newpos[n] = k;
+    let mut out = Vec::with_capacity(k);
+    for pc in 0..n {
+        if let Some(t) = copy(pc) {
+            out.extend_from_slice(&code[t..t + tail[t]]);
+            continue;
+        }
+        let mut o = code[pc];
+        if let Some(off) = jump_off(&mut o) {
+            let to = newpos[(pc + 1 + *off as usize).min(n)] - newpos[pc] - 1;
+            if to > 0xffff {
+                return;
+            }
+            *off = to as u16;
+        }
+        out.push(o);
+    }
+    *code = out;
+}
+
+/// In a pure root: per cache, whether it is set at each of its ops is known
+/// from the code alone (a forward pass over the paths: set on none or on all
+/// of them); where it is for all of its ops, the cache itself goes: checks
+/// that must miss are dropped, stores become moves, and an argument cache's
+/// first evaluation becomes its `errno = 0` (later ones nothing).
+fn static_caches(code: &mut [Op]) {
+    let key = |o: &Op| match o.o {
+        Oc::VarChk | Oc::VarEnd | Oc::VarRead | Oc::VarArgK => Some(Cache::Var(wide(o) as u32)),
+        Oc::LocChk | Oc::LocEnd => Some(Cache::Loc(wide(o) as u32)),
+        _ => None,
+    };
+    let mut ids: HashMap<Cache, usize> = HashMap::new();
+    let mut self_ref = HashSet::new();
+    for o in code.iter() {
+        if let Some(c) = key(o) {
+            let n = ids.len();
+            ids.entry(c).or_insert(n);
+            if o.o == Oc::VarRead {
+                self_ref.insert(c);
+            }
+        }
+    }
+    let (n, nk) = (code.len(), ids.len());
+    let nw = nk.div_ceil(64);
+    if nk == 0 || n.saturating_mul(nw) > 1 << 22 {
+        return;
+    }
+    // per op: caches maybe / certainly set before it
+    let mut maybe = vec![0u64; (n + 1) * nw];
+    let mut must = vec![0u64; (n + 1) * nw];
+    let mut reached = vec![false; n + 1];
+    reached[0] = true;
+    let mut ok = vec![true; nk];
+    for c in &self_ref {
+        ok[ids[c]] = false;
+    }
+    let mut sc = Vec::new();
+    let (mut m_out, mut u_out) = (vec![0u64; nw], vec![0u64; nw]);
+    for pc in 0..n {
+        if !reached[pc] {
+            continue;
+        }
+        let o = &code[pc];
+        m_out.copy_from_slice(&maybe[pc * nw..(pc + 1) * nw]);
+        u_out.copy_from_slice(&must[pc * nw..(pc + 1) * nw]);
+        if let Some(c) = key(o) {
+            let k = ids[&c];
+            let (w, b) = (k / 64, 1u64 << (k % 64));
+            let (mb, mu) = (m_out[w] & b != 0, u_out[w] & b != 0);
+            match o.o {
+                Oc::VarChk | Oc::LocChk if mb => ok[k] = false,
+                Oc::VarArgK if mb && !mu => ok[k] = false,
+                _ => {}
+            }
+            if o.o != Oc::LocChk {
+                m_out[w] |= b;
+                u_out[w] |= b;
+            }
+        }
+        succs(o, pc, &mut sc);
+        for &s in &sc {
+            let s = s.min(n);
+            let (mi, ui) = (&mut maybe[s * nw..(s + 1) * nw], &mut must[s * nw..(s + 1) * nw]);
+            if !reached[s] {
+                reached[s] = true;
+                mi.copy_from_slice(&m_out);
+                ui.copy_from_slice(&u_out);
+            } else {
+                mi.iter_mut().zip(&m_out).for_each(|(a, b)| *a |= b);
+                ui.iter_mut().zip(&u_out).for_each(|(a, b)| *a &= b);
+            }
+        }
+    }
+    for pc in 0..n {
+        let o = code[pc];
+        let Some(c) = key(&o) else { continue };
+        let k = ids[&c];
+        if !ok[k] {
+            continue;
+        }
+        let set = maybe[pc * nw + k / 64] & (1 << (k % 64)) != 0;
+        code[pc] = match o.o {
+            Oc::VarEnd | Oc::LocEnd if o.d != o.b => op(Oc::Mov, o.d as u32, o.b as u32, 0),
+            Oc::VarArgK if reached[pc] && !set => op(Oc::ClrE, 0, 0, 0),
+            _ => op(Oc::Nop, 0, 0, 0),
+        };
+    }
+    // the other caches: a store no later op on any path looks at is a move
+    // (backwards: caches whose stored value may be read later)
+    let mut live = vec![0u64; (n + 1) * nw];
+    let mut out = vec![0u64; nw];
+    for pc in (0..n).rev() {
+        let o = code[pc];
+        succs(&o, pc, &mut sc);
+        out.iter_mut().for_each(|w| *w = 0);
+        for &s in &sc {
+            let s = s.min(n);
+            out.iter_mut().zip(&live[s * nw..(s + 1) * nw]).for_each(|(a, b)| *a |= b);
+        }
+        if let Some(c) = key(&o) {
+            let k = ids[&c];
+            let (w, b) = (k / 64, 1u64 << (k % 64));
+            match o.o {
+                Oc::VarEnd | Oc::LocEnd if !ok[k] && !self_ref.contains(&c) && out[w] & b == 0 => {
+                    code[pc] = if o.d != o.b { op(Oc::Mov, o.d as u32, o.b as u32, 0) } else { op(Oc::Nop, 0, 0, 0) };
+                }
+                Oc::VarEnd | Oc::LocEnd => out[w] &= !b,
+                _ => out[w] |= b,
+            }
+        }
+        live[pc * nw..(pc + 1) * nw].copy_from_slice(&out);
+    }
+}
+
+/// `errno` liveness, backwards (live: the value may be read later): drop
+/// `errno = 0` ops whose value nobody reads.
+fn errno_liveness(code: &mut [Op]) {
+    let n = code.len();
     let mut live_in = vec![true; n + 1];
     let mut sc = Vec::new();
     for pc in (0..n).rev() {
         let o = &code[pc];
-        if !keep[pc] {
-            live_in[pc] = live_in[pc + 1];
-            continue;
-        }
         succs(o, pc, &mut sc);
         let out = sc.iter().any(|&s| live_in.get(s).copied().unwrap_or(true));
         live_in[pc] = match o.o {
             Oc::ClrE => {
                 if !out {
-                    keep[pc] = false;
+                    code[pc].o = Oc::Nop;
                 }
                 false
             }
@@ -733,40 +1080,291 @@ fn optimise(code: &mut Vec<Op>, pure: bool) {
             _ => true,
         };
     }
-    // compaction, jumps re-aimed
-    let mut newpos = vec![0u32; n + 1];
-    let mut k = 0u32;
-    for i in 0..n {
-        newpos[i] = k;
-        k += keep[i] as u32;
-    }
-    newpos[n] = k;
-    let old = std::mem::take(code);
-    for (i, mut o) in old.into_iter().enumerate() {
-        if !keep[i] {
+}
+
+/// `errno = 0` followed (on its only path) by ops that leave `errno` alone,
+/// then an op that starts with `errno &= m`: that one does the reset.
+fn sink_clears(code: &mut [Op]) {
+    let t = targets(code);
+    for i in 0..code.len() {
+        if code[i].o != Oc::ClrE {
             continue;
         }
-        let re = |off: u16| (newpos[i + 1 + off as usize] - newpos[i] - 1) as u16;
-        match o.o {
-            Oc::Jmp | Oc::Jnp | Oc::JnpAdd | Oc::JnpSub => o.d = re(o.d),
-            Oc::DivChk => o.a = re(o.a),
-            Oc::VarChk | Oc::LocChk => o.b = re(o.b),
-            _ => {}
+        let mut j = i + 1;
+        while j < code.len() && !t[j] && transparent(&code[j]) && !is_jump(&code[j]) {
+            j += 1;
         }
-        code.push(o);
+        if j < code.len() && !t[j] && has_mask(code[j].o) {
+            code[j].m = 0;
+            code[i].o = Oc::Nop;
+        }
+    }
+}
+
+/// How often each register is read in `code`.
+fn read_counts(code: &[Op]) -> Vec<u32> {
+    let mut n = vec![0u32; NREG];
+    for o in code {
+        reads(o, &mut |r| n[r as usize & RMASK] += 1);
+    }
+    n
+}
+
+/// Per register: whether every op that reads it reads it once, right after
+/// an arithmetic op that writes it (and nothing jumps to the reader): such a
+/// value lives only between two neighbours (in each copy of a copied tail).
+fn local_reads(code: &[Op]) -> Vec<bool> {
+    let t = targets(code);
+    let mut local = vec![true; NREG];
+    for (k, o) in code.iter().enumerate() {
+        let mut n = [0u8; 8];
+        let mut rs = [0u16; 8];
+        let mut m = 0;
+        reads(o, &mut |r| {
+            if m < 8 {
+                rs[m] = r;
+                m += 1;
+            }
+        });
+        for i in 0..m {
+            n[i] = rs[..m].iter().filter(|&&r| r == rs[i]).count() as u8;
+        }
+        for i in 0..m {
+            let r = rs[i];
+            let prev = k.checked_sub(1).map(|p| code[p]);
+            let ok = n[i] == 1
+                && !t[k]
+                && prev.is_some_and(|p| writes(&p) == Some(r) && (matches!(p.o, Oc::Add | Oc::Sub | Oc::Mul | Oc::Neg | Oc::Dot2) || is_pair(p.o)));
+            if !ok {
+                local[r as usize & RMASK] = false;
+            }
+        }
+    }
+    local
+}
+
+/// Whether register `t` is not read from `k` on (before it is written again
+/// or the root returns), following the straight code from `k`; where that
+/// reaches a jump, whether all of `t`'s reads are local ones.
+fn dead_from(code: &[Op], k: usize, t: u16, local: &[bool]) -> bool {
+    for o in &code[k.min(code.len())..] {
+        let mut read = false;
+        reads(o, &mut |r| read |= r == t);
+        if read {
+            return false;
+        }
+        if o.o == Oc::Ret {
+            return true;
+        }
+        if is_jump(o) {
+            break;
+        }
+        if writes(o) == Some(t) {
+            return true;
+        }
+    }
+    local[t as usize & RMASK]
+}
+
+/// `t = -x` read only by the next op `jump unless t + y > 0`: `y - x`.
+fn neg_jumps(code: &mut [Op]) {
+    let t = targets(code);
+    let nr = read_counts(code);
+    for i in 0..code.len().saturating_sub(1) {
+        let (x, j) = (code[i], code[i + 1]);
+        if x.o != Oc::Neg || t[i + 1] || nr[x.d as usize & RMASK] != 1 || !matches!(j.o, Oc::JnpAdd | Oc::JpAdd) || j.a == j.b || (j.a != x.d && j.b != x.d) {
+            continue;
+        }
+        let y = if j.a == x.d { j.b } else { j.a };
+        let o = if j.o == Oc::JnpAdd { Oc::JnpSub } else { Oc::JpSub };
+        code[i + 1] = Op { o, a: y, b: x.a, ..j };
+        code[i].o = Oc::Nop;
+    }
+}
+
+/// Per position: how many ops jump to it (other than by falling through).
+fn target_counts(code: &[Op], from: usize, to: usize, tc: &mut [u32]) {
+    let mut sc = Vec::new();
+    for (pc, o) in code.iter().enumerate().take(to).skip(from) {
+        succs(o, pc, &mut sc);
+        for &s in &sc {
+            if s != pc + 1 || o.o == Oc::Sel {
+                if let Some(x) = tc.get_mut(s) {
+                    *x += 1;
+                }
+            }
+        }
+    }
+}
+
+/// A denominator check that skips only the division after it (the
+/// numerator's code went away): one checked division.
+fn div_checks(code: &mut [Op]) {
+    let t = targets(code);
+    for i in 0..code.len().saturating_sub(1) {
+        let (x, y) = (code[i], code[i + 1]);
+        if x.o == Oc::DivChk && x.a == 1 && y.o == Oc::DivNC && y.d == x.d && y.b == x.b && !t[i + 1] {
+            code[i] = Op { o: Oc::Div, a: y.a, ..x };
+            code[i + 1].o = Oc::Nop;
+        }
+    }
+}
+
+/// `if` with a one-move branch: `jump unless c; A; jump end; move d` becomes
+/// `move d; jump to end unless c; A` (and `jump unless c; move d; jump end;
+/// B` becomes `move d; jump to end if c; B`), where the other branch ends
+/// by writing `d` on all of its paths and does not read it, and nothing
+/// else jumps into the `if`.
+fn hoist_moves(code: &mut [Op]) {
+    let n = code.len();
+    let mut tc = vec![0u32; n + 1];
+    target_counts(code, 0, n, &mut tc);
+    let mut inner = vec![0u32; n + 1];
+    for i in 0..n {
+        let j0 = code[i];
+        let inv = match j0.o {
+            Oc::Jnp => Oc::Jp,
+            Oc::JnpAdd => Oc::JpAdd,
+            Oc::JnpSub => Oc::JpSub,
+            Oc::Jp => Oc::Jnp,
+            Oc::JpAdd => Oc::JnpAdd,
+            Oc::JpSub => Oc::JnpSub,
+            _ => continue,
+        };
+        let els = i + 1 + j0.d as usize;
+        // the jump over the else branch, just before it
+        if els < i + 3 || els >= n || code[els - 1].o != Oc::Jmp {
+            continue;
+        }
+        let end = els + code[els - 1].d as usize;
+        let mv = |k: usize| code[k].o == Oc::Mov;
+        // the branch that is not a move (first, last op), the move's position,
+        // the new conditional jump
+        let (body, m, jo) = if mv(els) && end == els + 1 {
+            ((i + 1, els - 2), els, j0.o)
+        } else if mv(i + 1) && els == i + 3 && end > els && end <= n {
+            ((els, end - 1), i + 1, inv)
+        } else {
+            continue;
+        };
+        let mo = code[m];
+        let d = mo.d;
+        let mut ok = mo.a != d && body.0 <= body.1;
+        reads(&j0, &mut |r| ok &= r != d);
+        // the body: no read of d, the last op writes d, no jump inside leaves it early
+        for (k, &o) in code.iter().enumerate().take(body.1 + 1).skip(body.0) {
+            let mut o = o;
+            reads(&o, &mut |r| ok &= r != d);
+            if let Some(off) = jump_off(&mut o) {
+                ok &= k + 1 + (*off as usize) <= body.1;
+            }
+            ok &= o.o != Oc::Sel && o.o != Oc::Ret;
+        }
+        let last = code[body.1];
+        ok &= writes(&last) == Some(d) && !is_jump(&last) && last.o != Oc::DivChk;
+        if !ok {
+            continue;
+        }
+        // nothing from outside jumps into the region (but the jump to else)
+        target_counts(code, i, end, &mut inner);
+        let outside = (i + 1..end).any(|k| tc[k] != inner[k]);
+        (i..=end).for_each(|k| inner[k] = 0);
+        if outside {
+            continue;
+        }
+        let body_ops: Vec<Op> = code[body.0..=body.1].to_vec();
+        let mj = match jo {
+            Oc::Jnp => Oc::MJnp,
+            Oc::JnpAdd => Oc::MJnpAdd,
+            Oc::JnpSub => Oc::MJnpSub,
+            Oc::Jp => Oc::MJp,
+            Oc::JpAdd => Oc::MJpAdd,
+            _ => Oc::MJpSub,
+        };
+        code[i] = op(Oc::Nop, 0, 0, 0);
+        code[i + 1] = Op { o: mj, d: body_ops.len() as u16, c: mo.a, e: d, ..j0 };
+        code[i + 2..i + 2 + body_ops.len()].copy_from_slice(&body_ops);
+        for o in &mut code[i + 2 + body_ops.len()..end] {
+            *o = op(Oc::Nop, 0, 0, 0);
+        }
+        // the new jump goes to `end` like the dropped `Jmp` did
+        (i + 1..end).for_each(|k| tc[k] = 0);
+        target_counts(code, i + 2, end, &mut tc);
+    }
+}
+
+/// Neighbouring arithmetic ops, the first one's result read only by the
+/// second (see [`local_reads`]), become one pair op.
+fn pairs(code: &mut [Op]) {
+    let t = targets(code);
+    let local = local_reads(code);
+    let mut i = 0;
+    while i + 1 < code.len() {
+        let (x, y) = (code[i], code[i + 1]);
+        let td = x.d;
+        if t[i + 1] || !dead_from(code, i + 2, td, &local) || y.a == y.b {
+            i += 1;
+            continue;
+        }
+        let left = y.a == td;
+        if !left && y.b != td {
+            i += 1;
+            continue;
+        }
+        let Some(p) = pair(x.o, y.o, left) else {
+            i += 1;
+            continue;
+        };
+        let c = if left { y.b } else { y.a };
+        code[i] = Op { o: p, m: 0xff, l: LibFn::If, bad: false, d: y.d, a: x.a, b: x.b, c, e: 0 };
+        code[i + 1] = op(Oc::Nop, 0, 0, 0);
+        i += 2;
+    }
+}
+
+/// `t = x * y` read only by the next op `t + u * v` (or `u * v + t`, see
+/// [`local_reads`]): one
+/// `Dot2` (the products are computed in either order, the sum is the same).
+fn dots(code: &mut [Op]) {
+    let t = targets(code);
+    let local = local_reads(code);
+    for i in 0..code.len().saturating_sub(1) {
+        let (x, y) = (code[i], code[i + 1]);
+        if x.o != Oc::Mul || t[i + 1] || !dead_from(code, i + 2, x.d, &local) || y.c != x.d {
+            continue;
+        }
+        let o = match y.o {
+            // t + u * v
+            Oc::MulAddR => Op { o: Oc::Dot2, d: y.d, a: x.a, b: x.b, c: y.a, e: y.b, ..x },
+            // u * v + t
+            Oc::MulAddL => Op { o: Oc::Dot2, d: y.d, a: y.a, b: y.b, c: x.a, e: x.b, ..x },
+            _ => continue,
+        };
+        if y.a == x.d || y.b == x.d {
+            continue;
+        }
+        code[i] = o;
+        code[i + 1].o = Oc::Nop;
     }
 }
 
 #[inline(always)]
 fn lib_end(errno: &mut u8, checked: bool, v: f64) -> f64 {
-    if *errno == 0 && checked && !v.is_finite() {
-        *errno = if v.is_nan() { EDOM } else { ERANGE };
+    if v.is_finite() & (*errno == 0) {
+        return v;
     }
-    if *errno != 0 {
-        0.0
-    } else {
-        v
+    let (v, e) = lib_end_slow(*errno, checked, v);
+    *errno = e;
+    v
+}
+
+#[cold]
+#[inline(never)]
+fn lib_end_slow(mut errno: u8, checked: bool, v: f64) -> (f64, u8) {
+    if errno == 0 && checked && !v.is_finite() {
+        errno = if v.is_nan() { EDOM } else { ERANGE };
     }
+    (if errno != 0 { 0.0 } else { v }, errno)
 }
 
 impl Ctx<'_> {
@@ -783,52 +1381,71 @@ impl Ctx<'_> {
         }
         let mut regs = std::mem::take(&mut self.st.regs);
         self.st.regs_id = 0;
-        let env = self.env;
-        for l in &vm.loads[e.loads.0 as usize..e.loads.1 as usize] {
-            regs[l.reg as usize] = if l.chan {
-                env.channel(l.n as usize)
-            } else {
-                if self.nargs == usize::MAX {
-                    self.nargs = env.nargs();
-                }
-                if l.n < 1 {
-                    self.nargs as f64
-                } else {
-                    let v = if l.n as usize <= self.nargs { env.arg(l.n as usize) } else { f64::NAN };
-                    if !v.is_finite() && (self.checked || l.n as usize > self.nargs) {
-                        // a missing or bad argument: the tree does it exactly
-                        self.st.regs = regs;
-                        self.st.regs_id = vm.id;
-                        return self.ev(&GLOBAL, e.root);
-                    }
-                    v
-                }
-            };
-        }
         let v = match <&mut [f64; NREG]>::try_from(&mut regs[..]) {
-            Ok(r) => self.exec(&vm.code, e.pc as usize, r),
-            Err(_) => 0.0,
+            Ok(r) => self.load_and_exec(e, r),
+            Err(_) => None,
         };
         self.st.regs = regs;
         self.st.regs_id = vm.id;
-        v
+        // None: a missing or bad argument, the tree does it exactly
+        v.unwrap_or_else(|| self.ev(&GLOBAL, e.root))
     }
 
-    fn exec(&mut self, code: &[Op], mut pc: usize, r: &mut [f64; NREG]) -> f64 {
+    /// Read the channels and arguments root `e` uses into its registers and
+    /// run its code (`None`: an argument is missing, or bad in checked mode).
+    #[inline(always)]
+    fn load_and_exec(&mut self, e: Entry, regs: &mut [f64; NREG]) -> Option<f64> {
+        let vm = &self.prog.vm;
+        let env = self.env;
+        for l in &vm.loads[e.loads.0 as usize..e.loads.1 as usize] {
+            regs[l.reg as usize & RMASK] = env.channel(l.n as usize);
+        }
+        if e.loads.3 > e.loads.1 {
+            if self.nargs == usize::MAX {
+                self.nargs = env.nargs();
+            }
+            let nargs = self.nargs;
+            for l in &vm.loads[e.loads.1 as usize..e.loads.2 as usize] {
+                regs[l.reg as usize & RMASK] = nargs as f64;
+            }
+            if e.maxarg > 0 && e.maxarg as usize > nargs {
+                return None;
+            }
+            let mut fin = true;
+            for l in &vm.loads[e.loads.2 as usize..e.loads.3 as usize] {
+                let v = env.arg(l.n as usize);
+                fin &= v.is_finite();
+                regs[l.reg as usize & RMASK] = v;
+            }
+            if !fin & self.checked {
+                return None;
+            }
+        }
+        Some(self.exec(&vm.code, e.pc as usize, regs))
+    }
+
+    /// Run `code` from `pc`, the start of a root's code that [`valid`] accepted.
+    fn exec(&mut self, code: &[Op], pc: usize, r: &mut [f64; NREG]) -> f64 {
+        let Some(start) = code.get(pc) else { return 0.0 };
+        let mut pc: *const Op = start;
         let checked = self.checked;
         let ep = self.epoch;
         let mut errno = self.errno;
+        let rp = r.as_mut_ptr();
         loop {
-            let o = &code[pc];
-            pc += 1;
+            // SAFETY: a valid root's code only goes to ops of its own, and its
+            // registers are below NREG (see `valid`)
+            let o = unsafe { &*pc };
+            pc = unsafe { pc.add(1) };
             macro_rules! R {
                 ($f:ident) => {
-                    r[o.$f as usize & RMASK]
+                    *rp.add(o.$f as usize)
                 };
             }
-            match o.o {
+            #[allow(unused_unsafe)]
+            unsafe { match o.o {
                 Oc::Ret => {
-                    self.errno = errno;
+                    self.errno = errno & o.m;
                     return R!(a);
                 }
                 Oc::VarArgK => {
@@ -846,6 +1463,7 @@ impl Ctx<'_> {
                 Oc::Sub => R!(d) = R!(a) - R!(b),
                 Oc::Mul => R!(d) = R!(a) * R!(b),
                 Oc::Div => {
+                    errno &= o.m;
                     let den = R!(b);
                     R!(d) = if den == 0.0 || den.is_nan() {
                         errno = ERANGE;
@@ -855,11 +1473,12 @@ impl Ctx<'_> {
                     };
                 }
                 Oc::DivChk => {
+                    errno &= o.m;
                     let den = R!(b);
                     if den == 0.0 || den.is_nan() {
                         errno = ERANGE;
                         R!(d) = den;
-                        pc += o.a as usize;
+                        pc = pc.add(o.a as usize);
                     }
                 }
                 Oc::DivNC => R!(d) = R!(a) / R!(b),
@@ -918,30 +1537,119 @@ impl Ctx<'_> {
                     errno &= o.m;
                     if R!(a) > 0.0 {
                     } else {
-                        pc += o.d as usize;
+                        pc = pc.add(o.d as usize);
                     }
                 }
                 Oc::JnpAdd => {
                     errno &= o.m;
                     if R!(a) + R!(b) > 0.0 {
                     } else {
-                        pc += o.d as usize;
+                        pc = pc.add(o.d as usize);
                     }
                 }
                 Oc::JnpSub => {
                     errno &= o.m;
                     if R!(a) - R!(b) > 0.0 {
                     } else {
-                        pc += o.d as usize;
+                        pc = pc.add(o.d as usize);
                     }
                 }
-                Oc::Jmp => pc += o.d as usize,
+                Oc::Jp => {
+                    errno &= o.m;
+                    if R!(a) > 0.0 {
+                        pc = pc.add(o.d as usize);
+                    }
+                }
+                Oc::JpAdd => {
+                    errno &= o.m;
+                    if R!(a) + R!(b) > 0.0 {
+                        pc = pc.add(o.d as usize);
+                    }
+                }
+                Oc::JpSub => {
+                    errno &= o.m;
+                    if R!(a) - R!(b) > 0.0 {
+                        pc = pc.add(o.d as usize);
+                    }
+                }
+                Oc::Jmp => pc = pc.add(o.d as usize),
+                Oc::MJnp => {
+                    R!(e) = R!(c);
+                    errno &= o.m;
+                    if R!(a) > 0.0 {
+                    } else {
+                        pc = pc.add(o.d as usize);
+                    }
+                }
+                Oc::MJnpAdd => {
+                    R!(e) = R!(c);
+                    errno &= o.m;
+                    if R!(a) + R!(b) > 0.0 {
+                    } else {
+                        pc = pc.add(o.d as usize);
+                    }
+                }
+                Oc::MJnpSub => {
+                    R!(e) = R!(c);
+                    errno &= o.m;
+                    if R!(a) - R!(b) > 0.0 {
+                    } else {
+                        pc = pc.add(o.d as usize);
+                    }
+                }
+                Oc::MJp => {
+                    R!(e) = R!(c);
+                    errno &= o.m;
+                    if R!(a) > 0.0 {
+                        pc = pc.add(o.d as usize);
+                    }
+                }
+                Oc::MJpAdd => {
+                    R!(e) = R!(c);
+                    errno &= o.m;
+                    if R!(a) + R!(b) > 0.0 {
+                        pc = pc.add(o.d as usize);
+                    }
+                }
+                Oc::MJpSub => {
+                    R!(e) = R!(c);
+                    errno &= o.m;
+                    if R!(a) - R!(b) > 0.0 {
+                        pc = pc.add(o.d as usize);
+                    }
+                }
+                Oc::Nop => {}
+                Oc::AddAddL => R!(d) = (R!(a) + R!(b)) + R!(c),
+                Oc::AddAddR => R!(d) = R!(c) + (R!(a) + R!(b)),
+                Oc::AddSubL => R!(d) = (R!(a) + R!(b)) - R!(c),
+                Oc::AddSubR => R!(d) = R!(c) - (R!(a) + R!(b)),
+                Oc::AddMulL => R!(d) = (R!(a) + R!(b)) * R!(c),
+                Oc::AddMulR => R!(d) = R!(c) * (R!(a) + R!(b)),
+                Oc::AddDivL => R!(d) = (R!(a) + R!(b)) / R!(c),
+                Oc::AddDivR => R!(d) = R!(c) / (R!(a) + R!(b)),
+                Oc::SubAddL => R!(d) = (R!(a) - R!(b)) + R!(c),
+                Oc::SubAddR => R!(d) = R!(c) + (R!(a) - R!(b)),
+                Oc::SubSubL => R!(d) = (R!(a) - R!(b)) - R!(c),
+                Oc::SubSubR => R!(d) = R!(c) - (R!(a) - R!(b)),
+                Oc::SubMulL => R!(d) = (R!(a) - R!(b)) * R!(c),
+                Oc::SubMulR => R!(d) = R!(c) * (R!(a) - R!(b)),
+                Oc::SubDivL => R!(d) = (R!(a) - R!(b)) / R!(c),
+                Oc::SubDivR => R!(d) = R!(c) / (R!(a) - R!(b)),
+                Oc::MulAddL => R!(d) = (R!(a) * R!(b)) + R!(c),
+                Oc::MulAddR => R!(d) = R!(c) + (R!(a) * R!(b)),
+                Oc::MulSubL => R!(d) = (R!(a) * R!(b)) - R!(c),
+                Oc::MulSubR => R!(d) = R!(c) - (R!(a) * R!(b)),
+                Oc::MulMulL => R!(d) = (R!(a) * R!(b)) * R!(c),
+                Oc::MulMulR => R!(d) = R!(c) * (R!(a) * R!(b)),
+                Oc::MulDivL => R!(d) = (R!(a) * R!(b)) / R!(c),
+                Oc::MulDivR => R!(d) = R!(c) / (R!(a) * R!(b)),
+                Oc::Dot2 => R!(d) = R!(a) * R!(b) + R!(c) * R!(e),
                 Oc::VarChk => {
                     let k = wide(o);
                     let s = self.st.slots[k];
                     if s.0 == ep {
                         R!(d) = s.1;
-                        pc += o.b as usize;
+                        pc = pc.add(o.b as usize);
                     } else {
                         self.st.slots[k].0 = ep;
                     }
@@ -950,7 +1658,7 @@ impl Ctx<'_> {
                     let s = self.st.slots[wide(o)];
                     if s.0 == ep {
                         R!(d) = s.1;
-                        pc += o.b as usize;
+                        pc = pc.add(o.b as usize);
                     }
                 }
                 Oc::VarEnd | Oc::LocEnd => {
@@ -961,37 +1669,43 @@ impl Ctx<'_> {
                 Oc::VarRead => R!(d) = self.st.slots[wide(o)].1,
                 Oc::Sel => {
                     errno &= o.m;
-                    pc += self.sel(o, r, &mut errno);
+                    let a1 = R!(a);
+                    let i = lib_fns::c_int(a1 + 0.5) as i64;
+                    if a1 >= -0.5 && i >= 1 && i < o.b as i64 {
+                        // the table's jump `i` (a `Jmp`, see `valid`): where it goes
+                        let t = pc.add(i as usize);
+                        pc = t.add(1 + (*t).d as usize);
+                    } else {
+                        // the result (or an error) here, then the table's jump 0
+                        let (v, e) = self.sel_other(a1, o.b as u32);
+                        R!(d) = v;
+                        errno = e.unwrap_or(errno);
+                    }
                 }
                 Oc::Tree => {
                     self.errno = errno;
                     R!(d) = self.tree(o);
                     errno = self.errno;
                 }
-            }
+            } }
         }
     }
 
-    /// `select` on `r[a]` with `b` choices: how far to jump into the table.
+    /// `select(a1, ...)` with `n` choices where `a1` picks none of them:
+    /// the result, the new `errno` (if any).
     #[cold]
     #[inline(never)]
-    fn sel(&mut self, o: &Op, r: &mut [f64; NREG], errno: &mut u8) -> usize {
-        let n = o.b as u32;
-        let a1 = r[o.a as usize & RMASK];
+    fn sel_other(&mut self, a1: f64, n: u32) -> (f64, Option<u8>) {
         let i = lib_fns::c_int(a1 + 0.5) as i64;
-        let d = o.d as usize & RMASK;
         if a1 < -0.5 || a1.is_nan() || i >= n as i64 {
-            *errno = EDOM;
-            r[d] = 0.0;
+            (0.0, Some(EDOM))
         } else if i < 0 {
             self.set_fatal("Bad call to argument!");
-            r[d] = 0.0;
-        } else if i == 0 {
-            r[d] = (n - 1) as f64;
+            (0.0, None)
         } else {
-            return i as usize;
+            // i == 0: the number of choices
+            (((n - 1) as f64), None)
         }
-        0
     }
 
     #[cold]
