@@ -271,7 +271,42 @@ impl<'a> Backend for CpuBackend<'a> {
     /// cache came out 0.2% darker than the other, a visible seam, and the
     /// picture's distance to Radiance's grew from 0.0074 to 0.0090). Each
     /// worker keeps one [`trace::Tls`] for the whole batch.
+    ///
+    /// With the irradiance cache on, a batch that starts with a small cache
+    /// is traced in stages of doubling size (1, 2, 4, ... rays, each stage in
+    /// parallel): the first records go where one thread would put them. With
+    /// coarse caches (`-ar 16`: two or three records cover a room) the first
+    /// sensors' records decide the answer, and two threads starting two
+    /// records at once gave tutorial_room's low preset a mean 24% below
+    /// Radiance's one-process answer (bimodal over runs), where one thread
+    /// matched it.
     fn trace_batch(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]) {
+        let n = rays.len().min(out.len());
+        let rd = self.renderer;
+        let cached = rd.params.ab > 0 && rd.params.aa > ray::FTINY && rd.params.ad > 0;
+        let mut at = 0;
+        if cached && rd.threads > 1 && rd.ambcache.len() < WARM_RECORDS {
+            let mut size = 1;
+            while at < n && size < WARM_STAGE_MAX {
+                let end = (at + size).min(n);
+                self.trace_ordered(&rays[at..end], mode, &mut out[at..end]);
+                at = end;
+                size *= 2;
+            }
+        }
+        if at < n { self.trace_ordered(&rays[at..n], mode, &mut out[at..n]); }
+    }
+    fn describe(&self) -> String { format!("CPU, {} threads", self.renderer.threads) }
+}
+
+/// Records below which a batch starts with doubling stages ([`CpuBackend`]'s `trace_batch`).
+const WARM_RECORDS: usize = 64;
+/// Stage size from which the rest of the batch is traced in one go.
+const WARM_STAGE_MAX: usize = 256;
+
+impl<'a> CpuBackend<'a> {
+    /// Trace `rays` with the workers taking them in order, [`CPU_CHUNK`] at a time.
+    fn trace_ordered(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]) {
         let rd = self.renderer;
         let ns = rd.sources.list.len();
         let n = rays.len().min(out.len());
@@ -297,5 +332,4 @@ impl<'a> Backend for CpuBackend<'a> {
             }
         });
     }
-    fn describe(&self) -> String { format!("CPU, {} threads", self.renderer.threads) }
 }

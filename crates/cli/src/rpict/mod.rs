@@ -590,7 +590,7 @@ impl Run {
     fn pixel_ray(&self, fr: &Frame, x: i32, y: i32) -> Option<PrimaryRay> {
         let idx = util::pixnumber(x, y, fr.hres, fr.vres);
         let mut rng = candela_render::rng::Rng::for_ray(
-            (0x9E37_79B9_7F4A_7C15 ^ candela_render::rng::mix64(self.frame_counter ^ 0xA076_1D64_78BD_642F)),
+            0x9E37_79B9_7F4A_7C15 ^ candela_render::rng::mix64(self.frame_counter ^ 0xA076_1D64_78BD_642F),
             idx,
         );
         let jx = 0.5 + fr.pj * (0.5 - rng.f64());
