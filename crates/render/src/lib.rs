@@ -321,8 +321,8 @@ impl<'a> CpuBackend<'a> {
         self.pool.scope(|s| {
             for _ in 0..workers {
                 s.spawn(|_| {
-                    let mut t = trace::Tls::new(ns);
                     loop {
+                        let mut t = trace::Tls::new(ns);
                         let c = next.fetch_add(1, Ordering::Relaxed);
                         let Some(slot) = slots.get(c) else { break };
                         let mut o = slot.lock();
