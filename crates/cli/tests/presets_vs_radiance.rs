@@ -528,6 +528,20 @@ fn combination(ctx: &Ctx, case: &Case, oct: &Path, set_opts: &str, last_second: 
     } else {
         None
     };
+    // a run that repeats an earlier one exactly was seeded in the same clock second (on a
+    // loaded machine the seed can be taken a second late): run it again, alone, a few times
+    for _ in 0..5 {
+        let dup = (0..outs.len()).flat_map(|i| (i + 1..outs.len()).map(move |j| (i, j))).find(|&(i, j)| outs[i] == outs[j]);
+        let Some((i, j)) = dup else { break };
+        eprintln!("{} {set_opts}: Radiance runs {} and {} are byte-identical (same seed); running {} again", case.name, i + 1, j + 1, j + 1);
+        match radiance_runs(case, &ctx.env, &ctx.rtrace, oct, &opts, &[vec![]], 1, ctx.limit, last_second) {
+            Ok((mut o, _)) => outs[j] = o.pop().unwrap(),
+            Err(e) => {
+                let fatal = !e.contains("took longer than");
+                return Outcome::NotRun(e, fatal);
+            }
+        }
+    }
     if let Some((o, _)) = &multi_rad {
         outs.push(o.clone());
     }
