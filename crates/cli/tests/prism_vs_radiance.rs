@@ -7,22 +7,12 @@
 //! view rays through the film, with `-dr 0` and `-dr 1`: values must agree to
 //! 1e-4 relative. Skipped (with a message) when rtrace/oconv are not on PATH.
 
-use std::io::Write;
-use std::process::{Command, Stdio};
+mod common;
+use common::{have, run, values};
+use std::process::Command;
 
-fn have(cmd: &str) -> bool {
-    Command::new(cmd).arg("-version").stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok()
-}
 
-fn run(cmd: &mut Command, input: &str) -> String {
-    let mut ch = cmd.stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawn");
-    ch.stdin.take().unwrap().write_all(input.as_bytes()).unwrap();
-    let out = ch.wait_with_output().unwrap();
-    assert!(out.status.success(), "{:?} failed: {}", cmd, String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap()
-}
 
-fn values(s: &str) -> Vec<f64> { s.split_whitespace().map(|w| w.parse().unwrap()).collect() }
 
 /// A small deterministic generator for ray positions.
 struct Lcg(u64);

@@ -12,27 +12,13 @@
 //! means compared with a tolerance from the measured spread. Skipped (with a message)
 //! when Radiance's rtrace/oconv are not on PATH.
 
-use std::io::Write;
+mod common;
+use common::{have, run, values};
 use std::path::PathBuf;
-use std::process::{Command, Stdio};
+use std::process::Command;
 
-fn have(cmd: &str) -> bool {
-    Command::new(cmd).arg("-version").stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok()
-}
 
-fn run(cmd: &mut Command, input: &str) -> String {
-    let mut ch = cmd.stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawn");
-    // write from a thread: with many rays the output fills its pipe before the input is in
-    let mut stdin = ch.stdin.take().unwrap();
-    let input = input.to_string();
-    let writer = std::thread::spawn(move || stdin.write_all(input.as_bytes()));
-    let out = ch.wait_with_output().unwrap();
-    writer.join().unwrap().unwrap();
-    assert!(out.status.success(), "{:?} failed: {}", cmd, String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap()
-}
 
-fn values(s: &str) -> Vec<f64> { s.split_whitespace().map(|w| w.parse().unwrap()).collect() }
 
 /// A scratch directory with `s.rad`, extra files (name, text) and the octree; None (test
 /// skipped) without Radiance.

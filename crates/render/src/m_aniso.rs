@@ -242,7 +242,7 @@ pub(crate) fn n_spec_samples(rd: &Renderer, r: &Ray, sr: &mut Ray) -> usize {
 }
 
 /// Sample the elliptical Gaussian: returns (cos φ, sin φ, tan-like offset d).
-fn aniso_dir(ua: f64, va: f64, ss: f64, t: &mut Tls) -> (f64, f64, f64) {
+pub(crate) fn aniso_dir(ua: f64, va: f64, ss: f64, t: &mut Tls) -> (f64, f64, f64) {
     let phi = 2.0 * PI * t.rand();
     let mut rv1 = t.rand();
     let mut cosp = phi.cos() * ua;

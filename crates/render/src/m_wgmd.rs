@@ -235,22 +235,6 @@ fn dirwgmdf(w: &WgmdDat, ldir: DVec3, omega: f64, dj: f64) -> Color {
     c
 }
 
-/// Sample the elliptical Gaussian of roughnesses (ua, va): (cos φ, sin φ, offset).
-fn gauss_dir(ua: f64, va: f64, ss: f64, t: &mut Tls) -> (f64, f64, f64) {
-    let phi = 2.0 * PI * t.rand();
-    let mut rv1 = t.rand();
-    let mut cosp = phi.cos() * ua;
-    let mut sinp = phi.sin() * va;
-    let d = 1.0 / (cosp * cosp + sinp * sinp).sqrt();
-    cosp *= d;
-    sinp *= d;
-    if (0.0..1.0).contains(&ss) { rv1 = 1.0 - ss * rv1; }
-    let d = if rv1 <= FTINY { 1.0 } else {
-        (-rv1.ln() / (cosp * cosp / (ua * ua) + sinp * sinp / (va * va))).sqrt()
-    };
-    (cosp, sinp, d)
-}
-
 /// Sampled rough specular reflection and transmission (`agaussamp`).
 fn agaussamp(rd: &Renderer, w: &WgmdDat, r: &mut Ray, t: &mut Tls) {
     let ss = rd.params.ss;
@@ -262,7 +246,7 @@ fn agaussamp(rd: &Renderer, w: &WgmdDat, r: &mut Ray, t: &mut Tls) {
             let (mut nstaken, mut ntrials) = (0usize, 0usize);
             while nstaken < nstarget && ntrials < maxiter {
                 ntrials += 1;
-                let (cosp, sinp, d) = gauss_dir(w.rs.ua, w.rs.va, ss, t);
+                let (cosp, sinp, d) = crate::m_aniso::aniso_dir(w.rs.ua, w.rs.va, ss, t);
                 let h = w.rs.mo.pnorm + (w.rs.u * cosp + w.rs.v * sinp) * d;
                 let dd = -2.0 * h.dot(r.dir) / (1.0 + d * d);
                 let dir = r.dir + h * dd;
@@ -291,7 +275,7 @@ fn agaussamp(rd: &Renderer, w: &WgmdDat, r: &mut Ray, t: &mut Tls) {
             let (mut nstaken, mut ntrials) = (0usize, 0usize);
             while nstaken < nstarget && ntrials < maxiter {
                 ntrials += 1;
-                let (cosp, sinp, d) = gauss_dir(w.ts.ua, w.ts.va, ss, t);
+                let (cosp, sinp, d) = crate::m_aniso::aniso_dir(w.ts.ua, w.ts.va, ss, t);
                 let dir = w.prdir + (w.ts.u * cosp + w.ts.v * sinp) * d;
                 if (dir.dot(r.ron) > 0.0) == (r.rod > 0.0) { continue; }
                 sr.dir = dir.normalize();
