@@ -1479,7 +1479,7 @@ fn gausst_step(g: Item) {
     for (var tr = 0; tr < 10; tr++) {
         work++;
         let phi = 2.0 * PI * rand();
-        let rv1 = rand();
+        let rv1 = ssjit(rand());
         let d = select(sqrt(g.alpha2 * -log(rv1)), 1.0, rv1 <= FTINY);
         let dir = g.vc + (g.va * cos(phi) + g.vb * sin(phi)) * d;
         if (dot(dir, g.dir) >= -FTINY) { continue; }   // g.dir holds ron
@@ -1583,6 +1583,13 @@ fn shade_normal(r: Node, color: vec3f, spec: f32, rough: f32, metal: bool, has_t
     return nd;
 }
 
+/// The second random number of a specular sample: below -ss 1 only that share of the lobe is
+/// sampled (`1 - ss*rv`; -ss 0 gives the peak direction), as m_normal.rs does.
+fn ssjit(rv: f32) -> f32 {
+    if (P.ss >= 0.0 && P.ss < 1.0) { return 1.0 - P.ss * rv; }
+    return rv;
+}
+
 /// Sample the Gaussian lobes (`gaussamp`, -ss <= 1.5: one sample each).
 fn gaussamp(r: Node, np: NormDat) {
     let refl = (np.specfl & (SP_REFL | SP_RBLT)) == SP_REFL;
@@ -1607,7 +1614,7 @@ fn gaussamp(r: Node, np: NormDat) {
             for (var tr = 0; tr < 10; tr++) {
                 work++;
                 let phi = 2.0 * PI * rand();
-                var rv1 = rand();
+                let rv1 = ssjit(rand());
                 let d = select(sqrt(np.alpha2 * -log(rv1)), 1.0, rv1 <= FTINY);
                 let hv = np.pnorm + (u * cos(phi) + v * sin(phi)) * d;
                 let dd = -2.0 * dot(hv, r.dir) / (1.0 + d * d);

@@ -770,7 +770,6 @@ pub fn check_params(rd: &Renderer) -> Result<(), GpuError> {
     if !p.amb_list.is_empty() { return Err(GpuError::Unsupported("-ae/-ai ambient lists".into())); }
     if p.irradiance { return Err(GpuError::Unsupported("-i (irradiance at the first surface); -I is supported".into())); }
     if p.ss > 1.5 { return Err(GpuError::Unsupported(format!("-ss {} (one specular sample per lobe on the GPU)", p.ss))); }
-    if p.ss < 1.0 { return Err(GpuError::Unsupported(format!("-ss {} below 1", p.ss))); }
     if rd.has_antimatter { return Err(GpuError::Unsupported("antimatter".into())); }
     if p.dr > 0 && rd.sources.list.iter().any(|s| s.flags & SVIRTUAL != 0) { return Err(GpuError::Unsupported("virtual sources (mirrors)".into())); }
     Ok(())

@@ -236,6 +236,10 @@ fn scene_dir(tag: &str) -> PathBuf {
 }
 
 fn renderer_in(dir: &Path, scene: &str, ab: i32, seed: u64) -> Renderer {
+    renderer_with(dir, scene, ab, seed, |_| {})
+}
+
+fn renderer_with(dir: &Path, scene: &str, ab: i32, seed: u64, tweak: impl FnOnce(&mut RenderParams)) -> Renderer {
     let file = dir.join("scene.rad");
     std::fs::write(&file, scene).unwrap();
     let radlib = common::corpus().join("radlib");
@@ -247,6 +251,7 @@ fn renderer_in(dir: &Path, scene: &str, ab: i32, seed: u64) -> Renderer {
     // -dt 0: the CPU shadow-tests every source sample, as the GPU does (with -dt > 0 it
     // skips weak ones at points that see more than 2 samples, docs/gpu.md)
     p.dt = 0.0;
+    tweak(&mut p);
     Renderer::new(w, p, &raypath).expect("renderer")
 }
 
@@ -361,6 +366,30 @@ fn materials_gpu_vs_cpu_direct() {
     // the floor under the ring spotlight's cone is lit, far outside it only by the others
     let lit = gi.iter().filter(|t| lum(t.value) > 0.0).count();
     assert!(lit >= 10, "only {lit} sensors lit");
+}
+
+/// `-ss` below 1 (honeybee's presets use -ss 0 and .7): only that share of each rough
+/// specular lobe is sampled. With -st 0 (every rough lobe sampled) at -ab 0 with a fixed seed
+/// the GPU gives the CPU's values at -ss 1, 0 and 0.7, and -ss 0 and 0.7 change the rough
+/// surfaces' values against -ss 1.
+#[test]
+fn materials_gpu_vs_cpu_specular_jitter() {
+    let Some(f) = fixture() else { return };
+    let vr = prim(&view_rays());
+    let mut out = Vec::new();
+    for ss in [1.0, 0.0, 0.7] {
+        let rd = renderer_with(&scene_dir(&format!("ss{ss}")), SCENE, 0, 5, |p| { p.ss = ss; p.st = 0.0; });
+        let g = f.gpu_direct.with_params(&rd);
+        let cpu = CpuBackend::new(&rd);
+        let (gv, cv) = (run(&g, &vr, TraceMode::Value), run(&cpu, &vr, TraceMode::Value));
+        compare(&format!("radiance rays at -ss {ss} -st 0"), &gv, &cv);
+        out.push(gv);
+    }
+    for (k, ss) in [(1, 0.0), (2, 0.7)] {
+        let changed = out[0].iter().zip(&out[k]).filter(|(a, b)| (lum(a.value) - lum(b.value)).abs() > 1e-3 * lum(a.value).abs().max(1e-3)).count();
+        eprintln!("-ss {ss} changed {changed} of {} rays against -ss 1", vr.len());
+        assert!(changed >= 5, "-ss {ss} changed only {changed} of {} rays against -ss 1", vr.len());
+    }
 }
 
 /// Monte Carlo (-ab 2 -ad 64 -aa 0): 8 repeats per sensor with independent streams,

@@ -103,10 +103,10 @@ fn m_aniso(rin: Node, mi: u32, pc: vec3f, fr: Frame) -> NormDat {
     return nd;   // direct by the caller (rayshade_mat)
 }
 
-/// Sample the elliptical Gaussian (`aniso_dir`, -ss >= 1): (cos φ, sin φ, d).
+/// Sample the elliptical Gaussian (`aniso_dir`, one sample at -ss <= 1.5): (cos φ, sin φ, d).
 fn aniso_dir(ua: f32, va: f32) -> vec3f {
     let phi = 2.0 * PI * rand();
-    let rv1 = rand();
+    let rv1 = ssjit(rand());
     var cosp = cos(phi) * ua;
     var sinp = sin(phi) * va;
     let d = 1.0 / sqrt(cosp * cosp + sinp * sinp);

@@ -1,0 +1,67 @@
+#!/usr/bin/env bash
+# Issue 6's rpict goal: the largest corpus scene (rt_mesh, ~894k instanced triangles) at 512x512
+# with the honeybee "medium" preset (rpict additions -ps 4 -pt .10 -pj .9), on each backend in
+# BACKENDS and (if on PATH, capped by RAD_TIMEOUT seconds) Radiance's rpict. Prints wall seconds
+# and the picture's mean and its relative RMS against the first backend's picture (128x128 blocks).
+#   scripts/hb512.sh [CASE_DIR]   Environment: CANDELA, BACKENDS ("-g+ -g-"), RAD_TIMEOUT (300), OUTD.
+set -uo pipefail
+CASE=${1:-${CANDELA_CORPUS:-/work/shared/corpus}/rt_mesh}
+BIN=${CANDELA:-candela}
+BACKENDS=${BACKENDS:-"-g+ -g-"}
+RAD_TIMEOUT=${RAD_TIMEOUT:-300}
+SIZE=${SIZE:-512}
+OUTD=${OUTD:-$(mktemp -d)}; mkdir -p "$OUTD"
+TOOLS=$(cd "$(dirname "$0")" && pwd)
+HB="-ab 3 -ad 2048 -as 2048 -ar 64 -aa .2 -dj .5 -ds .25 -dt .25 -dc .5 -dr 1 -dp 256 -st .5 -lr 6 -lw .01 -ss .7 -ps 4 -pt .10 -pj .9"
+cd "$CASE" || exit 1
+files=$(python3 -c "import tomllib;print(' '.join(tomllib.load(open('case.toml','rb'))['scene']['files']))")
+view=$(python3 -c "import tomllib;print(tomllib.load(open('case.toml','rb'))['view']['options'])")
+export RAYPATH=.:../radlib${RAYPATH:+:$RAYPATH}
+t() { local out=$1; shift; local s e; s=$(date +%s.%N); "$@" > "$out" 2> "$out.err"; local rc=$?; e=$(date +%s.%N); python3 -c "print('%.2f' % ($e - $s))"; return $rc; }
+pics=()
+for b in $BACKENDS; do
+  p="$OUTD/hb${SIZE}$(echo "$b" | tr -d ' +-' )$([ "$b" = "-g+" ] && echo gpu || echo cpu).hdr"
+  sec=$(t "$p" timeout "${CANDELA_TIMEOUT:-240}" "$BIN" rpict $b $view -x $SIZE -y $SIZE $HB $files) || { echo "candela rpict $b: failed: $(tail -2 "$p.err")"; continue; }
+  echo "candela rpict $b ${SIZE}x${SIZE} honeybee-medium: $sec s"; pics+=("$p")
+done
+if command -v rpict >/dev/null && command -v oconv >/dev/null; then
+  oconv $files > "$OUTD/scene.oct"
+  if sec=$(t "$OUTD/radiance.hdr" timeout "$RAD_TIMEOUT" rpict -t 10 $view -x $SIZE -y $SIZE $HB "$OUTD/scene.oct"); then
+    echo "Radiance rpict (1 process) ${SIZE}x${SIZE} honeybee-medium: $sec s"; pics+=("$OUTD/radiance.hdr")
+  else echo "Radiance rpict: did not finish within ${RAD_TIMEOUT} s; its last progress report: $(grep -a done "$OUTD/radiance.hdr.err" | tail -1)"; fi
+fi
+python3 - "${pics[@]}" <<'PY'
+import sys, math
+sys.path.insert(0, "/work/shared/tools")
+def rd(path):
+    import struct
+    d = open(path, "rb").read(); i = d.index(b"\n\n") + 2; j = d.index(b"\n", i)
+    res = d[i:j].split(); h, w = int(res[1]), int(res[3]); p = j + 1; rows = []
+    for _ in range(h):
+        if d[p] == 2 and d[p+1] == 2:
+            p += 4; ch = [[0]*w for _ in range(4)]
+            for c in range(4):
+                x = 0
+                while x < w:
+                    n = d[p]; p += 1
+                    if n > 128:
+                        n -= 128; v = d[p]; p += 1; ch[c][x:x+n] = [v]*n
+                    else:
+                        ch[c][x:x+n] = list(d[p:p+n]); p += n
+                    x += n
+            px = list(zip(*ch))
+        else:
+            px = [tuple(d[p+4*k:p+4*k+4]) for k in range(w)]; p += 4*w
+        rows.append([(0.0 if e == 0 else 179*(.265*r+.67*g+.065*b+.5*.0)*math.ldexp(1.0, e-136)) for r, g, b, e in px])
+    return rows
+def reduce(rows, n=128):
+    n = min(n, len(rows), len(rows[0]))
+    h, w = len(rows), len(rows[0]); by, bx = h // n, w // n
+    return [sum(rows[y*by+j][x*bx+i] for j in range(by) for i in range(bx)) / (by*bx) for y in range(n) for x in range(n)]
+ims = [(p, reduce(rd(p))) for p in sys.argv[1:]]
+if not ims: sys.exit()
+base = ims[0][1]; fl = 0.007 * sorted(base)[len(base)//2]
+for p, v in ims:
+    rms = math.sqrt(sum(((a-b)/max(b, fl))**2 for a, b in zip(v, base)) / len(v))
+    print(f"{p.split('/')[-1]:<22} mean {sum(v)/len(v):10.3f} cd/m2  rel RMS vs {ims[0][0].split('/')[-1]}: {rms:.4f}")
+PY
