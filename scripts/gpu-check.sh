@@ -17,7 +17,7 @@ export CANDELA_GPU_ADAPTER=${CANDELA_GPU_ADAPTER:-nvidia}
 OPTS=${OPTS:-"-ab 3 -ad 1024 -as 0 -aa 0 -lw 1e-4"}
 CASES=${CASES:-"cornell_box tutorial_room room_jugs manhattan rt_mesh rt_inst"}
 REPS=${REPS:-16}
-STAGES=${STAGES:-"tests bench acc ray rad seq"}   # a subset runs only those parts (e.g. STAGES=acc)
+STAGES=${STAGES:-"tests bench acc ray rad seq radcheck"}   # a subset runs only those parts (e.g. STAGES=acc)
 on() { case " $STAGES " in *" $1 "*) return 0;; *) return 1;; esac; }
 RAYBENCH_OPTS=${RAYBENCH_OPTS:-}   # e.g. "--size 1024 --per-thread 64 --reps 5" (the hardware defaults)
 HAVE_RAD=0
@@ -92,6 +92,17 @@ on ray && timeout 120 .gpu/bin/raybench --corpus "$CANDELA_CORPUS" --case "${RAY
 # the glare workload: 120 fisheye views in one rpict -S run (GPU, CPU, Radiance)
 SEQT="$OUTD/seq.txt"; : > "$SEQT"
 on seq && CANDELA=$ROOT/.gpu/bin/candela BACKENDS="-g+ -g-" OUTD=/tmp/seq timeout 300 bash scripts/seq-bench.sh "$CANDELA_CORPUS/tutorial_room" > "$SEQT" 2>&1
+# the corpus gate on the GPU: radcheck (Radiance 6.0a references) with -g+, every set and kind
+RCT="$OUTD/radcheck.txt"; : > "$RCT"
+if on radcheck && [ -f .gpu/radcheck.py ] && [ $HAVE_RAD = 1 ]; then
+  for c in ${RADCHECK_CASES:-$CASES}; do
+    for sk in "mc irr" "mc rad" "accurate irr"; do
+      set -- $sk
+      timeout "${RADCHECK_TIMEOUT:-150}" python3 .gpu/radcheck.py rtrace "$CANDELA_CORPUS/$c" --bin "$ROOT/.gpu/bin/candela rtrace" --set $1 --kind $2 --opts=-g+ 2>>"$OUTD/radcheck.err" | tee -a "$RCT" || echo "$c $1 $2: no result (exit $?)" | tee -a "$RCT"
+    done
+    timeout "${RADCHECK_TIMEOUT:-150}" python3 .gpu/radcheck.py rpict "$CANDELA_CORPUS/$c" --bin "$ROOT/.gpu/bin/candela rpict" --opts=-g+ 2>>"$OUTD/radcheck.err" | tee -a "$RCT" || echo "$c rpict: no result" | tee -a "$RCT"
+  done
+fi
 RADT="$OUTD/radiance.txt"; : > "$RADT"
 if [ $HAVE_RAD = 1 ] && on rad; then
   for c in $CASES; do
@@ -113,6 +124,7 @@ echo "-- error against a converged reference (GPU, mc options, sensors x $REF_RE
 grep -h "amb passes" "$OUTD/bench.err" 2>/dev/null || true
 echo "Radiance: case rays seconds mean_lux"
 cat "$RADT"
+echo "-- the corpus gate on the GPU (radcheck.py, --opts=-g+)"; cat "$RCT"
 echo "-- rpict -S, 120 fisheye views of tutorial_room (scripts/seq-bench.sh)"; cat "$SEQT"
 echo
 echo "== raybench: traversal throughput (GPU bench_main vs World::intersect on all cores; estimate 2-4 Grays/s primary, 1-2 diffuse)"

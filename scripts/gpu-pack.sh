@@ -30,7 +30,8 @@ for l in sys.stdin:
 strip .gpu/bin/* || true
 # compressed (the carry limit is 64 MiB); gpu-check.sh unpacks
 tar -cJf .gpu/bin.tar.xz -C .gpu bin && rm -rf .gpu/bin
-for c in $CASES $RAYBENCH_CASE; do [ -d ".gpu/corpus/$c" ] && continue; cp -r "$CORPUS/$c" .gpu/corpus/; rm -rf ".gpu/corpus/$c/reference/"*.hdr; done
+for c in $CASES $RAYBENCH_CASE; do [ -d ".gpu/corpus/$c" ] && continue; cp -r "$CORPUS/$c" .gpu/corpus/; done
+cp "${RADCHECK:-$CORPUS/../tools/radcheck.py}" .gpu/   # the corpus gate, run on the GPU by gpu-check's radcheck stage
 cp -r "$CORPUS/radlib" .gpu/corpus/
 if [ ! -d .gl ] || [ -z "$(ls .gl/*.deb 2>/dev/null)" ]; then
   mkdir -p .gl /tmp/amd64/partial

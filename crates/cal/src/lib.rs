@@ -14,7 +14,7 @@
 //! evaluated without heap allocation (a per-thread scratch buffer is reused).
 
 use std::cell::RefCell;
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -123,6 +123,11 @@ pub struct CalLibrary {
     names: Names,
     loaded: HashSet<String>,
     raypath: Vec<String>,
+    /// Compiled expressions by (kind, text or function name, file, arguments): a scene's
+    /// modifiers repeat the same few expressions (every instance of a textured mesh, every
+    /// luminaire of one IES file), and a compile walks every definition the expression
+    /// reaches. Cleared whenever definitions or compile modes change.
+    memo: HashMap<(u8, String, Option<PathBuf>, usize), Expr>,
 }
 
 impl Default for CalLibrary {
@@ -183,7 +188,7 @@ impl CalLibrary {
             src.push_str(&format!("{n}=${};", i + 1));
         }
         names.compile_source(&src, "").expect("built-in channel definitions");
-        CalLibrary { names, loaded: HashSet::new(), raypath: env_raypath() }
+        CalLibrary { names, loaded: HashSet::new(), raypath: env_raypath(), memo: HashMap::new() }
     }
 
     /// Library for rcalc: rcalc's built-ins (`in`, constant `PI`), `$N = e`
@@ -192,12 +197,13 @@ impl CalLibrary {
         let mut names = Names::new(LibSet::Rcalc, MathMode::Lenient);
         names.outchan = true;
         names.compile_source("PI:3.14159265358979323846;", "").expect("PI");
-        CalLibrary { names, loaded: HashSet::new(), raypath: env_raypath() }
+        CalLibrary { names, loaded: HashSet::new(), raypath: env_raypath(), memo: HashMap::new() }
     }
 
     /// Choose how NaN / infinite results of library calls and `^` are treated
     /// (default [`MathMode::Checked`], as the Radiance sources and spec describe).
     pub fn set_math_mode(&mut self, m: MathMode) {
+        self.memo.clear();
         self.names.mode = m;
     }
 
@@ -209,6 +215,7 @@ impl CalLibrary {
     /// Enable/disable Radiance's parse-time constant reduction (on by default;
     /// rcalc's `-n` turns it off).
     pub(crate) fn set_rconst(&mut self, on: bool) {
+        self.memo.clear();
         self.names.rconst = on;
     }
 
@@ -242,6 +249,7 @@ impl CalLibrary {
         let full = self.locate(path).ok_or_else(|| CalError(format!("cannot find function file \"{s}\"")))?;
         let text = std::fs::read(&full).map_err(|e| CalError(format!("{}: cannot open: {e}", full.display())))?;
         let text = String::from_utf8_lossy(&text).into_owned();
+        self.memo.clear();
         self.names.set_context(&ctx);
         let r = self.names.compile_source(&text, &full.to_string_lossy());
         self.names.set_context("");
@@ -256,12 +264,14 @@ impl CalLibrary {
         let full = self.locate(path).ok_or_else(|| CalError(format!("cannot find function file \"{s}\"")))?;
         let text = std::fs::read(&full).map_err(|e| CalError(format!("{}: cannot open: {e}", full.display())))?;
         let text = String::from_utf8_lossy(&text).into_owned();
+        self.memo.clear();
         self.names.set_context("");
         self.names.compile_source(&text, &full.to_string_lossy())
     }
 
     /// Add definitions from text (`-e` on the command line, or a whole file's text).
     pub fn define(&mut self, src: &str, origin: &str) -> Result<(), CalError> {
+        self.memo.clear();
         self.names.set_context("");
         self.names.compile_source(src, origin)
     }
@@ -285,13 +295,17 @@ impl CalLibrary {
     /// The file is loaded first if it was not yet.
     pub fn compile(&mut self, expr: &str, file: Option<&Path>) -> Result<Expr, CalError> {
         self.enter_file(file)?;
+        let key = (0u8, expr.to_string(), file.map(Path::to_path_buf), 0usize);
+        if let Some(e) = self.memo.get(&key) { return Ok(e.clone()); }
         let origin = format!("expression \"{}\"", expr.chars().take(60).collect::<String>());
         let ast = self.names.parse_expr(expr, &origin);
         self.names.set_context("");
         let ast = ast?;
         let mut c = Compiler::new(&self.names);
         let root = c.root(&ast).map_err(|m| CalError(format!("{origin}: {m}")))?;
-        Ok(Expr { prog: Arc::new(c.finish()), root })
+        let e = Expr { prog: Arc::new(c.finish()), root };
+        self.memo.insert(key, e.clone());
+        Ok(e)
     }
 
     /// Compile a call of function `name` with `nargs` arguments supplied at
@@ -299,11 +313,15 @@ impl CalLibrary {
     /// (used by BRDF-function materials).
     pub fn compile_function(&mut self, name: &str, nargs: usize, file: Option<&Path>) -> Result<Expr, CalError> {
         self.enter_file(file)?;
+        let key = (1u8, name.to_string(), file.map(Path::to_path_buf), nargs);
+        if let Some(e) = self.memo.get(&key) { return Ok(e.clone()); }
         let slot = self.names.insert_ref(name);
         self.names.set_context("");
         let mut c = Compiler::new(&self.names);
         let root = c.call_root(slot, nargs).map_err(|m| CalError(format!("{name}: {m}")))?;
-        Ok(Expr { prog: Arc::new(c.finish()), root })
+        let e = Expr { prog: Arc::new(c.finish()), root };
+        self.memo.insert(key, e.clone());
+        Ok(e)
     }
 
     /// Evaluate. Errors (division by zero, bad power, undefined names at run time)
