@@ -1036,6 +1036,9 @@ fn dircoef(np: NormDat, ldir: vec3f, omega: f32) -> vec3f {
 //#if ANISO
     if (np.kind == 2u) { return diraniso(np, ldir, omega); }
 //#endif
+//#if BRDF
+    if (np.kind == 3u) { return dirbrdf(np, ldir, omega); }
+//#endif
     return dirnorm(np, ldir, omega);
 }
 
@@ -1123,10 +1126,14 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, 
         let e = cext * h.t;
         tr *= vec3f(ext1(e.x), ext1(e.y), ext1(e.z));
         if (D[OFF_SURF + 4u * h.surf + 2u] == sobj && h.inst == NONE) { return tr; }
-        let mi = mat_of(h.modifier);
+        let p = org + dir * h.t;
+        var mi = mat_of(h.modifier);
+//#if TEXT
+        // mixtext: the part chosen by the text at the hit (void: the shadow ray goes on)
+        if (mtype(mi) == M_MIXTEXT) { mi = mixtext_part(mi, p, h.inst); }
+//#endif
         let mt = mtype(mi);
         var ron = h.normal; var rod = h.rod;
-        let p = org + dir * h.t;
         let planar = h.kind == K_POLY || h.kind == K_RING || h.kind == K_MESHTRI;
         // this segment's hit as the CPU's shadow child sees it (before any flip)
         let hn = pat_node(org, dir, p, h.normal, h.rod, h.t, db + sd, sd, h.inst);
@@ -1763,6 +1770,12 @@ fn rayshade_mat(r: Node, mi: u32) {
 //#if MIX
         case 9u: { raymixture(rt, mi); }
 //#endif
+//#if BRDF
+        case 10u: { nd = m_brdf2(rt, mi, pc); }
+//#endif
+//#if TEXT
+        case 11u: { raymixtext(rt, mi); }
+//#endif
         default: { raytrans(r); }
     }
     // the one `direct` call of the path tracer (the CPU's materials call it last)
@@ -1906,7 +1919,7 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
 //#if ANISO
         if (it.kind == IT_AGAUSST) { agausst_step(it); continue; }
 //#endif
-//#if MIX
+//#if SHADE
         if (it.kind == IT_SHADE) { shade_step(it); continue; }
 //#endif
         if (!roulette(&it)) { continue; }

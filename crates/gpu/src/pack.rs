@@ -20,6 +20,8 @@ use std::collections::HashMap;
 
 use crate::GpuError;
 
+mod brdf;
+
 /// Word offsets of the sections of the data buffer.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Offsets {
@@ -70,6 +72,10 @@ pub struct Features {
     pub mix: bool,
     /// texfunc (normal perturbation, `raynormal`).
     pub tex: bool,
+    /// plasfunc/metfunc/transfunc/*data (`m_brdf2`, wgsl/m_brdf.wgsl).
+    pub brdf: bool,
+    /// mixtext (`raymixtext`, wgsl/mixtext.wgsl).
+    pub text: bool,
 }
 
 /// Everything the kernels read.
@@ -306,6 +312,8 @@ struct PatFuncs {
     dsets: Vec<DataSet>,
     /// Data arrays (`dat_interp{k}`): the array and its values' first word in OFF_PARG.
     arrays: Vec<(std::sync::Arc<candela_cal::data::DataArray>, usize)>,
+    /// BRDF function sets and fonts (pack/brdf.rs).
+    brdf: brdf::BrdfFuncs,
 }
 
 /// `pat_value` case of the first data pattern set (pattern and data sets share the switch).
@@ -421,6 +429,7 @@ impl PatFuncs {
         }
         s.push_str("        default: { return vec3f(1.0); }\n    }\n}\n");
         for (k, (d, base)) in self.arrays.iter().enumerate() { s.push_str(&data_wgsl(k, d, *base)); }
+        self.brdf_module(&mut s);
         if !self.msets.is_empty() {
             s.push_str("\n/// The mixing coefficient of set `ms` for `env` (mixfunc, trace.rs `Mixfunc`);\n");
             s.push_str("/// y = 0 if the evaluation fails, else 1.\n");
@@ -658,6 +667,13 @@ impl<'a> MatBuilder<'a> {
                 }
                 mat = m;
                 break;
+            } else if matches!(&md.kind, ModKind::Text(t) if matches!(t.kind, candela_render::p_text::TextKind::Mix { .. })) {
+                // mixtext (pack/brdf.rs): a mixture, parts resolved on their own
+                if let Some(&pp) = pats.first() {
+                    return Err(GpuError::Unsupported(format!("{} modified by {} (a pattern before mixtext)", self.name(m), self.name(pp))));
+                }
+                mat = m;
+                break;
             } else {
                 if !matches!(md.kind, ModKind::Brightfunc(_) | ModKind::Colorfunc(_) | ModKind::Datapat { .. } | ModKind::Texfunc(_)) {
                     return Err(GpuError::Unsupported(format!("{} (patterns on the GPU: brightfunc, colorfunc, brightdata, colordata, texfunc)", self.name(m))));
@@ -721,7 +737,7 @@ impl<'a> MatBuilder<'a> {
                     // shadow rays through a mixture are blocked on the GPU: only parts
                     // that block them on the CPU too (plastic/metal without trans, the
                     // anisotropic types, whose shadow rays stop even for trans2, mixtures of them)
-                    let opaque = gm != NONE && match self.mats[gm as usize][0] { 1 => self.mats[gm as usize][2] & 2 == 0, 7..=9 => true, _ => false };
+                    let opaque = gm != NONE && match self.mats[gm as usize][0] { 1 => self.mats[gm as usize][2] & 2 == 0, 7..=10 => true, _ => false };
                     if !opaque {
                         return Err(GpuError::Unsupported(format!("{} with a transparent, void or emitting part ({})", self.name(mat), if pm == NONE { "void".to_string() } else { self.name(pm) })));
                     }
@@ -748,10 +764,12 @@ impl<'a> MatBuilder<'a> {
                 if let Some((t, ts)) = a.trans { r[10] = fb(t); r[11] = fb(ts); }
                 r[12] = self.orient(mat, &a.f)?;
             }
+            ModKind::Brdf2(b) => self.brdf2(mat, b, &mut r)?,
+            ModKind::Text(t) => self.mixtext(mat, t, &mut r)?,
             _ => return Err(GpuError::Unsupported(format!("material {}", self.name(mat)))),
         }
         if let Some(&tp) = pats.first() {
-            if matches!(self.rd.mods.get(tp).map(|m| &m.kind), Some(ModKind::Texfunc(_))) && !(r[0] == 1 && r[2] & 2 == 0) && !matches!(r[0], 2 | 4..=6 | 9) {
+            if matches!(self.rd.mods.get(tp).map(|m| &m.kind), Some(ModKind::Texfunc(_))) && !(r[0] == 1 && r[2] & 2 == 0) && !matches!(r[0], 2 | 4..=6 | 9 | 10) {
                 return Err(GpuError::Unsupported(format!("{} on {} (textures on the GPU: plastic, metal, glass, emitters)", self.name(tp), self.name(mat))));
             }
         }

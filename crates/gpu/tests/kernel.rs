@@ -17,6 +17,7 @@ fn pattern_module() -> String {
     s.push_str(&candela_gpu::pack::data_wgsl(0, &d, 0));
     s.push_str("fn tex_value(ts: u32, env: ptr<function, CalEnv>) -> vec4f { return vec4f(patf0(env), 0.0, patf1(env), 1.0); }\n");
     s.push_str("fn mix_value(ms: u32, env: ptr<function, CalEnv>) -> vec2f { return vec2f(patf0(env), 1.0); }\n");
+    s.push_str("fn brdf_value(bs: u32, env: ptr<function, CalEnv>, l0: f32, l1: f32, l2: f32, om: f32) -> vec2f { return vec2f(patf0(env) * l0 + l1 * l2 * om, 1.0); }\n");
     s.push_str("fn orient_value(os: u32, env: ptr<function, CalEnv>) -> vec4f {\n    switch os {\n        case 0u: { return vec4f(patf0(env), patf1(env), 0.0, 1.0); }\n        default: { return vec4f(0.0); }\n    }\n}\n");
     s
 }
@@ -29,11 +30,11 @@ fn compiles_with_all_features() {
     };
     let mut pk = Packed::default();
     pk.feat = Features { poly: true, sphere: true, cone: true, ring: true, mesh: true, inst: true, normal: true,
-        glass: true, dielectric: true, calpat: true, calpat_shadow: true, calpat_src: true, ashik: true, aniso: true, mix: true, tex: true };
+        glass: true, dielectric: true, calpat: true, calpat_shadow: true, calpat_src: true, ashik: true, aniso: true, mix: true, tex: true, brdf: true, text: true };
     pk.calpat = pattern_module();
     let src = generate(&pk, &KernelOpts { bench: true, ..KernelOpts::default() });
     assert!(src.contains("fn pat_value(") && src.contains("fn ray_env("), "pattern functions missing from the kernel");
-    for f in ["fn m_ashik(", "fn m_aniso(", "fn orient_frame(", "fn agausst_step(", "fn raymixture(", "fn dat_interp", "fn texture("] { assert!(src.contains(f), "{f} missing from the kernel"); }
+    for f in ["fn m_ashik(", "fn m_aniso(", "fn orient_frame(", "fn agausst_step(", "fn raymixture(", "fn dat_interp", "fn texture(", "fn m_brdf2(", "fn dirbrdf(", "fn raymixtext(", "fn inglyph("] { assert!(src.contains(f), "{f} missing from the kernel"); }
     let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
     let _m = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("all"), source: wgpu::ShaderSource::Wgsl(src.into()) });
     if let Some(e) = pollster::block_on(scope.pop()) { panic!("{e}"); }

@@ -1,4 +1,4 @@
-//#if MIX
+//#if SHADE
 // ---------------------------------------------------------------- mixfunc (trace.rs `raymixture`)
 // Material record: fore part 12, back part 13 (GPU materials of their own chains),
 // coefficient function record 14 (generated `mix_value`). The parts cannot be shaded
@@ -32,6 +32,8 @@ fn shade_step(it: Item) {
     rayshade_mat(r, it.k);
 }
 
+//#endif
+//#if MIX
 /// `raymixture` for mixture `mi` at node `r`: the coefficient (clamped to [0, 1]), then
 /// the parts queued; an evaluation error continues the ray (the CPU: rayshade fails,
 /// raycont transmits).
