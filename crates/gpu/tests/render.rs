@@ -3,8 +3,8 @@
 //! One fixture per scene and process (`fixture`, a `OnceLock`): the scene is
 //! loaded and the render kernel compiled once (about a minute on lavapipe) and
 //! shared by the hit-distance, direct-only and Monte Carlo checks of that scene.
-//! The default set (CI) is cornell_box; tutorial_room, room_jugs, manhattan, rt_inst
-//! and rt_mesh (kernel compiles of minutes, 712 s for manhattan) run only with
+//! The default set (CI) is cornell_box; tutorial_room, room_jugs, manhattan, rt_inst,
+//! rt_mesh and rt_trans (kernel compiles of minutes, 712 s for manhattan) run only with
 //! `CANDELA_FULL_GPU=1` and otherwise print "not run in CI".
 //!
 //! * hit distances: GPU `cast` kernel vs `World::intersect` (see common::hit_check);
@@ -203,3 +203,9 @@ fn mc_rt_inst() { monte_carlo("rt_inst", true, None); }
 fn direct_rt_mesh() { direct_only("rt_mesh", true); }
 #[test]
 fn mc_rt_mesh() { monte_carlo("rt_mesh", true, None); }
+// plasfunc/metfunc (aniso.cal), mixtext labels with void parts (helvet.fnt), plastic2/metal2,
+// spotlights, a brightdata fixture, gensky sky, trans window
+#[test]
+fn direct_rt_trans() { direct_only("rt_trans", true); }
+#[test]
+fn mc_rt_trans() { monte_carlo("rt_trans", true, None); }
