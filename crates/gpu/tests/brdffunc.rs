@@ -250,12 +250,14 @@ fn view_rays() -> Vec<(DVec3, DVec3)> {
     let eye = DVec3::new(0.5, -2.0, 1.6);
     for i in 0..6 { for k in 0..3 { v.push((eye, DVec3::new(-3.8 + 0.5 * i as f64, 5.0, 0.3 + 1.0 * k as f64) - eye)); } }
     for i in 0..6 { for k in 0..3 { v.push((eye, DVec3::new(-5.0, -2.8 + 0.5 * i as f64, 0.3 + 0.8 * k as f64) - eye)); } }
-    for i in 0..16 { for k in 0..4 { v.push((eye, DVec3::new(5.0, 1.1 - 0.19 * i as f64, 0.8 + 0.4 * k as f64) - eye)); } }
+    // (targets off the glyph grid: a point exactly on a grid line of the font, as z = 1.6 is
+    // here, may fall on either side in f32)
+    for i in 0..16 { for k in 0..4 { v.push((eye, DVec3::new(5.0, 1.1 - 0.19 * i as f64 + 0.0137, 0.8 + 0.4 * k as f64 + 0.0071) - eye)); } }
     // the transfunc pane from below (transmitted direct light) and above
     for k in 0..8 { v.push((DVec3::new(1.7 + 0.2 * k as f64, -0.6, 0.3), DVec3::new(0.1 * k as f64 - 0.3, 0.2, 1.0))); }
     for k in 0..4 { v.push((DVec3::new(2.0 + 0.3 * k as f64, -2.5, 3.0), DVec3::new(0.0, 1.0, -0.8))); }
     // the label from below, through letters and on the white part
-    for i in 0..30 { v.push((DVec3::new(-1.0, -0.6, 0.5), DVec3::new(-2.4 + 0.1 * i as f64, -0.6 + 0.5 * ((i % 3) as f64 - 1.0), 2.5) - DVec3::new(-1.0, -0.6, 0.5))); }
+    for i in 0..30 { v.push((DVec3::new(-1.0, -0.6, 0.5), DVec3::new(-2.4 + 0.1 * i as f64 + 0.0137, -0.6 + 0.5 * ((i % 3) as f64 - 1.0) + 0.0071, 2.5) - DVec3::new(-1.0, -0.6, 0.5))); }
     v
 }
 
