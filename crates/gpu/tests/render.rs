@@ -53,7 +53,12 @@ fn fixture(case: &'static str) -> Option<&'static Fixture> {
     };
     cell.get_or_init(|| {
         if !gpu_ok() { return None; }
-        let direct = load(case, params(0, 64, 7))?;
+        let mut pd = params(0, 64, 7);
+        // rt_trans (sun, sky, two spotlights, a partitioned fixture): with -dt > 0 the CPU skips
+        // weak shadow tests where a point sees more than 2 samples, which the GPU does not do
+        // (docs/gpu.md): 53/60 sensors within 1e-4 at the default -dt, 60/60 at -dt 0
+        if case == "rt_trans" { pd.dt = 0.0; }
+        let direct = load(case, pd)?;
         let mc = load(case, params(3, 64, 11))?;
         let t0 = std::time::Instant::now();
         let gpu_direct = GpuBackend::new(&direct, AdapterPolicy::AllowSoftware).unwrap_or_else(|e| panic!("{case}: GPU backend refused: {e}"));
