@@ -27,11 +27,14 @@ pub const M_BRDF2: u32 = 10;
 /// GPU material type of mixtext (`M_MIXTEXT` in mixtext.wgsl).
 pub const M_MIXTEXT: u32 = 11;
 
+/// A BRDF function set: the function and, for the *data types, (array number,
+/// coordinate functions).
+type BrdfSet = (u32, Option<(u32, Vec<u32>)>);
+
 /// The scene's BRDF function sets (one `brdf_value` case each) and fonts.
 #[derive(Default)]
 pub(super) struct BrdfFuncs {
-    /// (BRDF function, data: (array number, coordinate functions)).
-    sets: Vec<(u32, Option<(u32, Vec<u32>)>)>,
+    sets: Vec<BrdfSet>,
     /// Fonts already packed: (Arc address, first word in OFF_PARG).
     fonts: Vec<(usize, u32)>,
 }
