@@ -105,7 +105,9 @@
 //! WGSL forbids recursion. Recursive functions whose recursion the compiler could
 //! not unroll (arguments not constant; e.g. `weave.cal`'s `f_weave`) are unrolled
 //! to [`WgslOptions::max_recursion`] nested calls (default 4); a deeper call sets
-//! `CAL_EFATAL` at run time. With `max_recursion: 0` they are refused.
+//! `CAL_EFATAL` and `CAL_EDEPTH` (err bits 4 and 8) at run time, so a driver can tell
+//! "the GPU stopped short" (the CPU would have gone on) from an evaluation error.
+//! With `max_recursion: 0` they are refused.
 //!
 //! [`generate`] returns `Err` naming the function (and its file and line) for
 //! such recursion when `max_recursion` is 0, self-referential variables, rcalc's `in()`, expressions compiled in
@@ -151,7 +153,7 @@ pub struct WgslOptions {
     pub max_args: u32,
     /// Recursive functions the compiler could not unroll (their arguments are not
     /// constant) are unrolled to this many nested calls; a deeper call sets
-    /// `CAL_EFATAL` at run time (value 0). 0 refuses such functions with an `Err`
+    /// `CAL_EFATAL | CAL_EDEPTH` at run time (value 0). 0 refuses such functions with an `Err`
     /// naming the function and its file. Default 4. Drivers inline everything: each level multiplies the code by the number of recursive call sites, so keep this small.
     pub max_recursion: u32,
 }
@@ -830,7 +832,7 @@ impl<'a> ItemGen<'a> {
                             self.origin(&func.name)
                         )));
                     }
-                    b.line("(*env).err |= 4u; // recursion deeper than WgslOptions::max_recursion");
+                    b.line("(*env).err |= 12u; // CAL_EFATAL | CAL_EDEPTH: recursion deeper than WgslOptions::max_recursion");
                     return Ok(Val("0.0f".into()));
                 }
                 self.gen_func(f, level)?;

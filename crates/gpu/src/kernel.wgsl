@@ -145,6 +145,7 @@ const FAIL_SHADOW: u32 = 4u;     // shadow chain longer than 32 surfaces
 const FAIL_ITEMS: u32 = 5u;      // more than MAXITEMS items
 const FAIL_NONFINITE: u32 = 6u;  // non-finite value
 const FAIL_LIMIT: u32 = 7u;      // the driver's loop limiter stopped the dispatch
+const FAIL_RECURSION: u32 = 8u;  // a pattern function recursed deeper than pack::PAT_RECURSION
 // loop iterations of this thread in this dispatch (every loop counts, see P.budget)
 var<private> work: u32;
 fn set_fail(why: u32) { if (fail == 0u) { fail = why; } }
@@ -287,6 +288,18 @@ fn quadratic(a: f32, b: f32, c: f32) -> vec3f {
     return vec3f(min(r0, r1), max(r0, r1), 2.0);
 }
 
+/// `quadratic(a, 2 hb, c)` with the discriminant `hb² - ac` given (computed without
+/// cancellation by the caller).
+fn quadratic_d(a: f32, hb: f32, c: f32, disc: f32) -> vec3f {
+    if (abs(a) <= 1e-12) { return quadratic(a, 2.0 * hb, c); }
+    if (disc < 0.0) { return vec3f(0.0); }
+    let d = sqrt(disc);
+    let q = -(hb + select(-d, d, hb >= 0.0));
+    var r0: f32; var r1: f32;
+    if (q == 0.0) { r0 = 0.0; r1 = 0.0; } else { r0 = q / a; r1 = c / q; }
+    return vec3f(min(r0, r1), max(r0, r1), 2.0);
+}
+
 fn hit_sphere(i: u32, inward: bool, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
     let s = vec4f(dv3(OFF_SPHERE + 4u * i), df(OFF_SPHERE + 4u * i + 3u));
     let oc = org - s.xyz;
@@ -326,7 +339,22 @@ fn hit_cone(i: u32, kind: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> L
     let is_cone = kind == K_CONE || kind == K_CUP;
     let k = select(0.0, (r1 - r0) / len, is_cone);
     let rr = r0 + k * wh;
-    let q = quadratic(dot(dp, dp) - k * k * dh * dh, 2.0 * (dot(wp, dp) - k * dh * rr), dot(wp, wp) - rr * rr);
+    let qa = dot(dp, dp) - k * k * dh * dh;
+    let qb = dot(wp, dp) - k * dh * rr;
+    let qc = dot(wp, wp) - rr * rr;
+    // the discriminant qb² - qa·qc is the same for the ray re-parametrised from any of its
+    // points: computed from its closest approach to the axis it has no cancellation of
+    // |wp|² (from afar, a thin cylinder's qc lost most of its f32 bits: shading points
+    // 2e-4 off the surface, inside it, shadowed by it); the roots keep the stable
+    // q/a, c/q form of `quadratic` (exact near-zero roots for rays leaving the surface)
+    let pp = dot(dp, dp);
+    let ts = select(0.0, -dot(wp, dp) / pp, pp > 1e-12);
+    let w2 = w + dir * ts;
+    let wh2 = dot(w2, ax);
+    let wp2 = w2 - ax * wh2;
+    let rr2 = r0 + k * wh2;
+    let qb2 = dot(wp2, dp) - k * dh * rr2;
+    let q = quadratic_d(qa, qb, qc, qb2 * qb2 - qa * (dot(wp2, wp2) - rr2 * rr2));
     let inward = kind == K_CUP || kind == K_TUBE;
     for (var m = 0u; m < u32(q.z); m++) {
         work++;
@@ -709,10 +737,16 @@ fn ray_env(pi: u32, r: Node) -> CalEnv {
     return env;
 }
 
+/// A generated function recursed deeper than it was unrolled (CAL_EDEPTH): the CPU
+/// would have computed a value, so the ray fails (FAIL_RECURSION) instead.
+fn cal_depth(env: ptr<function, CalEnv>) { if (((*env).err & CAL_EDEPTH) != 0u) { set_fail(FAIL_RECURSION); } }
+
 /// One pattern's factor for node `r` (`shade_one`, Brightfunc / Colorfunc arms).
 fn pattern(pi: u32, r: Node) -> vec3f {
     var env = ray_env(pi, r);
-    return pat_value(D[OFF_PAT + PATW * pi], &env);
+    let v = pat_value(D[OFF_PAT + PATW * pi], &env);
+    cal_depth(&env);
+    return v;
 }
 //#endif
 
@@ -723,13 +757,22 @@ fn pattern(pi: u32, r: Node) -> vec3f {
 fn raytexture(mi: u32, r: Node) -> Tex {
     var t = Tex(vec3f(1.0), vec3f(0.0));
 //#if CALPAT
+//#if CHAIN
+    // several patterns/textures on one material: the chain in order (patterns.wgsl)
+    if (D[OFF_MAT + 16u * mi + 1u] != NONE) { t = pat_chain(mi, r); }
+//#endif
+//#if NOCHAIN
     let pi = D[OFF_MAT + 16u * mi + 1u];
     if (pi != NONE) {
+//#if PTEXT
+        if (D[OFF_PAT + PATW * pi + 7u] == PK_TEXT) { t.pc = text_pattern(pi, r); return t; }
+//#endif
 //#if TEX
         if (D[OFF_PAT + PATW * pi + 7u] == 1u) { t.pert = texture(pi, r); return t; }
 //#endif
         t.pc = pattern(pi, r);
     }
+//#endif
 //#endif
     return t;
 }
@@ -746,6 +789,7 @@ struct Tex { pc: vec3f, pert: vec3f }
 fn texture(pi: u32, r: Node) -> vec3f {
     var env = ray_env(pi, r);
     let tv = tex_value(D[OFF_PAT + PATW * pi], &env);
+    cal_depth(&env);
     if (tv.w == 0.0) { return vec3f(0.0); }
     let b = OFF_PAT + PATW * pi + 24u;
     var p = (dv3(b) * tv.x + dv3(b + 3u) * tv.y + dv3(b + 6u) * tv.z) / df(b + 9u);
@@ -1136,7 +1180,12 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, 
         var pcs = vec3f(1.0);
         var perts = vec3f(0.0);
 //#if CALPAT_SHADOW
-        if (mt == M_NORMAL || mt == M_GLASS || mt == M_DIELECTRIC) { let tx = raytexture(mi, hn); pcs = tx.pc; perts = tx.pert; }
+        // only where the CPU's material reaches raytexture for a shadow ray (a pattern
+        // recursing too deep fails the ray, FAIL_RECURSION, so it must not run elsewhere)
+        var tex_used = mt == M_DIELECTRIC;
+        if (mt == M_NORMAL) { tex_used = (D[OFF_MAT + 16u * mi + 2u] & 2u) != 0u && (rod >= 0.0 || (P.flags & 2u) != 0u); }
+        if (mt == M_GLASS) { tex_used = (rod > 0.0 || (P.flags & 2u) != 0u) && intens(mcol(mi)) > 1e-15; }
+        if (tex_used) { let tx = raytexture(mi, hn); pcs = tx.pc; perts = tx.pert; }
 //#endif
         perts += smooth_pert(h);
         if (mt == M_VOID) {
@@ -1730,7 +1779,10 @@ fn rayshade_mat(r: Node, mi: u32) {
     var pc = vec3f(1.0);
     var rt = r;
     // (pert accumulates: a mixture's part inherits the perturbation of a texture before it)
-    if (mt != M_VOID) { let tx = raytexture(mi, r); pc = tx.pc; rt.pert = r.pert + tx.pert; }
+    // not where the CPU's material transmits a back face (without -bv) before raytexture
+    // (a pattern recursing too deep fails the ray, FAIL_RECURSION)
+    let tex_used = !(r.rod < 0.0 && (P.flags & 2u) == 0u) || mt == M_DIELECTRIC || mt == M_MIX;
+    if (mt != M_VOID && tex_used) { let tx = raytexture(mi, r); pc = tx.pc; rt.pert = r.pert + tx.pert; }
     var nd = nd_none();
 //#if ORIENT
     // the orientation frame of ashik2/plastic2 (one call site), for the surface as the

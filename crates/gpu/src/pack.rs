@@ -70,6 +70,10 @@ pub struct Features {
     pub mix: bool,
     /// texfunc (normal perturbation, `raynormal`).
     pub tex: bool,
+    /// A material with more than one pattern/texture in its chain (`raytexture`'s loop, patterns.wgsl).
+    pub chain: bool,
+    /// brighttext/colortext (`text_pattern`, patterns.wgsl).
+    pub text: bool,
 }
 
 /// Everything the kernels read.
@@ -306,17 +310,38 @@ struct PatFuncs {
     dsets: Vec<DataSet>,
     /// Data arrays (`dat_interp{k}`): the array and its values' first word in OFF_PARG.
     arrays: Vec<(std::sync::Arc<candela_cal::data::DataArray>, usize)>,
+    /// Pictures already uploaded (colorpict): `Arc` address -> the arrays of red, green, blue.
+    picts: HashMap<usize, [u32; 3]>,
+    /// Fonts already uploaded (brighttext/colortext): `Arc` address -> first word in OFF_PARG.
+    fonts: HashMap<usize, u32>,
 }
 
 /// `pat_value` case of the first data pattern set (pattern and data sets share the switch).
 const DSET_BASE: u32 = 1000;
+
+/// The patterns the GPU evaluates (named in refusals).
+const PATTERNS_OK: &str = "patterns on the GPU: brightfunc, colorfunc, brightdata, colordata, colorpict, brighttext, colortext, texfunc";
+
+/// The most patterns and textures in one material's chain (`raytexture`'s loop).
+pub const MAXCHAIN: usize = 8;
+
+/// Pattern record word 7: what `raytexture` does with the record (kernel.wgsl / patterns.wgsl).
+pub const PK_FUNC: u32 = 0;
+pub const PK_TEX: u32 = 1;
+pub const PK_TEXT: u32 = 2;
 
 /// A brightdata/colordata pattern: coordinate functions, then per channel a data
 /// array and its filter function (trace.rs `Datapat`).
 #[derive(Clone, PartialEq)]
 struct DataSet {
     coords: Vec<u32>,
-    chans: Vec<(u32, u32)>,
+    /// Per channel: data array, filter function, the filter's arity as called (1, or 3
+    /// for a colorpict filter of the three channel values).
+    chans: Vec<(u32, u32, u32)>,
+    /// colorpict (p_pict.rs `p_pict`): the arrays are indexed (y, x), the reverse of the
+    /// coordinate functions' order, all three are interpolated first and each filter is
+    /// called with the three values (or its own channel's alone).
+    pict: bool,
 }
 
 /// Straight-line WGSL for one data array (data.rs `DataArray::eval`, its recursive
@@ -364,10 +389,15 @@ pub fn data_wgsl(k: usize, d: &candela_cal::data::DataArray, base: usize) -> Str
     s
 }
 
+/// Nested calls a recursive pattern function the cal compiler could not unroll
+/// (weave.cal's `f_weave`, at most 3 deep) gets on the GPU. A deeper call sets
+/// `CAL_EDEPTH` and the kernel marks the ray failed (`FAIL_RECURSION`): the GPU
+/// never returns a value the CPU would not compute. Each level multiplies the code
+/// by the function's recursive call sites (lavapipe inlines every call).
+pub const PAT_RECURSION: u32 = 4;
+
 fn cal_opts(max_args: u32) -> candela_cal::wgsl::WgslOptions {
-    // recursion the compiler could not unroll is refused (max_recursion 0): a
-    // depth limit would make the GPU compute something else than the CPU
-    candela_cal::wgsl::WgslOptions { max_args, max_recursion: 0 }
+    candela_cal::wgsl::WgslOptions { max_args, max_recursion: PAT_RECURSION }
 }
 
 impl PatFuncs {
@@ -411,9 +441,19 @@ impl PatFuncs {
             let bad: Vec<String> = xs.iter().map(|x| format!("cal_bad({x})")).collect();
             s.push_str(&format!("            if ((*env).err != 0u{}{}) {{ return vec3f(1.0); }}\n", if bad.is_empty() { "" } else { " || " }, bad.join(" || ")));
             let mut cs = Vec::new();
-            for (c, &(arr, filt)) in ds.chans.iter().enumerate() {
-                s.push_str(&format!("            let d{c} = dat_interp{arr}({});\n", xs.join(", ")));
-                let call = if self.params[filt as usize] > 0 { format!("{}(env, d{c})", self.items[filt as usize].0) } else { format!("{}(env)", self.items[filt as usize].0) };
+            if ds.pict {
+                // PictData::value(x, y): the arrays at (y, x), every channel before the filters
+                xs.reverse();
+                for (c, &(arr, _, _)) in ds.chans.iter().enumerate() {
+                    s.push_str(&format!("            let d{c} = dat_interp{arr}({});\n", xs.join(", ")));
+                }
+            }
+            for (c, &(arr, filt, arity)) in ds.chans.iter().enumerate() {
+                if !ds.pict { s.push_str(&format!("            let d{c} = dat_interp{arr}({});\n", xs.join(", "))); }
+                // the generated function takes the inputs up to the last it uses
+                let np = self.params[filt as usize];
+                let ins: Vec<String> = if arity == 3 { (0..np.min(3)).map(|k| format!(", d{k}")).collect() } else { (0..np.min(1)).map(|_| format!(", d{c}")).collect() };
+                let call = format!("{}(env{})", self.items[filt as usize].0, ins.concat());
                 s.push_str(&format!("            let v{c} = {call};\n            if ((*env).err != 0u || cal_bad(v{c})) {{ return vec3f(1.0); }}\n"));
                 cs.push(format!("v{c}"));
             }
@@ -474,13 +514,13 @@ impl<'a> MatBuilder<'a> {
     /// first use; refused (naming modifier, function and file) where the
     /// WGSL generator cannot compile it.
     fn function(&mut self, p: u32, file: &str, src: &str, e: &candela_cal::Expr, nargs: usize) -> Result<u32, GpuError> {
-        self.function_kind(p, file, src, e, nargs, false)
+        self.function_kind(p, file, src, e, nargs, None)
     }
 
     /// [`MatBuilder::function`]; `called`: `src` names a function compiled with
     /// `compile_function` (a data filter, called with the value), not an expression.
-    fn function_kind(&mut self, p: u32, file: &str, src: &str, e: &candela_cal::Expr, nargs: usize, called: bool) -> Result<u32, GpuError> {
-        let key = (file.to_string(), if called { format!("{src}()") } else { src.to_string() });
+    fn function_kind(&mut self, p: u32, file: &str, src: &str, e: &candela_cal::Expr, nargs: usize, called: Option<usize>) -> Result<u32, GpuError> {
+        let key = (file.to_string(), match called { Some(n) => format!("{src}({n})"), None => src.to_string() });
         if let Some(&i) = self.funcs.ix.get(&key) { return Ok(i); }
         let i = self.funcs.items.len() as u32;
         let wname = format!("patf{i}");
@@ -525,9 +565,131 @@ impl<'a> MatBuilder<'a> {
                 r[33] = fb(x.sca);
                 return Ok(r);
             }
-            _ => return Err(GpuError::Unsupported(format!("{} (patterns on the GPU: brightfunc, colorfunc, brightdata, colordata, texfunc)", self.name(p)))),
+            ModKind::Text(tp) => return self.text_pattern(p, tp),
+            ModKind::Pict(pp) => return self.pict_pattern(p, pp),
+            _ => return Err(GpuError::Unsupported(format!("{} ({PATTERNS_OK})", self.name(p)))),
         };
         self.func_record(p, f, nfun, ff, 0, 0)
+    }
+
+    /// Is modifier `p` a texture (texfunc)?
+    fn is_texture(&self, p: u32) -> bool {
+        matches!(self.rd.mods.get(p).map(|m| &m.kind), Some(ModKind::Texfunc(_)))
+    }
+
+    /// The record of a brighttext/colortext modifier `p` (p_text.rs `p_text`, `Text::inside`):
+    /// word 7 = `PK_TEXT`; 8..10 the anchor rebased (`anchor - C`), 11..13 the anchor as
+    /// given (points inside an instance, mapped to its local frame), 14..16 the dual
+    /// right vector, 17..19 the dual down vector, 21 the x scale (255, or the font's mean
+    /// width + 255|spacing|), 22..24 the foreground factor, 25..27 the background
+    /// factor (brighttext: grey), 28 the lines' first word in OFF_PARG, 29 the font's,
+    /// 30 the number of lines. Lines: (width, characters, first character word) each;
+    /// characters: (spacing, code) each. Font: 256 glyphs of (left | right << 8 |
+    /// top << 16 | bottom << 24, vertices, first vertex word); vertices: x | y << 8.
+    /// An undefined glyph is stored as an empty one at 128 (`inglyph` is false for both).
+    fn text_pattern(&mut self, _p: u32, tp: &candela_render::p_text::TextPat) -> Result<[u32; PATW], GpuError> {
+        use candela_render::p_text::TextKind;
+        let t = &tp.text;
+        let (fg, bg) = match &tp.kind {
+            TextKind::Bright { fg, bg } => (DVec3::splat(*fg), DVec3::splat(*bg)),
+            TextKind::Color { fg, bg } => (*fg, *bg),
+            TextKind::Mix { .. } => unreachable!("mixtext is refused in resolve"),
+        };
+        self.feat.calpat = true;
+        self.feat.text = true;
+        let key = std::sync::Arc::as_ptr(&t.font) as usize;
+        let fbase = match self.funcs.fonts.get(&key) {
+            Some(&b) => b,
+            None => {
+                let base = self.pargs.len();
+                self.pargs.resize(base + 3 * 256, 0);
+                for (c, g) in t.font.glyphs.iter().enumerate().take(256) {
+                    let w = base + 3 * c;
+                    match g {
+                        Some(g) => {
+                            self.pargs[w] = g.left as u32 | (g.right as u32) << 8 | (g.top as u32) << 16 | (g.bottom as u32) << 24;
+                            self.pargs[w + 1] = g.verts.len() as u32;
+                            self.pargs[w + 2] = self.pargs.len() as u32;
+                            for v in &g.verts { self.pargs.push(v[0] as u32 | (v[1] as u32) << 8); }
+                        }
+                        None => { self.pargs[w] = 0x8080_8080; self.pargs[w + 1] = 0; self.pargs[w + 2] = 0; }
+                    }
+                }
+                self.funcs.fonts.insert(key, base as u32);
+                base as u32
+            }
+        };
+        let lbase = self.pargs.len();
+        self.pargs.resize(lbase + 3 * t.lines.len(), 0);
+        for (i, l) in t.lines.iter().enumerate() {
+            let w = lbase + 3 * i;
+            self.pargs[w] = l.width as u32;
+            self.pargs[w + 1] = l.text.len() as u32;
+            self.pargs[w + 2] = self.pargs.len() as u32;
+            for (k, &c) in l.text.iter().enumerate() {
+                self.pargs.push(l.spc.get(k).copied().unwrap_or(0) as u32);
+                self.pargs.push(c as u32);
+            }
+        }
+        let mut r = [0u32; PATW];
+        let put = |r: &mut [u32; PATW], at: usize, v: DVec3| { r[at] = fb(v.x); r[at + 1] = fb(v.y); r[at + 2] = fb(v.z); };
+        r[7] = PK_TEXT;
+        put(&mut r, 8, t.anchor - self.centre);
+        put(&mut r, 11, t.anchor);
+        put(&mut r, 14, t.right);
+        put(&mut r, 17, t.down);
+        r[21] = fb(match t.spacing { Some(s) => t.font.mwidth as f64 + 255.0 * s.abs(), None => 255.0 });
+        put(&mut r, 22, fg);
+        put(&mut r, 25, bg);
+        r[28] = lbase as u32;
+        r[29] = fbase;
+        r[30] = t.lines.len() as u32;
+        Ok(r)
+    }
+
+    /// The record of a colorpict modifier `p` (p_pict.rs `p_pict`): a data set (`pict`)
+    /// of the two coordinate functions, the picture's three channels as 2-D data arrays
+    /// (uploaded once per picture) and the three filter functions; otherwise like
+    /// [`MatBuilder::data_pattern`]'s.
+    fn pict_pattern(&mut self, p: u32, pp: &candela_render::p_pict::PictPat) -> Result<[u32; PATW], GpuError> {
+        let o = &self.rd.world.objects[p as usize];
+        let file = o.sargs.get(4).cloned().unwrap_or_default();
+        let f = &pp.f;
+        let key = std::sync::Arc::as_ptr(&pp.pict) as usize;
+        let arrs = match self.funcs.picts.get(&key) {
+            Some(&a) => a,
+            None => {
+                let mut a = [0u32; 3];
+                for (c, d) in pp.pict.chans.iter().enumerate() {
+                    if d.dims.iter().any(|dm| dm.ne < 2) {
+                        return Err(GpuError::Unsupported(format!("{}: a picture one pixel wide or high", self.name(p))));
+                    }
+                    let base = self.pargs.len();
+                    for &v in &d.data { self.pargs.push(v.to_bits()); }
+                    self.funcs.arrays.push((std::sync::Arc::new(d.clone()), base));
+                    a[c] = self.funcs.arrays.len() as u32 - 1;
+                }
+                self.funcs.picts.insert(key, a);
+                a
+            }
+        };
+        let mut ds = DataSet { coords: Vec::new(), chans: Vec::new(), pict: true };
+        for k in 0..2 {
+            let src = o.sargs.get(5 + k).cloned().unwrap_or_default();
+            ds.coords.push(self.function(p, &file, &src, &f.exprs[k], f.fargs.len())?);
+        }
+        for c in 0..3 {
+            let src = o.sargs.get(c).cloned().unwrap_or_default();
+            let n = if pp.one_arg[c] { 1 } else { 3 };
+            let filt = self.function_kind(p, &file, &src, &pp.funcs[c], f.fargs.len(), Some(n))?;
+            ds.chans.push((arrs[c], filt, n as u32));
+        }
+        let mut r = self.func_record_xf(p, f)?;
+        r[0] = DSET_BASE + match self.funcs.dsets.iter().position(|s| *s == ds) {
+            Some(i) => i as u32,
+            None => { self.funcs.dsets.push(ds); self.funcs.dsets.len() as u32 - 1 }
+        };
+        Ok(r)
     }
 
     /// The record of a brightdata/colordata modifier `p` (trace.rs `Datapat`): like
@@ -547,7 +709,7 @@ impl<'a> MatBuilder<'a> {
                 return Err(GpuError::Unsupported(format!("{}: data file with a one-point dimension", self.name(p))));
             }
         }
-        let mut ds = DataSet { coords: Vec::new(), chans: Vec::new() };
+        let mut ds = DataSet { coords: Vec::new(), chans: Vec::new(), pict: false };
         for k in 0..ndim {
             let src = o.sargs.get(ff + 1 + k).cloned().unwrap_or_default();
             ds.coords.push(self.function(p, &file, &src, &f.exprs[k], f.fargs.len())?);
@@ -563,8 +725,8 @@ impl<'a> MatBuilder<'a> {
                 }
             };
             let src = o.sargs.get(c).cloned().unwrap_or_default();
-            let filt = self.function_kind(p, &file, &src, &f.exprs[ndim + c], f.fargs.len(), true)?;
-            ds.chans.push((arr, filt));
+            let filt = self.function_kind(p, &file, &src, &f.exprs[ndim + c], f.fargs.len(), Some(1))?;
+            ds.chans.push((arr, filt, 1));
         }
         let mut r = self.func_record_xf(p, f)?;
         r[0] = DSET_BASE + match self.funcs.dsets.iter().position(|s| *s == ds) {
@@ -649,21 +811,23 @@ impl<'a> MatBuilder<'a> {
                 if mat == NONE { mat = m; } else { break; }
             } else if let ModKind::Mixfunc { .. } = md.kind {
                 // a mixture shades like a material; its own modifiers are not applied
-                // (the CPU's raymixture shades each part with its own chain); a texture
-                // before it perturbs both parts (they inherit the ray's pert)
-                if let Some(&pp) = pats.first() {
-                    if !matches!(self.rd.mods.get(pp).map(|x| &x.kind), Some(ModKind::Texfunc(_))) {
-                        return Err(GpuError::Unsupported(format!("{} modified by {} (a pattern other than a texture before a mixture)", self.name(m), self.name(pp))));
-                    }
+                // (the CPU's raymixture shades each part with its own chain); textures
+                // before it perturb both parts (they inherit the ray's pert)
+                if let Some(&pp) = pats.iter().find(|&&pp| !self.is_texture(pp)) {
+                    return Err(GpuError::Unsupported(format!("{} modified by {} (a pattern other than a texture before a mixture)", self.name(m), self.name(pp))));
                 }
                 mat = m;
                 break;
             } else {
-                if !matches!(md.kind, ModKind::Brightfunc(_) | ModKind::Colorfunc(_) | ModKind::Datapat { .. } | ModKind::Texfunc(_)) {
-                    return Err(GpuError::Unsupported(format!("{} (patterns on the GPU: brightfunc, colorfunc, brightdata, colordata, texfunc)", self.name(m))));
-                }
-                // one pattern per material (the kernel evaluates one, straight-line)
-                if !pats.is_empty() { return Err(GpuError::Unsupported(format!("more than one pattern on {} ({} and {})", self.name(m0), self.name(pats[0]), self.name(m)))); }
+                let ok = match &md.kind {
+                    ModKind::Brightfunc(_) | ModKind::Colorfunc(_) | ModKind::Datapat { .. } | ModKind::Texfunc(_) | ModKind::Pict(_) => true,
+                    ModKind::Text(tp) => !matches!(tp.kind, candela_render::p_text::TextKind::Mix { .. }),
+                    _ => false,
+                };
+                if !ok { return Err(GpuError::Unsupported(format!("{} ({PATTERNS_OK})", self.name(m)))); }
+                // the whole chain, in the CPU's order (rayshade's walk to the material,
+                // then raytexture's from it); at most MAXCHAIN (the kernel's loop)
+                if pats.len() >= MAXCHAIN { return Err(GpuError::Unsupported(format!("more than {MAXCHAIN} patterns on {}", self.name(m0)))); }
                 pats.push(m);
             }
             m = md.omod;
@@ -675,6 +839,7 @@ impl<'a> MatBuilder<'a> {
         let mut r = [0u32; 16];
         r[1] = if pats.is_empty() { NONE } else { self.pats.len() as u32 };
         r[3] = pats.len() as u32;
+        if pats.len() > 1 { self.feat.chain = true; }
         for &p in &pats {
             let rec = self.pattern(p)?;
             self.pats.push(rec);
@@ -750,8 +915,8 @@ impl<'a> MatBuilder<'a> {
             }
             _ => return Err(GpuError::Unsupported(format!("material {}", self.name(mat)))),
         }
-        if let Some(&tp) = pats.first() {
-            if matches!(self.rd.mods.get(tp).map(|m| &m.kind), Some(ModKind::Texfunc(_))) && !(r[0] == 1 && r[2] & 2 == 0) && !matches!(r[0], 2 | 4..=6 | 9) {
+        if let Some(&tp) = pats.iter().find(|&&p| self.is_texture(p)) {
+            if !(r[0] == 1 && r[2] & 2 == 0) && !matches!(r[0], 2 | 4..=6 | 9) {
                 return Err(GpuError::Unsupported(format!("{} on {} (textures on the GPU: plastic, metal, glass, emitters)", self.name(tp), self.name(mat))));
             }
         }

@@ -17,6 +17,7 @@ pub const MATERIAL_FILES: &[(&str, &str)] = &[
     ("m_ashik.wgsl", include_str!("wgsl/m_ashik.wgsl")),
     ("m_aniso.wgsl", include_str!("wgsl/m_aniso.wgsl")),
     ("mixture.wgsl", include_str!("wgsl/mixture.wgsl")),
+    ("patterns.wgsl", include_str!("wgsl/patterns.wgsl")),
 ];
 
 /// The template with the material files pasted in.
@@ -71,7 +72,8 @@ pub fn generate(pk: &Packed, o: &KernelOpts) -> String {
         "POLY" => f.poly, "SPHERE" => f.sphere, "CONE" => f.cone, "RING" => f.ring, "MESH" => f.mesh,
         "INST" => f.inst, "NORMAL" => f.normal, "GLASS" => f.glass, "DIELECTRIC" => f.dielectric,
         "CALPAT" => f.calpat, "CALPAT_SHADOW" => f.calpat && f.calpat_shadow, "CALPAT_SRC" => f.calpat && f.calpat_src,
-        "ASHIK" => f.ashik, "ANISO" => f.aniso, "ORIENT" => f.ashik || f.aniso, "MIX" => f.mix, "TEX" => f.calpat && f.tex, "RENDER" => o.render, "BENCH" => o.bench,
+        "ASHIK" => f.ashik, "ANISO" => f.aniso, "ORIENT" => f.ashik || f.aniso, "MIX" => f.mix, "TEX" => f.calpat && f.tex,
+        "CHAIN" => f.calpat && f.chain, "NOCHAIN" => !f.chain, "PTEXT" => f.calpat && f.text, "RENDER" => o.render, "BENCH" => o.bench,
         _ => false,
     };
     let off = &pk.off;

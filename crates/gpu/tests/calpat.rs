@@ -17,7 +17,7 @@
 //! backend with a message naming the modifier, the function and the file.
 
 mod common;
-use candela_gpu::{AdapterPolicy, GpuBackend, GpuError};
+use candela_gpu::{AdapterPolicy, GpuBackend};
 use candela_render::{Backend, CpuBackend, PrimaryRay, RenderParams, Renderer, TraceMode, Traced};
 use candela_scene::RayPath;
 use glam::DVec3;
@@ -328,19 +328,15 @@ fn calpat_gpu_vs_cpu() {
 }
 
 #[test]
-fn calpat_recursion_refused() {
+fn calpat_recursion_unrolled() {
     let rd = renderer("rec", RECURSIVE);
-    // the CPU evaluates it (so the GPU must not silently render something else)
-    match candela_gpu::pack::pack_render(&rd) {
-        Err(GpuError::Unsupported(m)) => {
-            eprintln!("refused: {m}");
-            for w in ["brightfunc recb", "recpat", "stripes.cal"] {
-                assert!(m.contains(w), "refusal does not name {w}: {m}");
-            }
-        }
-        Err(e) => panic!("wrong error: {e}"),
-        Ok(_) => panic!("a recursive pattern function was packed for the GPU"),
-    }
+    // recursion the cal compiler cannot unroll is unrolled to pack::PAT_RECURSION levels;
+    // a deeper call marks the ray failed (FAIL_RECURSION) instead of giving a value the
+    // CPU would not compute (checked on the GPU in tests/patterns.rs)
+    let pk = candela_gpu::pack::pack_render(&rd).expect("a recursive pattern function is packed");
+    assert!(pk.calpat.contains("CAL_EDEPTH: recursion deeper"), "no depth check in the generated code");
+    let src = candela_gpu::shader::generate(&pk, &candela_gpu::shader::KernelOpts::default());
+    assert!(src.contains("set_fail(FAIL_RECURSION)"), "the kernel does not fail rays past the depth");
 }
 
 /// Radiance's oconv (PATH, or the pyradiance install named in /work/radenv.sh).

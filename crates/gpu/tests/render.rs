@@ -4,7 +4,7 @@
 //! loaded and the render kernel compiled once (about a minute on lavapipe) and
 //! shared by the hit-distance, direct-only and Monte Carlo checks of that scene.
 //! The default set (CI) is cornell_box; tutorial_room, room_jugs, manhattan, rt_inst
-//! and rt_mesh (kernel compiles of minutes, 712 s for manhattan) run only with
+//! rt_mesh and office_classic (kernel compiles of minutes, 712 s for manhattan) run only with
 //! `CANDELA_FULL_GPU=1` and otherwise print "not run in CI".
 //!
 //! * hit distances: GPU `cast` kernel vs `World::intersect` (see common::hit_check);
@@ -203,3 +203,9 @@ fn mc_rt_inst() { monte_carlo("rt_inst", true, None); }
 fn direct_rt_mesh() { direct_only("rt_mesh", true); }
 #[test]
 fn mc_rt_mesh() { monte_carlo("rt_mesh", true, None); }
+// the modifier chain (texfunc Phong + brightfunc zgrain, ...), brighttext, colorpict,
+// weave.cal's recursive f_weave (patterns.wgsl)
+#[test]
+fn direct_office_classic() { direct_only("office_classic", true); }
+#[test]
+fn mc_office_classic() { monte_carlo("office_classic", true, None); }

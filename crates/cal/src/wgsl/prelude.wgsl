@@ -14,6 +14,9 @@ const CAL_EDOM: u32 = 1u;
 const CAL_ERANGE: u32 = 2u;
 /// err bit: fatal evaluation error (missing real argument, undefined name, ...).
 const CAL_EFATAL: u32 = 4u;
+/// err bit (with CAL_EFATAL): a recursive call deeper than WgslOptions::max_recursion;
+/// the CPU would have gone on, so a driver should not use the value at all.
+const CAL_EDEPTH: u32 = 8u;
 
 /// What an expression sees while it is evaluated (see candela_cal::wgsl docs).
 struct CalEnv {

@@ -39,6 +39,7 @@ fn raymixture(r: Node, mi: u32) {
     let pi = D[OFF_MAT + 16u * mi + 14u];
     var env = ray_env(pi, r);
     let mv = mix_value(D[OFF_PAT + PATW * pi], &env);
+    cal_depth(&env);
     if (mv.y == 0.0) { raytrans(r); return; }
     let coef = clamp(mv.x, 0.0, 1.0);
     if (coef < 1.0 - FTINY) { push_shade(r, D[OFF_MAT + 16u * mi + 13u], 1.0 - coef); }

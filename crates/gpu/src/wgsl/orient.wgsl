@@ -32,6 +32,7 @@ fn perpendicular_fixed(v: vec3f) -> vec3f {
 fn orient_frame(oi: u32, r: Node, pnorm: vec3f) -> Frame {
     var env = ray_env(oi, r);
     let ov = orient_value(D[OFF_PAT + PATW * oi], &env);
+    cal_depth(&env);
     var u = vec3f(0.0);
     if (ov.w > 0.0) {
         let b = OFF_PAT + PATW * oi + 24u;
