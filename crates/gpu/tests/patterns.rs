@@ -4,8 +4,9 @@
 //!
 //! Scene (`SCENE`, z up): a room lit by a light sphere whose light is modified by a
 //! brightfunc and a colorfunc (the `srcvalue` site), with
-//! * floor F1: two patterns after the material (a colorfunc of bands over weave.cal's
-//!   recursive `f_weave`, unrolled on the GPU);
+//! * floor F1: two patterns after the material (a colorfunc of bands over a brightfunc
+//!   checker; weave.cal's `f_weave`, 12 KB of inlined WGSL, is left to office_classic,
+//!   to keep this kernel's compile short);
 //! * floor F2: a colorfunc and a texfunc before a plastic, a brightfunc after it
 //!   (`rayshade`'s walk, then `raytexture`'s);
 //! * floor F3: a colorpict of a picture written by the test (picture.cal, clip_r/g/b)
@@ -39,6 +40,7 @@ one = 1; zero = 0;
 cband = floor(Px * 1.3);
 cr = 0.6 + 0.3 * sin(cband); cg = 0.7; cb = 0.5 + 0.4 * cos(Py * 2);
 grain = 0.7 + 0.3 * sin(Px * 9 + Py * 3);
+checker = if(frac(Px / arg(1)) - 0.5, if(frac(Py / arg(1)) - 0.5, 1, 0.4), if(frac(Py / arg(1)) - 0.5, 0.4, 1));
 bx = arg(1) * sin(Px * 6); by = arg(1) * cos(Py * 4); bz = 0;
 tintr = 1; tintg = 0.8 + 0.2 * Nz; tintb = 0.6 + 0.1 * Px;
 lampb = 0.6 + 0.4 * Dz * Dz;
@@ -56,7 +58,7 @@ const TEXT: &str = "GPU Text\nline two 42\n";
 /// Pattern definitions (name, definition); `plain` replaces each by a neutral one.
 const PATS: &[(&str, &str)] = &[
     ("cstripes", "void colorfunc cstripes\n4 cr cg cb pat.cal\n0\n0\n"),
-    ("weaved", "cstripes brightfunc weaved\n2 weave weave.cal\n0\n1 0.5\n"),
+    ("weaved", "cstripes brightfunc weaved\n2 checker pat.cal\n0\n1 0.5\n"),
     ("grain", "void brightfunc grain\n2 grain pat.cal\n0\n0\n"),
     ("bump", "woodmat texfunc bump\n4 bx by bz pat.cal\n0\n1 0.15\n"),
     ("tint", "bump colorfunc tint\n4 tintr tintg tintb pat.cal\n0\n0\n"),
@@ -282,7 +284,7 @@ fn view_rays() -> Vec<(&'static str, Vec<(DVec3, DVec3)>)> {
         let r = to(eye, t);
         if t.x < 0.0 { f1.push(r) } else if t.y < 0.0 { f2.push(r) } else { f3.push(r) }
     } }
-    g.push(("floor F1 (colorfunc, weave)", f1));
+    g.push(("floor F1 (colorfunc, brightfunc)", f1));
     g.push(("floor F2 (colorfunc, texfunc, brightfunc)", f2));
     g.push(("floor F3 (colorpict)", f3));
     let mut wall = Vec::new();

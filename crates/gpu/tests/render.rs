@@ -53,7 +53,12 @@ fn fixture(case: &'static str) -> Option<&'static Fixture> {
     };
     cell.get_or_init(|| {
         if !gpu_ok() { return None; }
-        let direct = load(case, params(0, 64, 7))?;
+        // -dt 0 for the direct-only comparison: the CPU then shadow-tests every source
+        // sample, as the GPU does (with -dt > 0 it skips weak ones where a point sees more
+        // than 2 samples, docs/gpu.md; office_classic's sensors differed by up to 1.9%)
+        let mut pd = params(0, 64, 7);
+        pd.dt = 0.0;
+        let direct = load(case, pd)?;
         let mc = load(case, params(3, 64, 11))?;
         let t0 = std::time::Instant::now();
         let gpu_direct = GpuBackend::new(&direct, AdapterPolicy::AllowSoftware).unwrap_or_else(|e| panic!("{case}: GPU backend refused: {e}"));
