@@ -73,7 +73,7 @@ pub struct Features {
     /// A material with more than one pattern/texture in its chain (`raytexture`'s loop, patterns.wgsl).
     pub chain: bool,
     /// brighttext/colortext (`text_pattern`, patterns.wgsl).
-    pub text: bool,
+    pub ptext: bool,
 }
 
 /// Everything the kernels read.
@@ -596,7 +596,7 @@ impl<'a> MatBuilder<'a> {
             TextKind::Mix { .. } => unreachable!("mixtext is refused in resolve"),
         };
         self.feat.calpat = true;
-        self.feat.text = true;
+        self.feat.ptext = true;
         let key = std::sync::Arc::as_ptr(&t.font) as usize;
         let fbase = match self.funcs.fonts.get(&key) {
             Some(&b) => b,
@@ -678,10 +678,10 @@ impl<'a> MatBuilder<'a> {
             let src = o.sargs.get(5 + k).cloned().unwrap_or_default();
             ds.coords.push(self.function(p, &file, &src, &f.exprs[k], f.fargs.len())?);
         }
-        for c in 0..3 {
+        for (c, (func, &one)) in pp.funcs.iter().zip(&pp.one_arg).enumerate() {
             let src = o.sargs.get(c).cloned().unwrap_or_default();
-            let n = if pp.one_arg[c] { 1 } else { 3 };
-            let filt = self.function_kind(p, &file, &src, &pp.funcs[c], f.fargs.len(), Some(n))?;
+            let n = if one { 1 } else { 3 };
+            let filt = self.function_kind(p, &file, &src, func, f.fargs.len(), Some(n))?;
             ds.chans.push((arrs[c], filt, n as u32));
         }
         let mut r = self.func_record_xf(p, f)?;
@@ -916,7 +916,7 @@ impl<'a> MatBuilder<'a> {
             _ => return Err(GpuError::Unsupported(format!("material {}", self.name(mat)))),
         }
         if let Some(&tp) = pats.iter().find(|&&p| self.is_texture(p)) {
-            if !(r[0] == 1 && r[2] & 2 == 0) && !matches!(r[0], 2 | 4..=6 | 9) {
+            if !(matches!(r[0], 2 | 4..=6 | 9) || r[0] == 1 && r[2] & 2 == 0) {
                 return Err(GpuError::Unsupported(format!("{} on {} (textures on the GPU: plastic, metal, glass, emitters)", self.name(tp), self.name(mat))));
             }
         }

@@ -73,7 +73,7 @@ pub fn generate(pk: &Packed, o: &KernelOpts) -> String {
         "INST" => f.inst, "NORMAL" => f.normal, "GLASS" => f.glass, "DIELECTRIC" => f.dielectric,
         "CALPAT" => f.calpat, "CALPAT_SHADOW" => f.calpat && f.calpat_shadow, "CALPAT_SRC" => f.calpat && f.calpat_src,
         "ASHIK" => f.ashik, "ANISO" => f.aniso, "ORIENT" => f.ashik || f.aniso, "MIX" => f.mix, "TEX" => f.calpat && f.tex,
-        "CHAIN" => f.calpat && f.chain, "NOCHAIN" => !f.chain, "PTEXT" => f.calpat && f.text, "RENDER" => o.render, "BENCH" => o.bench,
+        "CHAIN" => f.calpat && f.chain, "NOCHAIN" => !f.chain, "PTEXT" => f.calpat && f.ptext, "RENDER" => o.render, "BENCH" => o.bench,
         _ => false,
     };
     let off = &pk.off;

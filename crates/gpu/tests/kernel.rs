@@ -32,11 +32,11 @@ fn compiles_with_all_features() {
         let mut pk = Packed::default();
         pk.feat = Features { poly: true, sphere: true, cone: true, ring: true, mesh: true, inst: true, normal: true,
             glass: true, dielectric: true, calpat: true, calpat_shadow: true, calpat_src: true, ashik: true, aniso: true, mix: true, tex: true,
-            chain, text: true };
+            chain, ptext: true };
         pk.calpat = pattern_module();
         let src = generate(&pk, &KernelOpts { bench: true, ..KernelOpts::default() });
         assert!(src.contains("fn pat_value(") && src.contains("fn ray_env("), "pattern functions missing from the kernel");
-        for f in ["fn m_ashik(", "fn m_aniso(", "fn orient_frame(", "fn agausst_step(", "fn raymixture(", "fn dat_interp", "fn texture(", "fn text_pattern(", "fn inglyph("] { assert!(src.contains(f), "{f} missing from the kernel"); }
+        for f in ["fn m_ashik(", "fn m_aniso(", "fn orient_frame(", "fn agausst_step(", "fn raymixture(", "fn dat_interp", "fn texture(", "fn text_pattern(", "fn ptext_glyph("] { assert!(src.contains(f), "{f} missing from the kernel"); }
         assert_eq!(src.contains("fn pat_chain("), chain);
         let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let _m = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("all"), source: wgpu::ShaderSource::Wgsl(src.into()) });

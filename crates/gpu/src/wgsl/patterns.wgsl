@@ -46,13 +46,13 @@ fn text_pattern(pi: u32, r: Node) -> vec3f {
 //#if INST
     if (r.inst != NONE) { v = xf_point(OFF_INST + 28u * r.inst, r.rop) - dv3(b + 11u); }
 //#endif
-    if (intext(b, v)) { return dv3(b + 22u); }
+    if (ptext_inside(b, v)) { return dv3(b + 22u); }
     return dv3(b + 25u);
 }
 
-/// `Text::inside` for `v` = point - anchor: the line and the character under the point,
+/// `Text::inside` (ptext_inside) for `v` = point - anchor: the line and the character under the point,
 /// then `inglyph` (glyph coordinates 0..255).
-fn intext(b: u32, v: vec3f) -> bool {
+fn ptext_inside(b: u32, v: vec3f) -> bool {
     let x = dot(v, dv3(b + 14u)) * df(b + 21u);
     let y = dot(v, dv3(b + 17u));
     if (!(x >= 0.0 && y >= 0.0) || cal_bad(x) || cal_bad(y)) { return false; }
@@ -71,13 +71,13 @@ fn intext(b: u32, v: vec3f) -> bool {
         work++;
         h -= bitcast<i32>(D[cb + 2u * i]);
         if (h < 0) { break; }
-        if (h < 255 && inglyph(fnt + 3u * D[cb + 2u * i + 1u], f32(h) + xf, yg)) { return true; }
+        if (h < 255 && ptext_glyph(fnt + 3u * D[cb + 2u * i + 1u], f32(h) + xf, yg)) { return true; }
     }
     return false;
 }
 
 /// p_text.rs `inglyph`: is (x, y) inside glyph record `g` (odd crossing count)?
-fn inglyph(g: u32, x: f32, y: f32) -> bool {
+fn ptext_glyph(g: u32, x: f32, y: f32) -> bool {
     let e = D[g];
     let left = i32(e & 255u); let right = i32((e >> 8u) & 255u);
     let top = i32((e >> 16u) & 255u); let bottom = i32(e >> 24u);
