@@ -19,6 +19,7 @@ pub const MATERIAL_FILES: &[(&str, &str)] = &[
     ("mixture.wgsl", include_str!("wgsl/mixture.wgsl")),
     ("m_brdf.wgsl", include_str!("wgsl/m_brdf.wgsl")),
     ("mixtext.wgsl", include_str!("wgsl/mixtext.wgsl")),
+    ("patterns.wgsl", include_str!("wgsl/patterns.wgsl")),
 ];
 
 /// The template with the material files pasted in.
@@ -74,7 +75,8 @@ pub fn generate(pk: &Packed, o: &KernelOpts) -> String {
         "INST" => f.inst, "NORMAL" => f.normal, "GLASS" => f.glass, "DIELECTRIC" => f.dielectric,
         "CALPAT" => f.calpat, "CALPAT_SHADOW" => f.calpat && f.calpat_shadow, "CALPAT_SRC" => f.calpat && f.calpat_src,
         "ASHIK" => f.ashik, "ANISO" => f.aniso, "ORIENT" => f.ashik || f.aniso, "MIX" => f.mix, "TEX" => f.calpat && f.tex,
-        "BRDF" => f.calpat && f.brdf, "TEXT" => f.text, "SHADE" => f.mix || f.text, "RENDER" => o.render, "BENCH" => o.bench,
+        "BRDF" => f.calpat && f.brdf, "TEXT" => f.text, "SHADE" => f.mix || f.text,
+        "CHAIN" => f.calpat && f.chain, "NOCHAIN" => !f.chain, "PTEXT" => f.calpat && f.ptext, "RENDER" => o.render, "BENCH" => o.bench,
         _ => false,
     };
     let off = &pk.off;

@@ -4,7 +4,7 @@
 //! loaded and the render kernel compiled once (about a minute on lavapipe) and
 //! shared by the hit-distance, direct-only and Monte Carlo checks of that scene.
 //! The default set (CI) is cornell_box; tutorial_room, room_jugs, manhattan, rt_inst,
-//! rt_mesh and rt_trans (kernel compiles of minutes, 712 s for manhattan) run only with
+//! rt_mesh, rt_trans and office_classic (kernel compiles of minutes, 712 s for manhattan) run only with
 //! `CANDELA_FULL_GPU=1` and otherwise print "not run in CI".
 //!
 //! * hit distances: GPU `cast` kernel vs `World::intersect` (see common::hit_check);
@@ -53,11 +53,11 @@ fn fixture(case: &'static str) -> Option<&'static Fixture> {
     };
     cell.get_or_init(|| {
         if !gpu_ok() { return None; }
+        // -dt 0 for the direct-only comparison: the CPU then shadow-tests every source
+        // sample, as the GPU does (with -dt > 0 it skips weak ones where a point sees more
+        // than 2 samples, docs/gpu.md; office_classic's sensors differed by up to 1.9%, rt_trans's 53/60 within 1e-4)
         let mut pd = params(0, 64, 7);
-        // rt_trans (sun, sky, two spotlights, a partitioned fixture): with -dt > 0 the CPU skips
-        // weak shadow tests where a point sees more than 2 samples, which the GPU does not do
-        // (docs/gpu.md): 53/60 sensors within 1e-4 at the default -dt, 60/60 at -dt 0
-        if case == "rt_trans" { pd.dt = 0.0; }
+        pd.dt = 0.0;
         let direct = load(case, pd)?;
         let mc = load(case, params(3, 64, 11))?;
         let t0 = std::time::Instant::now();
@@ -214,3 +214,9 @@ fn mc_rt_mesh() { monte_carlo("rt_mesh", true, None); }
 fn direct_rt_trans() { direct_only("rt_trans", true); }
 #[test]
 fn mc_rt_trans() { monte_carlo("rt_trans", true, None); }
+// the modifier chain (texfunc Phong + brightfunc zgrain, ...), brighttext, colorpict,
+// weave.cal's recursive f_weave (patterns.wgsl)
+#[test]
+fn direct_office_classic() { direct_only("office_classic", true); }
+#[test]
+fn mc_office_classic() { monte_carlo("office_classic", true, None); }
