@@ -207,7 +207,7 @@ impl Engine {
         }
         let nodes = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("nodes"), contents: bytemuck::cast_slice(&pk.nodes), usage: wgpu::BufferUsages::STORAGE });
         let data = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("data"), contents: bytemuck::cast_slice(&pk.data), usage: wgpu::BufferUsages::STORAGE });
-        let item = 160u64; // size of `Item` in storage layout
+        let item = 176u64; // size of `Item` in storage layout
         // threads per dispatch: enough to fill a large GPU (an H100 holds ~270k threads)
         let soft = crate::device::is_software(&ctx.info);
         let mut batch: usize = std::env::var("CANDELA_GPU_BATCH").ok().and_then(|s| s.parse().ok()).unwrap_or(if soft { 1 << 14 } else { 1 << 17 });

@@ -57,6 +57,8 @@ const M_GLOW: u32 = 6u;
 const M_ASHIK: u32 = 7u;
 const M_ANISO: u32 = 8u;
 const M_MIX: u32 = 9u;
+const M_ANTI: u32 = 10u;     // antimatter (antimatter.wgsl)
+const M_MIRROR: u32 = 11u;   // mirror (m_mirror.wgsl)
 
 // source flags (source.rs)
 const SDISTANT: u32 = 1u;
@@ -65,6 +67,7 @@ const SCIR: u32 = 4u;
 const SSPOT: u32 = 16u;
 const SPROX: u32 = 32u;
 const SSKIP: u32 = 64u;
+const SVIRTUAL: u32 = 128u;
 
 // normal.c specular flags
 const SP_REFL: u32 = 1u;
@@ -804,7 +807,7 @@ fn sourcehit(dir: vec3f, crtype: u32) -> u32 {
         work++;
         let b = sb(i);
         let f = D[b];
-        if ((f & SDISTANT) == 0u) { continue; }
+        if ((f & (SDISTANT | SVIRTUAL)) != SDISTANT) { continue; }
         if (2.0 * PI * (1.0 - dot(dv3(b + 4u), dir)) > df(b + 19u)) { continue; }
         if ((f & SSKIP) != 0u) { if (glowsrc == NONE) { glowsrc = i; } continue; }
         if (D[b + 22u] != 0u) { if (transrc == NONE) { transrc = i; } continue; }
@@ -847,6 +850,8 @@ struct Item {
     pw: f32,            // parent weight (for rayorigin of generated children)
     prot: f32,          // parent distance
     alpha2: f32,        // GAUSST
+    clip: u32,          // antimatter clip set (antimatter.wgsl)
+    cnt: u32,           // antimatter penetration counters
 }
 
 const NSTACK: u32 = MAXSTACK;
@@ -917,6 +922,10 @@ struct Node {
     inst: u32,
     kind: u32,
     flat: bool,
+    clip: u32,       // antimatter (antimatter.wgsl): the ray's clip set (Ray::clipset)
+    newc: u32,       // the set for transmitted children (Ray::newcset)
+    cnt: u32,        // penetration counters of the ray's transmitted ancestry
+    amk: u32,        // counter mask of the hit's modifier
 }
 
 fn ext1(x: f32) -> f32 { if (x <= FTINY) { return 1.0; } if (x > 92.0) { return 0.0; } return exp(-x); }
@@ -948,6 +957,7 @@ fn rayorigin(r: Node, rt: u32, rc: vec3f, has_rc: bool) -> Item {
     let re = min(r.cext.x, min(r.cext.y, r.cext.z)) * r.rot;
     if (re > 0.1) { if (re > 92.0) { c.weight = 0.0; } else { c.weight *= exp(-re); } }
     c.roul = 0u;
+    am_carry(&c, r, rt);
     if (r.rot >= FHUGE * 0.99) { c.weight = 0.0; }
     if (c.weight <= 0.0) { return c; }
     if ((c.crtype & SHADOW) != 0u) { return c; }
@@ -1076,7 +1086,17 @@ fn dirnorm(np: NormDat, ldir: vec3f, omega: f32) -> vec3f {
 /// Potential of source `sn` in direction `dir` from `org` (`srcvalue`): the
 /// emitted radiance, or zero if the source's own surface is not hit.
 /// `db`: the shadow ray's dist_before (the shaded node's dist_before + rot).
-fn srcvalue(sn: u32, org: vec3f, dir: vec3f, db: f32) -> vec3f {
+fn srcvalue(sn0: u32, org0: vec3f, dir0: vec3f, db0: f32) -> vec3f {
+    var sn = sn0; var org = org0; var dir = dir0; var db = db0;
+    var vc = vec3f(1.0);
+//#if VIRTUAL
+    // a virtual source: its mirrors first (m_mirror.wgsl), then the source it relays
+    if ((sflags(sn) & SVIRTUAL) != 0u) {
+        var st = array<vec4f, 2>(vec4f(org, db), vec4f(dir, 0.0));
+        if (!virtual_chain(&st, &sn, &vc)) { return vec3f(0.0); }
+        org = st[0].xyz; db = st[0].w; dir = st[1].xyz;
+    }
+//#endif
     let b = sb(sn);
     let f = D[b];
     let mi = D[b + 3u];
@@ -1094,18 +1114,22 @@ fn srcvalue(sn: u32, org: vec3f, dir: vec3f, db: f32) -> vec3f {
     // m_light on the source: a spotlight material's cone
     if (mtype(mi) == M_LIGHT && D[OFF_MAT + 16u * mi + 2u] == 1u && spot_out(mp(mi, 0u), dv3(OFF_MAT + 16u * mi + 8u), dir)) { return vec3f(0.0); }
 //#if CALPAT_SRC
-    return mcol(mi) * raytexture(mi, sr).pc;
+    return vc * mcol(mi) * raytexture(mi, sr).pc;
 //#endif
-    return mcol(mi);
+    return vc * mcol(mi);
 }
 
 /// Transmission along a shadow ray toward source `sn` (the shadow branch of
 /// `raycont` through trans, glass, dielectric, void and illum); zero if blocked.
 /// `db`: the shadow ray's dist_before (for the T and Ts channels of patterns).
-fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, db: f32) -> vec3f {
-    let b = sb(sn);
-    let sobj = D[b + 1u];
-    let distant = (D[b] & SDISTANT) != 0u;
+/// `crt`: the shaded node's crtype; `clip0`, `cnt0`: the shadow ray's antimatter clip set
+/// and counters (antimatter.wgsl). A virtual source (SVIRTUAL) is followed through its
+/// mirrors: aimed at one, the ray is reflected toward the source it relays (m_mirror.wgsl).
+fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, db: f32, crt: u32, clip0: u32, cnt0: u32) -> vec3f {
+    var b = sb(sn);
+    var sobj = D[b + 1u];
+    var distant = (D[b] & SDISTANT) != 0u;
+    var clip = clip0; var cnt = cnt0;
     var org = org0; var dir = dir0; var skip = skip0; var skip_inst = skip_inst0;
     var tr = vec3f(1.0);
     var bent = false;
@@ -1115,6 +1139,8 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, 
         work++;
         let h = world_intersect(org, dir, FHUGE, skip, skip_inst);
         if (h.surf == NONE) {
+            // (a ray aimed at a virtual source that meets nothing is not blocked: source.rs `direct`)
+            if ((D[b] & SVIRTUAL) != 0u) { return tr; }
             if (!distant) { return vec3f(0.0); }
             if (bent && 2.0 * PI * (1.0 - dot(dv3(b + 4u), dir)) > df(b + 19u)) { return vec3f(0.0); }
             if (max(cext.x, max(cext.y, cext.z)) > 0.0) { return vec3f(0.0); }
@@ -1122,15 +1148,75 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, 
         }
         let e = cext * h.t;
         tr *= vec3f(ext1(e.x), ext1(e.y), ext1(e.z));
-        if (D[OFF_SURF + 4u * h.surf + 2u] == sobj && h.inst == NONE) { return tr; }
-        let mi = mat_of(h.modifier);
-        let mt = mtype(mi);
+        if ((D[b] & SVIRTUAL) == 0u && D[OFF_SURF + 4u * h.surf + 2u] == sobj && h.inst == NONE) { return tr; }
+        var mi = mat_of(h.modifier);
         var ron = h.normal; var rod = h.rod;
         let p = org + dir * h.t;
         let planar = h.kind == K_POLY || h.kind == K_RING || h.kind == K_MESHTRI;
         // this segment's hit as the CPU's shadow child sees it (before any flip)
-        let hn = pat_node(org, dir, p, h.normal, h.rod, h.t, db + sd, sd, h.inst);
+        var hn = pat_node(org, dir, p, h.normal, h.rod, h.t, db + sd, sd, h.inst);
         sd += h.t;
+        let amk = am_mask(h.modifier);
+        var nclip = clip;
+//#if AMAT
+        // antimatter: a clipped surface is passed; an antimatter surface passes the ray
+        // (its list added to or removed from the set) or, left from inside a clipped
+        // object, is shaded flipped with its first modifier (m_clip)
+        if ((clip & am_bit(h.modifier)) != 0u) {
+            cnt = am_count(cnt, amk, rod > 0.0);
+            org = p; skip = select(NONE, h.surf, planar); skip_inst = h.inst;
+            continue;
+        }
+        if (mtype(mi) == M_ANTI) {
+            let rec = OFF_MAT + 16u * mi;
+            nclip = select(clip & ~D[rec + 8u], clip | D[rec + 8u], rod > 0.0);
+            let k = D[rec + 9u];
+            if (k != NONE && am_inside(cnt, k)) {
+                ron = -ron; rod = -rod; hn.ron = -hn.ron; hn.rod = -hn.rod;
+                mi = D[rec + 12u];
+            } else {
+                clip = nclip; cnt = am_count(cnt, amk, rod > 0.0);
+                org = p; skip = select(NONE, h.surf, planar); skip_inst = h.inst;
+                continue;
+            }
+        }
+//#endif
+//#if MIRROR
+        if (mtype(mi) == M_MIRROR) {
+            if ((D[b] & SVIRTUAL) != 0u && D[OFF_SURF + 4u * h.surf + 2u] == sobj && h.inst == NONE) {
+                // the mirror this virtual source is seen in: back black (passed with -bv-)
+                if (rod < 0.0) {
+                    if ((P.flags & 2u) != 0u) { return vec3f(0.0); }
+                    clip = nclip; cnt = am_count(cnt, amk, false);
+                    org = p; skip = select(NONE, h.surf, planar); skip_inst = h.inst;
+                    continue;
+                }
+                // reflected (a reflection: clip set and counters kept) toward the source it
+                // relays; its colour is in the potential already (srcvalue)
+                dir = normalize(dir + ron * (2.0 * rod));
+                org = p; skip = select(NONE, h.surf, planar); skip_inst = h.inst;
+                b = sb(D[b + 33u]); sobj = D[b + 1u]; distant = (D[b] & SDISTANT) != 0u;
+                bent = true;
+                continue;
+            }
+            // not aimed at it: the alternate material where it is safe, else blocked
+            let fl = D[OFF_MAT + 16u * mi + 2u];
+            let pass_ok = rod < 0.0 || (crt & (AMBIENT | SPECULAR)) == 0u;
+            if ((fl & 1u) != 0u && pass_ok) {
+                clip = nclip; cnt = am_count(cnt, amk, rod > 0.0);
+                org = p; skip = select(NONE, h.surf, planar); skip_inst = h.inst;
+                continue;
+            }
+            if ((fl & 2u) != 0u && (pass_ok || (fl & 4u) != 0u)) { mi = D[OFF_MAT + 16u * mi + 12u]; } else { return vec3f(0.0); }
+        }
+//#endif
+        let mt = mtype(mi);
+//#if AMAT
+        // every branch below blocks or transmits (TRANS child): its side as the material
+        // sees it (plastic and glass flip a back hit with -bv+)
+        clip = nclip;
+        cnt = am_count(cnt, amk, rod > 0.0 || ((mt == M_NORMAL || mt == M_GLASS) && rod < 0.0 && (P.flags & 2u) != 0u));
+//#endif
         // the pattern of a material that may transmit (one call site: see raytexture);
         // evaluated even where the CPU returns before raytexture (no side effects)
         var pcs = vec3f(1.0);
@@ -1278,7 +1364,13 @@ fn direct_sample(r: Node, np: NormDat, sn: u32, ct: vec3i, sz: vec3i, nparts: u3
     let val = srccol * coef;
     if (bright(val) <= 0.0) { return; }
     let skip = select(NONE, r.surf, r.flat || r.kind == K_MESHTRI);
-    let tr = shadow_trans(sn, r.rop, dir, skip, r.inst, db);
+    // the shadow ray's clip set and counters (a TSHADOW ray, through the surface, is
+    // a transmitted child; the shading material has turned the surface to face it)
+    var sclip = r.clip; var scnt = r.cnt;
+//#if AMAT
+    if ((r.rod > 0.0) != (dot(r.ron, dir) > 0.0)) { sclip = r.newc; scnt = am_count(r.cnt, r.amk, true); }
+//#endif
+    let tr = shadow_trans(sn, r.rop, dir, skip, r.inst, db, r.crtype, sclip, scnt);
     if (cmean(srccol * tr) <= FTINY) { return; }
     gather(r.cp * val * tr);
 }
@@ -1411,6 +1503,7 @@ fn multambient(aval: vec3f, r: Node, nrm: vec3f) {
     h.skip_inst = r.inst;
     h.prot = r.rot;
     h.roul = 0u;
+    am_carry(&h, r, h.rtype);
     push(h);
 }
 
@@ -1455,6 +1548,7 @@ fn hemi_step(hin: Item) {
     r.rop = h.org; r.rot = h.prot; r.weight = h.weight; r.rlvl = h.rlvl; r.crtype = h.crtype; r.rmax = h.rmax;
     r.cext = h.cext; r.amb_depth = h.amb_depth + 1; r.dist_before = h.dist_before; r.cp = h.cp;
     r.surf = h.skip; r.inst = h.skip_inst; r.flat = true; r.kind = 0u;
+    am_node(&r, h);
     var c = rayorigin(r, h.rtype, h.vd, true);
     if (c.weight <= 0.0) { return; }
     if (!roulette(&c)) { return; }
@@ -1473,6 +1567,7 @@ fn gausst_step(g: Item) {
     r.rop = g.org; r.rot = g.prot; r.weight = g.weight; r.rlvl = g.rlvl; r.crtype = g.crtype; r.rmax = g.rmax;
     r.cext = g.cext; r.amb_depth = g.amb_depth; r.dist_before = g.dist_before; r.cp = g.cp;
     r.surf = g.skip; r.inst = g.skip_inst; r.flat = true; r.kind = 0u;
+    am_node(&r, g);
     var c = rayorigin(r, TSPECULAR, g.vd, true);
     if (c.weight <= 0.0) { return; }
     if (!roulette(&c)) { return; }
@@ -1599,6 +1694,7 @@ fn gaussamp(r: Node, np: NormDat) {
         g.va = u; g.vb = v; g.vc = np.prdir; g.vd = np.mcolor * np.tspec;
         g.skip = select(NONE, r.surf, r.flat || r.kind == K_MESHTRI); g.skip_inst = r.inst;
         g.prot = r.rot; g.alpha2 = np.alpha2; g.roul = 0u;
+        am_carry(&g, r, TSPECULAR);
         push(g);
     }
     if (refl) {
@@ -1725,7 +1821,17 @@ fn rayshade(r: Node, m: u32) { rayshade_mat(r, mat_of(m)); }
 /// The material's pattern is evaluated here, once, before the material (the CPU's
 /// materials call `raytexture` before flipping the surface; where they return
 /// before it the value is unused).
-fn rayshade_mat(r: Node, mi: u32) {
+fn rayshade_mat(rin: Node, mi0: u32) {
+    var r = rin;
+    var mi = mi0;
+//#if AMAT
+    // antimatter: passed on, or shaded with its first modifier (flipped)
+    if (mtype(mi) == M_ANTI) { mi = m_clip(&r, mi); if (mi == NONE) { return; } }
+//#endif
+//#if MIRROR
+    // a mirror's alternate material
+    if (mtype(mi) == M_MIRROR) { mi = mirror_alt(r, mi); if (mi == NONE) { return; } }
+//#endif
     let mt = mtype(mi);
     var pc = vec3f(1.0);
     var rt = r;
@@ -1763,6 +1869,9 @@ fn rayshade_mat(r: Node, mi: u32) {
 //#if MIX
         case 9u: { raymixture(rt, mi); }
 //#endif
+//#if MIRROR
+        case 11u: { m_mirror(rt, mi, pc); }
+//#endif
         default: { raytrans(r); }
     }
     // the one `direct` call of the path tracer (the CPU's materials call it last)
@@ -1777,6 +1886,7 @@ fn node_from(c: Item) -> Node {
     r.org = c.org; r.dir = c.dir; r.weight = c.weight; r.rlvl = c.rlvl; r.crtype = c.crtype; r.rmax = c.rmax;
     r.cext = c.cext; r.amb_depth = c.amb_depth; r.dist_before = c.dist_before; r.cp = c.cp;
     r.rop = c.org; r.ron = -c.dir; r.rod = 1.0; r.rot = FHUGE; r.sdb = 0.0; r.pert = vec3f(0.0); r.smoothed = false; r.surf = NONE; r.inst = NONE; r.kind = 0u; r.flat = false;
+    r.clip = c.clip; r.newc = c.clip; r.cnt = c.cnt; r.amk = 0u;
     return r;
 }
 
@@ -1808,6 +1918,9 @@ fn raytrace(c: Item, primary: bool, o: ptr<function, RayOut>) {
             let e = r.cext * r.rot;
             r.cp *= vec3f(ext1(e.x), ext1(e.y), ext1(e.z));
         }
+        // antimatter (raycont): a surface whose modifier is in the clip set is passed
+        r.amk = am_mask(h.modifier);
+        if ((r.clip & am_bit(h.modifier)) != 0u) { raytrans(r); return; }
         rayshade(r, h.modifier);
         return;
     }
@@ -1816,6 +1929,7 @@ fn raytrace(c: Item, primary: bool, o: ptr<function, RayOut>) {
     if (sn == NONE) { return; }
     let sbase = sb(sn);
     if (primary) { (*o).obj = D[sbase + 1u]; (*o).modifier = D[sbase + 24u]; }
+    r.amk = am_mask(D[sbase + 24u]);
     rayshade_mat(r, D[sbase + 3u]);
 }
 

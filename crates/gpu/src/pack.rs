@@ -41,6 +41,8 @@ pub struct Offsets {
     pub src: u32,
     /// Real arguments of the patterns.
     pub parg: u32,
+    /// Antimatter: per modifier its clip bit and counter mask (2 words; antimatter.wgsl).
+    pub clip: u32,
 }
 
 /// Which kernel features the scene needs.
@@ -70,6 +72,12 @@ pub struct Features {
     pub mix: bool,
     /// texfunc (normal perturbation, `raynormal`).
     pub tex: bool,
+    /// antimatter (`m_clip`, clip sets: antimatter.wgsl).
+    pub amat: bool,
+    /// mirror (`m_mirror`: m_mirror.wgsl).
+    pub mirror: bool,
+    /// Virtual sources (mirrors with -dr > 0: m_mirror.wgsl).
+    pub virt: bool,
 }
 
 /// Everything the kernels read.
@@ -267,6 +275,7 @@ pub fn pack_geometry(world: &World) -> Result<Packed, GpuError> {
     off.pat = off.mat;
     off.src = off.mat;
     off.parg = off.mat;
+    off.clip = off.mat;
     if b.d.is_empty() { b.u(0); }
     Ok(Packed { nodes, data: b.d, off, feat, centre: c, size, nsrc: 0, surf_base, calpat: String::new() })
 }
@@ -463,6 +472,12 @@ struct MatBuilder<'a> {
     funcs: PatFuncs,
     mat_ix: HashMap<MatKey, u32>,
     feat: Features,
+    /// Antimatter: clip bit of each modifier an antimatter lists, and counter of each
+    /// antimatter that shades (antimatter.wgsl).
+    clip_bit: HashMap<u32, u32>,
+    am_counter: HashMap<u32, u32>,
+    /// The scene has virtual sources (patterns on mirrors are refused then).
+    virt: bool,
 }
 
 impl<'a> MatBuilder<'a> {
@@ -748,11 +763,58 @@ impl<'a> MatBuilder<'a> {
                 if let Some((t, ts)) = a.trans { r[10] = fb(t); r[11] = fb(ts); }
                 r[12] = self.orient(mat, &a.f)?;
             }
+            ModKind::Antimatter { clip, shade } => {
+                // antimatter (antimatter.wgsl): clip mask, counter, the material it shades with
+                self.feat.amat = true;
+                if !pats.is_empty() { return Err(GpuError::Unsupported(format!("{} on {}", self.name(pats[0]), self.name(mat)))); }
+                r[0] = 10;
+                let mut mask = 0u32;
+                for c in clip { mask |= 1 << self.clip_bit[c]; }
+                r[8] = mask;
+                r[9] = NONE;
+                r[12] = NONE;
+                if *shade != NONE {
+                    r[9] = self.am_counter[&mat];
+                    let gm = self.resolve(*shade)?;
+                    let t = if gm == NONE { 0 } else { self.mats[gm as usize][0] };
+                    if gm == NONE || matches!(t, 9..=11) {
+                        return Err(GpuError::Unsupported(format!("{} shading with {} (void, a mixture, antimatter or a mirror)", self.name(mat), self.name(*shade))));
+                    }
+                    r[12] = gm;
+                }
+            }
+            ModKind::Mirror { color, alt } => {
+                // mirror (m_mirror.wgsl): colour, alternate material (flags: 1 void, 2 a
+                // material, 4 it is transparent)
+                self.feat.mirror = true;
+                r[0] = 11; set_col(&mut r, *color);
+                if self.virt && pats.iter().any(|&p| !matches!(self.rd.mods.get(p).map(|m| &m.kind), Some(ModKind::Texfunc(_)))) {
+                    return Err(GpuError::Unsupported(format!("{} on {} (a pattern on a mirror with virtual sources)", self.name(pats[0]), self.name(mat))));
+                }
+                r[12] = NONE;
+                match alt {
+                    Alt::None => {}
+                    Alt::Void => r[2] = 1,
+                    Alt::Mod(am) => {
+                        let Some(amat) = self.rd.mods.find_material(*am) else {
+                            return Err(GpuError::Unsupported(format!("{} with an alternate {} that is no material", self.name(mat), self.name(*am))));
+                        };
+                        let transp = self.rd.mods.get(amat).map(|m| m.is_transparent()).unwrap_or(false);
+                        let gm = self.resolve(*am)?;
+                        let t = if gm == NONE { 0 } else { self.mats[gm as usize][0] };
+                        if gm == NONE || matches!(t, 10 | 11) {
+                            return Err(GpuError::Unsupported(format!("{} with alternate {} (antimatter or a mirror)", self.name(mat), self.name(*am))));
+                        }
+                        r[2] = 2 | ((transp as u32) << 2);
+                        r[12] = gm;
+                    }
+                }
+            }
             _ => return Err(GpuError::Unsupported(format!("material {}", self.name(mat)))),
         }
         if let Some(&tp) = pats.first() {
-            if matches!(self.rd.mods.get(tp).map(|m| &m.kind), Some(ModKind::Texfunc(_))) && !(r[0] == 1 && r[2] & 2 == 0) && !matches!(r[0], 2 | 4..=6 | 9) {
-                return Err(GpuError::Unsupported(format!("{} on {} (textures on the GPU: plastic, metal, glass, emitters)", self.name(tp), self.name(mat))));
+            if matches!(self.rd.mods.get(tp).map(|m| &m.kind), Some(ModKind::Texfunc(_))) && !(r[0] == 1 && r[2] & 2 == 0) && !matches!(r[0], 2 | 4..=6 | 9 | 11) {
+                return Err(GpuError::Unsupported(format!("{} on {} (textures on the GPU: plastic, metal, glass, emitters, mirrors)", self.name(tp), self.name(mat))));
             }
         }
         let i = self.mats.len() as u32;
@@ -771,9 +833,30 @@ pub fn check_params(rd: &Renderer) -> Result<(), GpuError> {
     if p.irradiance { return Err(GpuError::Unsupported("-i (irradiance at the first surface); -I is supported".into())); }
     if p.ss > 1.5 { return Err(GpuError::Unsupported(format!("-ss {} (one specular sample per lobe on the GPU)", p.ss))); }
     if p.ss < 1.0 { return Err(GpuError::Unsupported(format!("-ss {} below 1", p.ss))); }
-    if rd.has_antimatter { return Err(GpuError::Unsupported("antimatter".into())); }
-    if p.dr > 0 && rd.sources.list.iter().any(|s| s.flags & SVIRTUAL != 0) { return Err(GpuError::Unsupported("virtual sources (mirrors)".into())); }
+    // antimatter (antimatter.wgsl) and virtual sources through mirrors (m_mirror.wgsl) are
+    // rendered; prisms relay sources too (refused as materials)
     Ok(())
+}
+
+/// Antimatter's clip bits (each modifier some antimatter lists, at most 32) and counters
+/// (each antimatter with a non-void first modifier, at most 4): antimatter.wgsl.
+fn antimatter_sets(rd: &Renderer) -> Result<(HashMap<u32, u32>, HashMap<u32, u32>), GpuError> {
+    let (mut bits, mut counters) = (HashMap::new(), HashMap::new());
+    for (m, md) in rd.mods.mods.iter().enumerate() {
+        let Some(md) = md else { continue };
+        let ModKind::Antimatter { clip, shade } = &md.kind else { continue };
+        for &c in clip {
+            let n = bits.len() as u32;
+            bits.entry(c).or_insert(n);
+        }
+        if *shade != NONE {
+            let n = counters.len() as u32;
+            counters.insert(m as u32, n);
+        }
+    }
+    if bits.len() > 32 { return Err(GpuError::Unsupported(format!("antimatter clipping {} modifiers (32 on the GPU)", bits.len()))); }
+    if counters.len() > 4 { return Err(GpuError::Unsupported(format!("{} antimatter materials with a shading modifier (4 on the GPU)", counters.len()))); }
+    Ok((bits, counters))
 }
 
 /// Pack geometry, materials, patterns and sources for the path tracer.
@@ -781,8 +864,10 @@ pub fn pack_render(rd: &Renderer) -> Result<Packed, GpuError> {
     check_params(rd)?;
     let world = &rd.world;
     let mut pk = pack_geometry(world)?;
+    let virt = rd.sources.list.iter().any(|s| s.flags & SVIRTUAL != 0);
+    let (clip_bit, am_counter) = antimatter_sets(rd)?;
     let mut mb = MatBuilder { rd, centre: pk.centre, mats: Vec::new(), pats: Vec::new(), pargs: Vec::new(), funcs: PatFuncs::default(),
-        mat_ix: HashMap::new(), feat: pk.feat };
+        mat_ix: HashMap::new(), feat: pk.feat, clip_bit, am_counter, virt };
     // used modifiers
     let mut used: Vec<u32> = Vec::new();
     for g in &world.geoms {
@@ -807,7 +892,6 @@ pub fn pack_render(rd: &Renderer) -> Result<Packed, GpuError> {
     let mut src = Vec::new();
     for s in &rd.sources.list {
         if s.flags & SCYL != 0 { return Err(GpuError::Unsupported("cylinder light sources".into())); }
-        if s.flags & SVIRTUAL != 0 { return Err(GpuError::Unsupported("virtual sources".into())); }
         let om = world.objects[s.obj as usize].modifier.map(|m| m as u32).unwrap_or(NONE);
         let gm = mb.resolve(om)?;
         let mut r = [0u32; SRCW];
@@ -839,6 +923,19 @@ pub fn pack_render(rd: &Renderer) -> Result<Packed, GpuError> {
             r[29] = fb(sp.flen);
             put(&mut r, 30, sp.aim - pk.centre);
         }
+        // a virtual source: the source it relays (its mirror is `surf`, its material `mat`)
+        if s.flags & SVIRTUAL != 0 {
+            mb.feat.virt = true;
+            if s.vnext < 0 || s.vnext as usize >= rd.sources.list.len() { return Err(GpuError::Unsupported("a virtual source without the source it relays".into())); }
+            if gm == NONE || mb.mats[gm as usize][0] != 11 {
+                return Err(GpuError::Unsupported(format!("virtual source relayed by {} (on the GPU: mirrors)", mb.name(om))));
+            }
+            let mut depth = 0;
+            let mut v = s;
+            while v.flags & SVIRTUAL != 0 { depth += 1; v = &rd.sources.list[v.vnext as usize]; }
+            if depth > 8 { return Err(GpuError::Unsupported("virtual sources more than 8 mirrors deep".into())); }
+            r[33] = s.vnext as u32;
+        }
         // each raytexture call site inlines every generated function: keep only those needed
         if gm != NONE && mb.mats[gm as usize][1] != NONE && s.flags & SSKIP == 0 { mb.feat.calpat_src = true; }
         src.push(r);
@@ -852,6 +949,18 @@ pub fn pack_render(rd: &Renderer) -> Result<Packed, GpuError> {
     for s in &src { d.extend_from_slice(s); }
     pk.off.parg = d.len() as u32;
     d.extend_from_slice(&mb.pargs);
+    pk.off.clip = d.len() as u32;
+    if mb.feat.amat {
+        // per modifier: clip bit, counter mask (antimatter.wgsl)
+        let mut tab = vec![0u32; 2 * world.objects.len()];
+        for (&m, &bit) in &mb.clip_bit { tab[2 * m as usize] = 1 << bit; }
+        for (&a, &k) in &mb.am_counter {
+            if let Some(ModKind::Antimatter { clip, .. }) = rd.mods.get(a).map(|m| &m.kind) {
+                for &c in clip { tab[2 * c as usize + 1] |= 1 << k; }
+            }
+        }
+        d.extend_from_slice(&tab);
+    }
     d.push(0);
     pk.calpat = mb.funcs.module(rd)?;
     pk.data = d;

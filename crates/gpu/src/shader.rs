@@ -17,6 +17,8 @@ pub const MATERIAL_FILES: &[(&str, &str)] = &[
     ("m_ashik.wgsl", include_str!("wgsl/m_ashik.wgsl")),
     ("m_aniso.wgsl", include_str!("wgsl/m_aniso.wgsl")),
     ("mixture.wgsl", include_str!("wgsl/mixture.wgsl")),
+    ("antimatter.wgsl", include_str!("wgsl/antimatter.wgsl")),
+    ("m_mirror.wgsl", include_str!("wgsl/m_mirror.wgsl")),
 ];
 
 /// The template with the material files pasted in.
@@ -71,7 +73,7 @@ pub fn generate(pk: &Packed, o: &KernelOpts) -> String {
         "POLY" => f.poly, "SPHERE" => f.sphere, "CONE" => f.cone, "RING" => f.ring, "MESH" => f.mesh,
         "INST" => f.inst, "NORMAL" => f.normal, "GLASS" => f.glass, "DIELECTRIC" => f.dielectric,
         "CALPAT" => f.calpat, "CALPAT_SHADOW" => f.calpat && f.calpat_shadow, "CALPAT_SRC" => f.calpat && f.calpat_src,
-        "ASHIK" => f.ashik, "ANISO" => f.aniso, "ORIENT" => f.ashik || f.aniso, "MIX" => f.mix, "TEX" => f.calpat && f.tex, "RENDER" => o.render, "BENCH" => o.bench,
+        "ASHIK" => f.ashik, "ANISO" => f.aniso, "ORIENT" => f.ashik || f.aniso, "MIX" => f.mix, "AMAT" => f.amat, "MIRROR" => f.mirror, "VIRTUAL" => f.virt, "TEX" => f.calpat && f.tex, "RENDER" => o.render, "BENCH" => o.bench,
         _ => false,
     };
     let off = &pk.off;
@@ -79,10 +81,10 @@ pub fn generate(pk: &Packed, o: &KernelOpts) -> String {
         "const OFF_SURF: u32 = {}u;\nconst OFF_PRIM: u32 = {}u;\nconst OFF_POLY: u32 = {}u;\nconst OFF_VERT: u32 = {}u;\n\
          const OFF_SPHERE: u32 = {}u;\nconst OFF_CONE: u32 = {}u;\nconst OFF_RING: u32 = {}u;\nconst OFF_MTRI: u32 = {}u;\n\
          const OFF_MVERT: u32 = {}u;\nconst OFF_MNRM: u32 = {}u;\nconst OFF_INST: u32 = {}u;\nconst OFF_MODMAP: u32 = {}u;\nconst OFF_MAT: u32 = {}u;\n\
-         const OFF_PAT: u32 = {}u;\nconst OFF_SRC: u32 = {}u;\nconst OFF_PARG: u32 = {}u;\nconst WG: u32 = {}u;\nconst MAXSTACK: u32 = {}u;\nconst MAXITEMS: u32 = {}u;\n\
+         const OFF_PAT: u32 = {}u;\nconst OFF_SRC: u32 = {}u;\nconst OFF_PARG: u32 = {}u;\nconst OFF_CLIP: u32 = {}u;\nconst WG: u32 = {}u;\nconst MAXSTACK: u32 = {}u;\nconst MAXITEMS: u32 = {}u;\n\
          const CENTRE: vec3f = vec3f({:?}, {:?}, {:?});\n",
         off.surf, off.prim, off.poly, off.vert, off.sphere, off.cone, off.ring, off.mtri, off.mvert, off.mnrm, off.inst,
-        off.modmap, off.mat, off.pat, off.src, off.parg, o.workgroup, o.stack, o.max_items,
+        off.modmap, off.mat, off.pat, off.src, off.parg, off.clip, o.workgroup, o.stack, o.max_items,
         pk.centre.x as f32, pk.centre.y as f32, pk.centre.z as f32);
     // the scene's pattern functions (candela_cal::wgsl), only with the render kernel
     let calpat = if f.calpat && o.render { pk.calpat.as_str() } else { "" };

@@ -29,11 +29,12 @@ fn compiles_with_all_features() {
     };
     let mut pk = Packed::default();
     pk.feat = Features { poly: true, sphere: true, cone: true, ring: true, mesh: true, inst: true, normal: true,
-        glass: true, dielectric: true, calpat: true, calpat_shadow: true, calpat_src: true, ashik: true, aniso: true, mix: true, tex: true };
+        glass: true, dielectric: true, calpat: true, calpat_shadow: true, calpat_src: true, ashik: true, aniso: true, mix: true, tex: true,
+        amat: true, mirror: true, virt: true };
     pk.calpat = pattern_module();
     let src = generate(&pk, &KernelOpts { bench: true, ..KernelOpts::default() });
     assert!(src.contains("fn pat_value(") && src.contains("fn ray_env("), "pattern functions missing from the kernel");
-    for f in ["fn m_ashik(", "fn m_aniso(", "fn orient_frame(", "fn agausst_step(", "fn raymixture(", "fn dat_interp", "fn texture("] { assert!(src.contains(f), "{f} missing from the kernel"); }
+    for f in ["fn m_ashik(", "fn m_aniso(", "fn orient_frame(", "fn agausst_step(", "fn raymixture(", "fn dat_interp", "fn texture(", "fn m_clip(", "fn m_mirror(", "fn virtual_chain("] { assert!(src.contains(f), "{f} missing from the kernel"); }
     let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
     let _m = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("all"), source: wgpu::ShaderSource::Wgsl(src.into()) });
     if let Some(e) = pollster::block_on(scope.pop()) { panic!("{e}"); }

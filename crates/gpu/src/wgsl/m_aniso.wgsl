@@ -127,6 +127,7 @@ fn agaussamp(r: Node, np: NormDat) {
         g.va = np.u; g.vb = np.v; g.vc = np.prdir; g.vd = np.mcolor * np.tspec;
         g.skip = select(NONE, r.surf, r.flat || r.kind == K_MESHTRI); g.skip_inst = r.inst;
         g.prot = r.rot; g.alpha2 = np.ua; g.pw = np.va; g.roul = 0u;
+        am_carry(&g, r, TSPECULAR);
         push(g);
     }
     if ((np.specfl & (SP_REFL | SP_RBLT)) == SP_REFL) {
@@ -154,6 +155,7 @@ fn agausst_step(g: Item) {
     r.rop = g.org; r.rot = g.prot; r.weight = g.weight; r.rlvl = g.rlvl; r.crtype = g.crtype; r.rmax = g.rmax;
     r.cext = g.cext; r.amb_depth = g.amb_depth; r.dist_before = g.dist_before; r.cp = g.cp;
     r.surf = g.skip; r.inst = g.skip_inst; r.flat = true; r.kind = 0u;
+    am_node(&r, g);
     var c = rayorigin(r, TSPECULAR, g.vd, true);
     if (c.weight <= 0.0) { return; }
     if (!roulette(&c)) { return; }

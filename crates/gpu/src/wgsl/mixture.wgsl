@@ -19,6 +19,7 @@ fn push_shade(r: Node, mi: u32, f: f32) {
     it.dist_before = r.dist_before; it.vb = vec3f(r.sdb, 0.0, 0.0); it.vd = r.pert;
     it.skip = r.surf; it.skip_inst = r.inst; it.n = r.kind | select(0u, 256u, r.flat) | select(0u, 512u, r.smoothed); it.k = mi;
     it.vc = r.org; it.roul = 0u;
+    it.clip = r.clip; it.cnt = r.cnt; it.n |= r.amk << 16u;   // antimatter.wgsl (the node's set is its new set)
     push(it);
 }
 
@@ -29,6 +30,7 @@ fn shade_step(it: Item) {
     r.weight = it.weight; r.rlvl = it.rlvl; r.crtype = it.crtype; r.rmax = it.rmax; r.cext = it.cext;
     r.amb_depth = it.amb_depth; r.dist_before = it.dist_before; r.sdb = it.vb.x; r.pert = it.vd; r.cp = it.cp;
     r.surf = it.skip; r.inst = it.skip_inst; r.kind = it.n & 255u; r.flat = (it.n & 256u) != 0u; r.smoothed = (it.n & 512u) != 0u;
+    r.clip = it.clip; r.newc = it.clip; r.cnt = it.cnt; r.amk = it.n >> 16u;
     rayshade_mat(r, it.k);
 }
 
