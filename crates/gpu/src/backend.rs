@@ -125,7 +125,9 @@ pub struct LookOut { pub acol: [f32; 3], pub wsum: f32, pub host: u32, pub pad: 
 /// counts loops (and switches, which it may turn into loops) that a SIMD group passes
 /// with every lane masked off, and `work` does not see those; the pattern code adds
 /// such paths to every shading. Measured on room_jugs (gensky sky, -ab 3 -ad 64,
-/// 392 rays): 16 rays cut short (code 7) at 6000, none at 3000.
+/// 392 rays): 16 rays cut short (code 7) at 6000, none at 3000. Also used with virtual
+/// sources (each relayed source adds shadow chains through mirrors to every shading):
+/// tests/clipmirror.rs at -ab 2, 880 rays: 5 cut short at 6000, none at 3000.
 pub const SOFTWARE_BUDGET_CALPAT: u32 = 3000;
 
 /// Device buffers and pipelines for one scene.
@@ -219,7 +221,7 @@ impl Engine {
         let tstate = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("tstate"), size: tsize, usage: wgpu::BufferUsages::STORAGE, mapped_at_creation: false });
         let pending = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pending"), size: 16, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
         let pending_rb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pending_rb"), size: 16, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
-        let budget = opts.budget.or_else(|| std::env::var("CANDELA_GPU_BUDGET").ok().and_then(|v| v.parse().ok())).unwrap_or(if !crate::device::is_software(&ctx.info) { u32::MAX } else if pk.feat.calpat && opts.render { SOFTWARE_BUDGET_CALPAT } else { SOFTWARE_BUDGET });
+        let budget = opts.budget.or_else(|| std::env::var("CANDELA_GPU_BUDGET").ok().and_then(|v| v.parse().ok())).unwrap_or(if !crate::device::is_software(&ctx.info) { u32::MAX } else if (pk.feat.calpat || pk.feat.virt) && opts.render { SOFTWARE_BUDGET_CALPAT } else { SOFTWARE_BUDGET });
         Ok(Engine { ctx, pk, nodes, data, layout, cast, render, opts, pipeline_layout: pl, bench: Default::default(), amblook: Default::default(), workgroup: opts.workgroup, batch, stack, tstate, pending, pending_rb, budget,
             last_passes: Default::default(), lock: Mutex::new(()) })
     }

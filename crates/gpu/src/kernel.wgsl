@@ -1265,7 +1265,13 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, 
             var dnorm = ron;
             var nratio = mp(mi, 0u);
             let pcd = pcs;
-            if (cos1 < 0.0) { cos1 = -cos1; dnorm = -dnorm; cext = vec3f(0.0); } else { nratio = 1.0 / nratio; cext = extinction(mcol(mi), pcd); }
+            // interface: the medium on the normal's side has colour 2 and index 2
+            let iface = (D[OFF_MAT + 16u * mi + 2u] & 1u) != 0u;
+            if (iface) { nratio /= mp(mi, 1u); }
+            if (cos1 < 0.0) {
+                cos1 = -cos1; dnorm = -dnorm;
+                cext = select(vec3f(0.0), extinction(dv3(OFF_MAT + 16u * mi + 9u), pcd), iface);
+            } else { nratio = 1.0 / nratio; cext = extinction(mcol(mi), pcd); }
             let d2 = 1.0 - nratio * nratio * (1.0 - cos1 * cos1);
             if (d2 < FTINY) { return vec3f(0.0); }
             let cos2 = sqrt(d2);
@@ -1767,13 +1773,19 @@ fn m_dielectric(rin: Node, mi: u32, pc: vec3f) {
     var dnorm = r.ron;
     var nratio = mp(mi, 0u);
     var ctrans: vec3f;
+    // interface (flag 1): the medium on the normal's side is colour 2 (words 9..11),
+    // index 2 (word 8)
+    let iface = (D[OFF_MAT + 16u * mi + 2u] & 1u) != 0u;
+    if (iface) { nratio /= mp(mi, 1u); }
+    let c2 = dv3(OFF_MAT + 16u * mi + 9u);
     if (cos1 < 0.0) {
         cos1 = -cos1; dnorm = -dnorm;
         r.cext = extinction(c1, pc);
-        ctrans = vec3f(0.0);
+        ctrans = select(vec3f(0.0), extinction(c2, pc), iface);
     } else {
         nratio = 1.0 / nratio;
         ctrans = extinction(c1, pc);
+        if (iface) { r.cext = extinction(c2, pc); }
     }
     // the ray's own extinction (rayparticipate) scales everything it returns
     let e = r.cext * r.rot;

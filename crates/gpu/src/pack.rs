@@ -706,6 +706,11 @@ impl<'a> MatBuilder<'a> {
             }
             ModKind::Glass { color, rindex } => { self.feat.glass = true; r[0] = 2; set_col(&mut r, *color); r[7] = fb(*rindex); }
             ModKind::Dielectric { color, rindex } => { self.feat.dielectric = true; r[0] = 3; set_col(&mut r, *color); r[7] = fb(*rindex); }
+            ModKind::Interface { c1, n1, c2, n2 } => {
+                // a dielectric with a second medium on the normal's side (flag 1: n2, c2)
+                self.feat.dielectric = true; r[0] = 3; r[2] = 1; set_col(&mut r, *c1); r[7] = fb(*n1);
+                r[8] = fb(*n2); r[9] = fb(c2.x); r[10] = fb(c2.y); r[11] = fb(c2.z);
+            }
             ModKind::Light { color } => { r[0] = 4; set_col(&mut r, *color); }
             ModKind::Spot { color, siz, aim, .. } => {
                 // a light with a cone (m_light's spotlight test): flag 1, siz, aim

@@ -3,8 +3,8 @@
 //! One fixture per scene and process (`fixture`, a `OnceLock`): the scene is
 //! loaded and the render kernel compiled once (about a minute on lavapipe) and
 //! shared by the hit-distance, direct-only and Monte Carlo checks of that scene.
-//! The default set (CI) is cornell_box; tutorial_room, room_jugs, manhattan, rt_inst
-//! and rt_mesh (kernel compiles of minutes, 712 s for manhattan) run only with
+//! The default set (CI) is cornell_box; tutorial_room, room_jugs, manhattan, rt_inst,
+//! rt_mesh and rt_mirror (kernel compiles of minutes, 712 s for manhattan) run only with
 //! `CANDELA_FULL_GPU=1` and otherwise print "not run in CI".
 //!
 //! * hit distances: GPU `cast` kernel vs `World::intersect` (see common::hit_check);
@@ -203,3 +203,8 @@ fn mc_rt_inst() { monte_carlo("rt_inst", true, None); }
 fn direct_rt_mesh() { direct_only("rt_mesh", true); }
 #[test]
 fn mc_rt_mesh() { monte_carlo("rt_mesh", true, None); }
+// antimatter portal, mirror with virtual sources (-dr 2), glass, dielectric and interface
+#[test]
+fn direct_rt_mirror() { direct_only("rt_mirror", true); }
+#[test]
+fn mc_rt_mirror() { monte_carlo("rt_mirror", true, None); }

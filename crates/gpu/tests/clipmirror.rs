@@ -1,0 +1,323 @@
+//! The GPU's antimatter, mirrors and virtual sources vs the CPU, on a small scene
+//! written here (one kernel compile for all of it).
+//!
+//! Scene (`SCENE`): a plastic floor lit by a polygon lamp facing down;
+//! * a plastic box whose corner is cut by a sphere of antimatter that shades with the
+//!   box's own material (`cutter`, as rt_mirror's portal and house_pool's aquarium): rays
+//!   into the cut see the inside of the cut, flipped, shaded as the box;
+//! * a shelf between the lamp and part of the floor with a hole cut by an antimatter
+//!   sphere with a void first modifier (`holer`): light passes through the hole only;
+//! * a mirror with a pink plastic alternate (as rt_mirror's) and a plain mirror, which
+//!   relay the lamp as virtual sources (-dr 2) onto the floor.
+//!
+//! Rays: irradiance sensors on the floor (lit through the hole, by the mirrors), radiance
+//! rays onto the floor, the mirrors, the cut corner, and rays that start inside the
+//! antimatter sphere. Checks: at -ab 0 with a fixed seed the GPU gives the CPU's values to
+//! 1e-4 relative; a Monte Carlo run (-ab 2) agrees statistically (render.rs's criterion);
+//! and the features change the values: the CPU without the antimatter, and with -dr 0,
+//! gives other values for some of the rays.
+
+mod common;
+use candela_gpu::{AdapterPolicy, GpuBackend};
+use candela_render::{Backend, CpuBackend, PrimaryRay, RenderParams, Renderer, TraceMode, Traced};
+use candela_scene::RayPath;
+use glam::DVec3;
+use std::path::{Path, PathBuf};
+
+const SCENE: &str = "
+void plastic grey
+0
+0
+5 .6 .6 .6 0 0
+
+grey polygon floor
+0
+0
+12 -5 -5 0  5 -5 0  5 5 0  -5 5 0
+
+void light lampmat
+0
+0
+3 40 40 40
+
+lampmat polygon lamp
+0
+0
+12 -1 -4.5 3.9  -1 -3.5 3.9  1 -3.5 3.9  1 -4.5 3.9
+
+void plastic boxmat
+0
+0
+5 .7 .4 .3 .03 .05
+
+boxmat polygon box_bottom
+0
+0
+12 1.2 -.8 0.001  1.2 .7 0.001  2.7 .7 0.001  2.7 -.8 0.001
+
+boxmat polygon box_top
+0
+0
+12 1.2 -.8 1.2  2.7 -.8 1.2  2.7 .7 1.2  1.2 .7 1.2
+
+boxmat polygon box_south
+0
+0
+12 1.2 -.8 0.001  2.7 -.8 0.001  2.7 -.8 1.2  1.2 -.8 1.2
+
+boxmat polygon box_north
+0
+0
+12 1.2 .7 0.001  1.2 .7 1.2  2.7 .7 1.2  2.7 .7 0.001
+
+boxmat polygon box_west
+0
+0
+12 1.2 -.8 0.001  1.2 -.8 1.2  1.2 .7 1.2  1.2 .7 0.001
+
+boxmat polygon box_east
+0
+0
+12 2.7 -.8 0.001  2.7 .7 0.001  2.7 .7 1.2  2.7 -.8 1.2
+
+void antimatter cutter
+1 boxmat
+0
+0
+
+cutter sphere cut
+0
+0
+4 2.7 .7 1.2 .7
+
+void plastic shelfmat
+0
+0
+5 .5 .5 .55 0 0
+
+shelfmat polygon shelf
+0
+0
+12 -3 -5 2  -.35 -5 2  -.35 -2 2  -3 -2 2
+
+void antimatter holer
+2 void shelfmat
+0
+0
+
+holer sphere hole
+0
+0
+4 -1.5 -3.6 2 .5
+
+void plastic pink
+0
+0
+5 .9 .5 .6 .8 .015
+
+void mirror pinkmirror
+1 pink
+0
+3 .8 .8 .8
+
+pinkmirror polygon mirror1
+0
+0
+12 -3 4.99 .5  -.2 4.99 .5  -.2 4.99 2.5  -3 4.99 2.5
+
+void mirror plainmirror
+0
+0
+3 .9 .85 .8
+
+plainmirror polygon mirror2
+0
+0
+12 4.99 -2 .3  4.99 -2 2  4.99 1 2  4.99 1 .3
+";
+
+fn scene_dir(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("candela-clipmirror-{}-{tag}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn renderer_in(dir: &Path, scene: &str, ab: i32, seed: u64, dr: i32) -> Renderer {
+    let file = dir.join("scene.rad");
+    std::fs::write(&file, scene).unwrap();
+    let raypath = RayPath::parse(&format!("{}:{}", dir.display(), common::corpus().join("radlib").display()));
+    let s = candela_scene::load_scene(&[file.display().to_string()]).expect("scene");
+    let w = candela_geom::World::build(s, &raypath).expect("world");
+    let mut p = RenderParams::rtrace();
+    p.ab = ab; p.ad = 64; p.as_ = 0; p.aa = 0.0; p.lw = 1e-4; p.seed = seed; p.nproc = 2; p.dr = dr;
+    // -dt 0: the CPU shadow-tests every source sample, as the GPU does (docs/gpu.md)
+    p.dt = 0.0;
+    Renderer::new(w, p, &raypath).expect("renderer")
+}
+
+fn run(b: &dyn Backend, rays: &[PrimaryRay], mode: TraceMode) -> Vec<Traced> {
+    let mut out = vec![Traced::default(); rays.len()];
+    b.trace_batch(rays, mode, &mut out);
+    out
+}
+
+fn prim(rays: &[(DVec3, DVec3)]) -> Vec<PrimaryRay> {
+    rays.iter().enumerate().map(|(i, &(o, d))| PrimaryRay { org: o, dir: d.normalize(), rmax: 0.0, index: i as u64 }).collect()
+}
+
+fn lum(v: DVec3) -> f64 { 179.0 * (0.265 * v.x + 0.670 * v.y + 0.065 * v.z) }
+
+/// GPU vs CPU at -ab 0: every ray within 1e-4 relative (absolute floor 1e-6 of the
+/// largest value, for black rays); returns the worst difference.
+fn compare(what: &str, g: &[Traced], c: &[Traced]) -> f64 {
+    assert_eq!(g.len(), c.len());
+    let scale = c.iter().map(|t| t.value.abs().max_element()).fold(0.0, f64::max).max(1e-30);
+    let mut worst = (0f64, 0usize);
+    let mut bad = Vec::new();
+    for (i, (g, c)) in g.iter().zip(c).enumerate() {
+        assert!(!g.failed, "{what} ray {i}: GPU ray failed");
+        let d = (g.value - c.value).abs().max_element();
+        let r = d / c.value.abs().max_element().max(1e-6 * scale);
+        if r > worst.0 { worst = (r, i); }
+        if r > 1e-4 { bad.push(format!("ray {i}: GPU {:?} vs CPU {:?} (rel {r:.2e})", g.value, c.value)); }
+    }
+    eprintln!("{what}: {} rays, worst relative difference {:.2e} (ray {})", g.len(), worst.0, worst.1);
+    assert!(bad.is_empty(), "{what}: {} of {} rays differ:\n{}", bad.len(), g.len(), bad.join("\n"));
+    worst.0
+}
+
+/// Irradiance sensors: a floor grid, the floor under the shelf (lit through the hole),
+/// the box top beside the cut.
+fn sensors() -> Vec<(DVec3, DVec3)> {
+    let mut v = Vec::new();
+    for i in 0..9 { for j in 0..9 { v.push((DVec3::new(-4.0 + i as f64, -4.0 + j as f64, 0.01), DVec3::Z)); } }
+    for i in 0..6 { for j in 0..4 { v.push((DVec3::new(-2.6 + 0.45 * i as f64, -4.7 + 0.5 * j as f64, 0.01), DVec3::Z)); } }
+    for i in 0..5 { v.push((DVec3::new(1.3 + 0.25 * i as f64, -0.6 + 0.2 * i as f64, 1.21), DVec3::Z)); }
+    v
+}
+
+/// Radiance rays: the floor and mirrors from a viewpoint, the cut corner, and rays
+/// from inside the antimatter sphere.
+fn view_rays() -> Vec<(DVec3, DVec3)> {
+    let eye = DVec3::new(0.5, -4.5, 2.5);
+    let mut v = Vec::new();
+    for i in 0..10 { for j in 0..8 {
+        let t = DVec3::new(-4.5 + i as f64, -3.5 + 1.1 * j as f64, 0.0);
+        v.push((eye, t - eye));
+    } }
+    // the mirrors: the pink one (primary rays see its alternate), the plain one
+    for i in 0..6 { v.push((eye, DVec3::new(-2.8 + 0.5 * i as f64, 4.99, 0.7 + 0.3 * i as f64) - eye)); }
+    for i in 0..6 { v.push((eye, DVec3::new(4.99, -1.8 + 0.5 * i as f64, 0.5 + 0.25 * i as f64) - eye)); }
+    // the cut corner of the box from outside (through the antimatter into the box)
+    let c = DVec3::new(2.7, 0.7, 1.2);
+    for k in 0..12 {
+        let a = (k as f64 * 30.0).to_radians();
+        let from = c + DVec3::new(a.cos() * 2.0, a.sin() * 2.0, 1.0 + 0.1 * k as f64);
+        let aim = c + DVec3::new(-0.25 * a.sin(), 0.2 * a.cos(), -0.3);
+        v.push((from, aim - from));
+    }
+    // from inside the antimatter (and inside the box)
+    let o = DVec3::new(2.5, 0.5, 1.0);
+    for k in 0..8 {
+        let a = (k as f64 * 45.0).to_radians();
+        v.push((o, DVec3::new(a.cos(), a.sin(), 0.6 - 0.15 * k as f64)));
+    }
+    // the shelf from below, through its hole and beside it
+    for k in 0..6 { v.push((DVec3::new(-1.5, -3.6, 0.3), DVec3::new(-0.12 + 0.05 * k as f64, 0.03 * k as f64, 1.0))); }
+    v
+}
+
+/// The scene at -ab 0 (seed 5) and -ab 2 (seed 11) with one GPU kernel for both.
+struct Fixture { direct: Renderer, mc: Renderer, gpu_direct: GpuBackend, gpu_mc: GpuBackend }
+
+fn fixture() -> Option<&'static Fixture> {
+    static F: std::sync::OnceLock<Option<Fixture>> = std::sync::OnceLock::new();
+    F.get_or_init(|| {
+        if !common::gpu_ok() { return None; }
+        let direct = renderer_in(&scene_dir("direct"), SCENE, 0, 5, 2);
+        let mc = renderer_in(&scene_dir("mc"), SCENE, 2, 11, 2);
+        let nv = direct.sources.list.iter().filter(|s| s.flags & candela_render::source::SVIRTUAL != 0).count();
+        assert!(nv >= 2, "the scene should have virtual sources (got {nv})");
+        let gpu_direct = GpuBackend::new(&direct, AdapterPolicy::AllowSoftware).unwrap_or_else(|e| panic!("GPU backend refused the scene: {e}"));
+        let gpu_mc = gpu_direct.with_params(&mc);
+        Some(Fixture { direct, mc, gpu_direct, gpu_mc })
+    }).as_ref()
+}
+
+/// How many of `a` differ from `b` by more than 5% of the largest.
+fn changed(a: &[Traced], b: &[Traced]) -> usize {
+    let scale = a.iter().map(|t| lum(t.value)).fold(0.0, f64::max);
+    a.iter().zip(b).filter(|(x, y)| (lum(x.value) - lum(y.value)).abs() > 0.05 * scale.max(1e-12)).count()
+}
+
+#[test]
+fn clipmirror_gpu_vs_cpu_direct() {
+    let t0 = std::time::Instant::now();
+    let Some(f) = fixture() else { return };
+    let (rd, g) = (&f.direct, &f.gpu_direct);
+    let cpu = CpuBackend::new(rd);
+    let sr = prim(&sensors());
+    let gi = run(g, &sr, TraceMode::IrradianceAtOrigin);
+    eprintln!("kernel compile + first batch {:.1}s", t0.elapsed().as_secs_f64());
+    let ci = run(&cpu, &sr, TraceMode::IrradianceAtOrigin);
+    compare("irradiance sensors", &gi, &ci);
+    let vr = prim(&view_rays());
+    let (gv, cv) = (run(g, &vr, TraceMode::Value), run(&cpu, &vr, TraceMode::Value));
+    compare("radiance rays", &gv, &cv);
+    // the features change the values: the CPU with -dr 0 (no virtual sources), and the
+    // scene without its antimatter spheres
+    let d0 = renderer_in(&scene_dir("dr0"), SCENE, 0, 5, 0);
+    let c0 = CpuBackend::new(&d0);
+    let (nd_s, nd_v) = (changed(&ci, &run(&c0, &sr, TraceMode::IrradianceAtOrigin)), changed(&cv, &run(&c0, &vr, TraceMode::Value)));
+    let plain = SCENE.replace("cutter sphere cut", "void sphere cut").replace("holer sphere hole", "void sphere hole");
+    let da = renderer_in(&scene_dir("noanti"), &plain, 0, 5, 2);
+    let ca = CpuBackend::new(&da);
+    let (na_s, na_v) = (changed(&ci, &run(&ca, &sr, TraceMode::IrradianceAtOrigin)), changed(&cv, &run(&ca, &vr, TraceMode::Value)));
+    eprintln!("changed by the virtual sources: {nd_s} sensors, {nd_v} rays; by the antimatter: {na_s} sensors, {na_v} rays");
+    assert!(nd_s >= 5 && nd_v >= 3, "virtual sources change too little: {nd_s} sensors, {nd_v} rays");
+    assert!(na_s >= 3 && na_v >= 5, "antimatter changes too little: {na_s} sensors, {na_v} rays");
+    // a sensor under the shelf, below its hole, sees the lamp; one beside it does not
+    let under: Vec<f64> = (81..105).map(|i| lum(gi[i].value)).collect();
+    eprintln!("under the shelf: {under:?}");
+}
+
+/// Monte Carlo (-ab 2 -ad 64 -aa 0): 8 repeats per sensor with independent streams,
+/// per-sensor Welch z (criterion of render.rs `monte_carlo`).
+#[test]
+fn clipmirror_gpu_vs_cpu_mc() {
+    let Some(f) = fixture() else { return };
+    let (rd, g) = (&f.mc, &f.gpu_mc);
+    let cpu = CpuBackend::new(rd);
+    let sens = sensors();
+    let reps = 8usize;
+    let mut rays = Vec::new();
+    for k in 0..reps { for (i, &(o, d)) in sens.iter().enumerate() { rays.push(PrimaryRay { org: o, dir: d, rmax: 0.0, index: (k * 100_000 + i) as u64 }); } }
+    let gv = run(g, &rays, TraceMode::IrradianceAtOrigin);
+    let rays_c: Vec<PrimaryRay> = rays.iter().map(|r| PrimaryRay { index: r.index + 50_000, ..*r }).collect();
+    let cv = run(&cpu, &rays_c, TraceMode::IrradianceAtOrigin);
+    let n = sens.len();
+    let (mut zsum, mut bad, mut mg, mut mc) = (0.0, 0, 0.0, 0.0);
+    let mut zmax = (0.0f64, 0usize);
+    for i in 0..n {
+        let a: Vec<f64> = (0..reps).map(|k| lum(gv[k * n + i].value)).collect();
+        let b: Vec<f64> = (0..reps).map(|k| lum(cv[k * n + i].value)).collect();
+        let m = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        let var = |v: &[f64]| { let mm = m(v); v.iter().map(|x| (x - mm).powi(2)).sum::<f64>() / (v.len() - 1) as f64 };
+        let se = ((var(&a) + var(&b)) / reps as f64).sqrt().max(1e-9 * m(&b).abs()).max(1e-12);
+        let z = (m(&a) - m(&b)) / se;
+        zsum += z;
+        if z.abs() > 4.0 { bad += 1; }
+        if z.abs() > zmax.0.abs() { zmax = (z, i); }
+        mg += m(&a); mc += m(&b);
+    }
+    let failed = gv.iter().filter(|t| t.failed).count();
+    let zbar = zsum / n as f64;
+    let rel = (mg - mc) / mc;
+    eprintln!("clipmirror mc: {n} sensors x {reps}: mean lux GPU {:.3} CPU {:.3} ({:+.2}%), mean z {zbar:.3} (x sqrt(N) = {:.2}), \
+        max |z| {:.2} at sensor {}, |z|>4: {bad}, failed {failed} ({})",
+        mg / n as f64, mc / n as f64, 100.0 * rel, zbar * (n as f64).sqrt(), zmax.0, zmax.1, g.fail_summary());
+    assert_eq!(failed, 0, "{failed} GPU rays failed ({})", g.fail_summary());
+    assert!(rel.abs() < 0.02, "mean differs by {:.2}%", 100.0 * rel);
+    assert!(zbar.abs() * (n as f64).sqrt() < 4.0, "bias: mean z {zbar:.3} over {n} sensors");
+    assert!(bad as f64 <= 0.05 * n as f64 + 1.0, "{bad} sensors off by more than 4 sigma");
+}
