@@ -244,10 +244,13 @@ fn fixture() -> Option<&'static Fixture> {
     }).as_ref()
 }
 
-/// How many of `a` differ from `b` by more than 5% of the largest.
+/// How many of `a` differ from `b` by more than 5% (of the larger, at least 1% of the largest).
 fn changed(a: &[Traced], b: &[Traced]) -> usize {
-    let scale = a.iter().map(|t| lum(t.value)).fold(0.0, f64::max);
-    a.iter().zip(b).filter(|(x, y)| (lum(x.value) - lum(y.value)).abs() > 0.05 * scale.max(1e-12)).count()
+    let scale = a.iter().map(|t| lum(t.value)).fold(0.0, f64::max).max(1e-12);
+    a.iter().zip(b).filter(|(x, y)| {
+        let (p, q) = (lum(x.value), lum(y.value));
+        (p - q).abs() > 0.05 * p.abs().max(q.abs()).max(0.01 * scale)
+    }).count()
 }
 
 #[test]
