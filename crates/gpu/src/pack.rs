@@ -904,7 +904,8 @@ pub fn pack_render(rd: &Renderer) -> Result<Packed, GpuError> {
         let sh = if distant { DVec3::ZERO } else { pk.centre };
         r[0] = s.flags;
         r[1] = s.obj;
-        r[2] = if distant || s.surf == usize::MAX { NONE } else { pk.surf_base[0] + s.surf as u32 };
+        // (a virtual source's surface is its mirror's, distant or not)
+        r[2] = if (distant && s.flags & SVIRTUAL == 0) || s.surf == usize::MAX { NONE } else { pk.surf_base[0] + s.surf as u32 };
         r[3] = gm;
         let put = |r: &mut [u32; SRCW], at: usize, v: DVec3| { r[at] = fb(v.x); r[at + 1] = fb(v.y); r[at + 2] = fb(v.z); };
         put(&mut r, 4, s.sloc - sh);

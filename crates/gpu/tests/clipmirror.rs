@@ -8,7 +8,7 @@
 //! * a shelf between the lamp and part of the floor with a hole cut by an antimatter
 //!   sphere with a void first modifier (`holer`): light passes through the hole only;
 //! * a mirror with a pink plastic alternate (as rt_mirror's) and a plain mirror, which
-//!   relay the lamp as virtual sources (-dr 2) onto the floor.
+//!   relay the lamp (and the plain one a distant sun) as virtual sources (-dr 2) onto the floor.
 //!
 //! Rays: irradiance sensors on the floor (lit through the hole, by the mirrors), radiance
 //! rays onto the floor, the mirrors, the cut corner, and rays that start inside the
@@ -134,6 +134,15 @@ plainmirror polygon mirror2
 0
 0
 12 4.99 -2 .3  4.99 -2 2  4.99 1 2  4.99 1 .3
+void light solar
+0
+0
+3 4e4 4e4 3.5e4
+
+solar source sun
+0
+0
+4 -.7 .25 .5 .5
 ";
 
 fn scene_dir(tag: &str) -> PathBuf {
