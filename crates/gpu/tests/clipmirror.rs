@@ -226,7 +226,7 @@ fn view_rays() -> Vec<(DVec3, DVec3)> {
         v.push((from, aim - from));
     }
     // from inside the antimatter (and inside the box)
-    let o = DVec3::new(2.5, 0.5, 1.0);
+    let o = DVec3::new(2.45, 0.52, 1.0);
     for k in 0..8 {
         let a = (k as f64 * 45.0).to_radians();
         v.push((o, DVec3::new(a.cos(), a.sin(), 0.6 - 0.15 * k as f64)));
