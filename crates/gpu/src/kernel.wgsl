@@ -1925,14 +1925,15 @@ fn raytrace(c: Item, primary: bool, o: ptr<function, RayOut>) {
             (*o).dist = h.t; (*o).point = r.rop; (*o).normal = h.normal;
             (*o).obj = D[OFF_SURF + 4u * h.surf + 2u]; (*o).modifier = h.modifier; (*o).surf = h.surf; (*o).inst = h.inst;
         }
+        // antimatter (raycont): a surface whose modifier is in the clip set is passed
+        let clipped = (r.clip & am_bit(h.modifier)) != 0u;
         // rayparticipate: the ray's extinction over its length (dielectric handles its own)
-        if (mtype(mat_of(h.modifier)) != M_DIELECTRIC) {
+        if (clipped || mtype(mat_of(h.modifier)) != M_DIELECTRIC) {
             let e = r.cext * r.rot;
             r.cp *= vec3f(ext1(e.x), ext1(e.y), ext1(e.z));
         }
-        // antimatter (raycont): a surface whose modifier is in the clip set is passed
         r.amk = am_mask(h.modifier);
-        if ((r.clip & am_bit(h.modifier)) != 0u) { raytrans(r); return; }
+        if (clipped) { raytrans(r); return; }
         rayshade(r, h.modifier);
         return;
     }

@@ -474,8 +474,8 @@ struct MatBuilder<'a> {
     feat: Features,
     /// Antimatter: clip bit of each modifier an antimatter lists, and counter of each
     /// antimatter that shades (antimatter.wgsl).
-    clip_bit: HashMap<u32, u32>,
-    am_counter: HashMap<u32, u32>,
+    clip_bit: ModIndex,
+    am_counter: ModIndex,
     /// The scene has virtual sources (patterns on mirrors are refused then).
     virt: bool,
 }
@@ -782,8 +782,10 @@ impl<'a> MatBuilder<'a> {
                     r[9] = self.am_counter[&mat];
                     let gm = self.resolve(*shade)?;
                     let t = if gm == NONE { 0 } else { self.mats[gm as usize][0] };
-                    if gm == NONE || matches!(t, 9..=11) {
-                        return Err(GpuError::Unsupported(format!("{} shading with {} (void, a mixture, antimatter or a mirror)", self.name(mat), self.name(*shade))));
+                    // (a dielectric would apply its extinction twice: raytrace applies the
+                    // ray's own before a material other than a dielectric)
+                    if gm == NONE || matches!(t, 3 | 9..=11) {
+                        return Err(GpuError::Unsupported(format!("{} shading with {} (void, a dielectric, a mixture, antimatter or a mirror)", self.name(mat), self.name(*shade))));
                     }
                     r[12] = gm;
                 }
@@ -807,8 +809,8 @@ impl<'a> MatBuilder<'a> {
                         let transp = self.rd.mods.get(amat).map(|m| m.is_transparent()).unwrap_or(false);
                         let gm = self.resolve(*am)?;
                         let t = if gm == NONE { 0 } else { self.mats[gm as usize][0] };
-                        if gm == NONE || matches!(t, 10 | 11) {
-                            return Err(GpuError::Unsupported(format!("{} with alternate {} (antimatter or a mirror)", self.name(mat), self.name(*am))));
+                        if gm == NONE || matches!(t, 3 | 10 | 11) {
+                            return Err(GpuError::Unsupported(format!("{} with alternate {} (a dielectric, antimatter or a mirror)", self.name(mat), self.name(*am))));
                         }
                         r[2] = 2 | ((transp as u32) << 2);
                         r[12] = gm;
@@ -843,9 +845,12 @@ pub fn check_params(rd: &Renderer) -> Result<(), GpuError> {
     Ok(())
 }
 
+/// A number per modifier.
+type ModIndex = HashMap<u32, u32>;
+
 /// Antimatter's clip bits (each modifier some antimatter lists, at most 32) and counters
 /// (each antimatter with a non-void first modifier, at most 4): antimatter.wgsl.
-fn antimatter_sets(rd: &Renderer) -> Result<(HashMap<u32, u32>, HashMap<u32, u32>), GpuError> {
+fn antimatter_sets(rd: &Renderer) -> Result<(ModIndex, ModIndex), GpuError> {
     let (mut bits, mut counters) = (HashMap::new(), HashMap::new());
     for (m, md) in rd.mods.mods.iter().enumerate() {
         let Some(md) = md else { continue };

@@ -1,4 +1,4 @@
-//! The GPU's antimatter, mirrors and virtual sources vs the CPU, on a small scene
+//! The GPU's antimatter, mirrors, virtual sources and interface vs the CPU, on a small scene
 //! written here (one kernel compile for all of it).
 //!
 //! Scene (`SCENE`): a plastic floor lit by a polygon lamp facing down;
@@ -9,6 +9,8 @@
 //!   sphere with a void first modifier (`holer`): light passes through the hole only;
 //! * a mirror with a pink plastic alternate (as rt_mirror's) and a plain mirror, which
 //!   relay the lamp (and the plain one a distant sun) as virtual sources (-dr 2) onto the floor.
+//!
+//! * a cube of water (dielectric) holding a ruby bubble (interface, as rt_mirror's).
 //!
 //! Rays: irradiance sensors on the floor (lit through the hole, by the mirrors), radiance
 //! rays onto the floor, the mirrors, the cut corner, and rays that start inside the
@@ -134,6 +136,51 @@ plainmirror polygon mirror2
 0
 0
 12 4.99 -2 .3  4.99 -2 2  4.99 1 2  4.99 1 .3
+void dielectric water
+0
+0
+5 .95 .97 .98 1.33 0
+
+water polygon w_bottom
+0
+0
+12 -3.9 1.1 0.001  -3.9 1.9 0.001  -3.1 1.9 0.001  -3.1 1.1 0.001
+
+water polygon w_top
+0
+0
+12 -3.9 1.1 .8  -3.1 1.1 .8  -3.1 1.9 .8  -3.9 1.9 .8
+
+water polygon w_south
+0
+0
+12 -3.9 1.1 0.001  -3.1 1.1 0.001  -3.1 1.1 .8  -3.9 1.1 .8
+
+water polygon w_north
+0
+0
+12 -3.9 1.9 0.001  -3.9 1.9 .8  -3.1 1.9 .8  -3.1 1.9 0.001
+
+water polygon w_west
+0
+0
+12 -3.9 1.1 0.001  -3.9 1.1 .8  -3.9 1.9 .8  -3.9 1.9 0.001
+
+water polygon w_east
+0
+0
+12 -3.1 1.1 0.001  -3.1 1.9 0.001  -3.1 1.9 .8  -3.1 1.1 .8
+
+void interface ruby_iface
+0
+0
+8 .95 .97 .98 1.33 .9 .3 .2 1.6
+
+ruby_iface bubble ruby
+0
+0
+4 -3.5 1.5 .4 .25
+
 void light solar
 0
 0
@@ -231,6 +278,9 @@ fn view_rays() -> Vec<(DVec3, DVec3)> {
         let a = (k as f64 * 45.0).to_radians();
         v.push((o, DVec3::new(a.cos(), a.sin(), 0.6 - 0.15 * k as f64)));
     }
+    // the water cube with its ruby bubble (dielectric and interface)
+    for k in 0..8 { v.push((eye, DVec3::new(-3.75 + 0.07 * k as f64, 1.5 - 0.05 * k as f64, 0.25 + 0.05 * k as f64) - eye)); }
+    for k in 0..4 { v.push((DVec3::new(-3.5 + 0.03 * k as f64, 1.5, 2.5), DVec3::new(0.01 * k as f64, 0.02, -1.0))); }
     // the shelf from below, through its hole and beside it
     for k in 0..6 { v.push((DVec3::new(-1.5, -3.6, 0.3), DVec3::new(-0.12 + 0.05 * k as f64, 0.03 * k as f64, 1.0))); }
     v
