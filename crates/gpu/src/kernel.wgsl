@@ -1139,8 +1139,10 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, 
         work++;
         let h = world_intersect(org, dir, FHUGE, skip, skip_inst);
         if (h.surf == NONE) {
-            // (a ray aimed at a virtual source that meets nothing is not blocked: source.rs `direct`)
-            if ((D[b] & SVIRTUAL) != 0u) { return tr; }
+            // a ray aimed at a virtual source that meets nothing at all is not blocked
+            // (source.rs `direct`: no hit, no raycont); a later segment that escapes is
+            // (sourcehit skips virtual sources)
+            if ((D[b] & SVIRTUAL) != 0u) { return select(vec3f(0.0), tr, it == 0); }
             if (!distant) { return vec3f(0.0); }
             if (bent && 2.0 * PI * (1.0 - dot(dv3(b + 4u), dir)) > df(b + 19u)) { return vec3f(0.0); }
             if (max(cext.x, max(cext.y, cext.z)) > 0.0) { return vec3f(0.0); }
