@@ -4,7 +4,7 @@
 //! loaded and the render kernel compiled once (about a minute on lavapipe) and
 //! shared by the hit-distance, direct-only and Monte Carlo checks of that scene.
 //! The default set (CI) is cornell_box; tutorial_room, room_jugs, manhattan, rt_inst,
-//! rt_mesh, rt_trans and office_classic (kernel compiles of minutes, 712 s for manhattan) run only with
+//! rt_mesh, rt_trans, office_classic and rt_mirror (kernel compiles of minutes, 712 s for manhattan) run only with
 //! `CANDELA_FULL_GPU=1` and otherwise print "not run in CI".
 //!
 //! * hit distances: GPU `cast` kernel vs `World::intersect` (see common::hit_check);
@@ -220,3 +220,8 @@ fn mc_rt_trans() { monte_carlo("rt_trans", true, None); }
 fn direct_office_classic() { direct_only("office_classic", true); }
 #[test]
 fn mc_office_classic() { monte_carlo("office_classic", true, None); }
+// antimatter portal, mirror with virtual sources (-dr 2), glass, dielectric and interface
+#[test]
+fn direct_rt_mirror() { direct_only("rt_mirror", true); }
+#[test]
+fn mc_rt_mirror() { monte_carlo("rt_mirror", true, None); }

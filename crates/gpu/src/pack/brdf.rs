@@ -50,7 +50,7 @@ impl MatBuilder<'_> {
         let file = o.sargs.get(ff).cloned().unwrap_or_default();
         let fname = o.sargs.first().cloned().unwrap_or_default();
         let nargs = b.f.fargs.len();
-        let func = self.function_kind(mat, &file, &fname, &b.func, nargs, true)?;
+        let func = self.function_kind(mat, &file, &fname, &b.func, nargs, Some(nargs))?;
         let data = match &b.data {
             None => None,
             Some((d, coords)) => {
@@ -63,7 +63,7 @@ impl MatBuilder<'_> {
                 let mut cs = Vec::new();
                 for (k, e) in coords.iter().enumerate() {
                     let src = o.sargs.get(3 + k).cloned().unwrap_or_default();
-                    cs.push(self.function_kind(mat, &file, &src, e, nargs, true)?);
+                    cs.push(self.function_kind(mat, &file, &src, e, nargs, Some(nargs))?);
                 }
                 let arr = match self.funcs.arrays.iter().position(|(a, _)| std::sync::Arc::ptr_eq(a, d)) {
                     Some(i) => i as u32,
