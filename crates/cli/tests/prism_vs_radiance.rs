@@ -3,9 +3,11 @@
 //! a film that aims at a local source through `DxA DyA DzA`, prism2 with two
 //! directions (and with a pass-through one), a transformed function, a ring
 //! skylight, and a prism beside a mirror. Direct-only (`-ab 0 -dj 0 -dt 0`,
-//! deterministic) irradiance at many ceiling and floor points and radiance of
-//! view rays through the film, with `-dr 0` and `-dr 1`: values must agree to
-//! 1e-4 relative. Skipped (with a message) when rtrace/oconv are not on PATH.
+//! deterministic in candela) irradiance at many ceiling and floor points and
+//! radiance of view rays through the film, with `-dr 0` and `-dr 1`: values
+//! must agree to 1e-4 relative, with Radiance's default run or, where its
+//! random virtual-source pretest changed a value, with its `-dp 0` run (see
+//! `compare_dr`). Skipped (with a message) when rtrace/oconv are not on PATH.
 
 mod common;
 use common::{have, run, values};
@@ -112,10 +114,34 @@ fn compare_dr(name: &str, scene: &str, files: &[(&str, &str)], extra_opts: &[&st
             let ours = run(Command::new(env!("CARGO_BIN_EXE_candela")).arg("rtrace").args(&opts).arg("s.rad").current_dir(&d), &rays);
             let (a, b) = (values(&rad), values(&ours));
             assert_eq!(a.len(), b.len(), "{name} -dr {dr}: value counts differ");
-            for (i, (x, y)) in a.iter().zip(&b).enumerate() {
-                let tol = 1e-4 * x.abs().max(1e-6);
-                assert!((x - y).abs() <= tol, "{name} -dr {dr} {}: value {i} (ray {}): radiance {x} candela {y}",
-                        if irr { "-I" } else { "-I-" }, i / 3);
+            let close = |x: f64, y: f64| (x - y).abs() <= 1e-4 * x.abs().max(1e-6);
+            // Radiance's virtual-source pretest (-dp, vstestvis()) is random and
+            // seeded from the clock (rtrace's default -u+ does srandom(time(0))):
+            // when its samples of a relay all reach the source it clears SFOLLOW,
+            // and shadow rays that reach the relay then take the source's
+            // unoccluded value. Candela does no pretest (it always follows the
+            // path), which is Radiance's answer with -dp 0. So a value that
+            // differs is judged against Radiance run again with -dp 0: it passes
+            // only if candela matches that and Radiance's own two runs differ.
+            let mut dp0: Option<Vec<f64>> = None;
+            let mut by_pretest = 0;
+            for (i, (&x, &y)) in a.iter().zip(&b).enumerate() {
+                if close(x, y) { continue; }
+                let what = if irr { "-I" } else { "-I-" };
+                assert!(!extra_opts.contains(&"-dp"), "{name} -dr {dr} {what} {extra_opts:?}: value {i} (ray {}): radiance {x} candela {y}", i / 3);
+                let c = dp0.get_or_insert_with(|| {
+                    let mut o = opts.clone();
+                    o.extend_from_slice(&["-dp", "0"]);
+                    values(&run(Command::new("rtrace").args(&o).arg("s.oct").current_dir(&d), &rays))
+                })[i];
+                assert!(close(c, y) && !close(x, c), "{name} -dr {dr} {what}: value {i} (ray {}): radiance {x} (with -dp 0: {c}) candela {y}", i / 3);
+                by_pretest += 1;
+            }
+            if by_pretest > 0 {
+                eprintln!("{name} -dr {dr}: {by_pretest} values differ from Radiance's by its virtual-source pretest (time-seeded); they match its -dp 0");
+                // the pretest's shortcut is rare (here a few sensors whose relayed
+                // source path a small occluder crosses); many would be suspicious
+                assert!(by_pretest * 20 <= a.len(), "{name} -dr {dr}: {by_pretest} of {} values differ by the pretest", a.len());
             }
             for (i, x) in a.iter().enumerate() {
                 let k = if !irr { 2 } else if (i / 3) % 4 < 2 { 0 } else { 1 };
@@ -196,24 +222,20 @@ fn prism2_local_source_and_mirror() {
 void prism2 film 9 coef1 dx1 dy1 dz1 coef2 dx2 dy2 dz2 two.cal 0 0\n{WINDOW}\
 void mirror mir 0 0 3 .8 .8 .8\nmir polygon mpanel 0 0 12  2 2.99 .5  4 2.99 .5  4 2.99 2.5  2 2.99 2.5\n\
 {SUN}"));
-    // KNOWN ISSUE (2026-12-13): in some processes (about 1 in 10 here, both tries of two CI runs)
-    // one sensor (value 360, ray 120, -dr 1 -I) comes out 0.364 instead of Radiance's 2.326, the
-    // same wrong value each time, with one thread as with two; something process-dependent (a
-    // hash order?) in the virtual-source or function-file path, not found yet. That one mismatch
-    // is reported as a known failure; any other failure of this test fails it.
-    let r = std::panic::catch_unwind(|| {
-        let s = compare("two_mirror", &scene, &[("two.cal", TWO_CAL)], &[]);
-        check_relayed("two_mirror", s, 0);
-        check_relayed("two_mirror", s, 1);
-    });
-    if let Err(e) = r {
-        let msg = e.downcast_ref::<String>().cloned().unwrap_or_default();
-        if msg.contains("two_mirror -dr 1 -I: value 360 (ray 120)") {
-            eprintln!("prism2_local_source_and_mirror: KNOWN FAILURE (nondeterministic, see the test): {msg}");
-        } else {
-            std::panic::resume_unwind(e);
-        }
-    }
+    // Radiance's -dp pretest makes this case random in rtrace (see compare_dr):
+    // the lamp outside stands in the sun's path through the film for a few
+    // sensors, and when the pretest's samples over the window all miss the
+    // lamp (about 1 seed in 5 for each of the sun's two projections) Radiance
+    // lights them anyway. Measured over 101 seeds (time(0) 1000..1100):
+    // ceiling sensor ray 120 was 2.326 in 21 and 0.3636 (candela's value, and
+    // Radiance's with -dp 0) in 80; floor rays 178/179/206/207 were high in 23.
+    let s = compare("two_mirror", &scene, &[("two.cal", TWO_CAL)], &[]);
+    check_relayed("two_mirror", s, 0);
+    check_relayed("two_mirror", s, 1);
+    // and with the pretest off both sides are deterministic and must agree everywhere
+    let s = compare("two_mirror_dp0", &scene, &[("two.cal", TWO_CAL)], &["-dp", "0"]);
+    check_relayed("two_mirror_dp0", s, 0);
+    check_relayed("two_mirror_dp0", s, 1);
 }
 
 #[test]

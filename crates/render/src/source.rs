@@ -462,8 +462,13 @@ fn relay_proj(vx: &VCtx, o: &Relay, s: &Source, n: usize, warnings: &mut Vec<Str
 }
 
 /// Add the virtual sources of source `sn` up to `nr` relays deep (`addvirtuals`).
-/// Radiance's visibility pretest (`-dp`) is not done: every virtual source is
-/// kept and shadow-tested along its path, which changes cost, not the estimate.
+/// Radiance's visibility pretest (`-dp`, `vstestvis()`) is not done: every
+/// virtual source is kept and shadow-tested along its whole path, which is
+/// Radiance's answer with `-dp 0`. The pretest is not only a cost: its random
+/// samples over the relay (seeded from the clock under rtrace's default `-u+`)
+/// can all miss a small occluder beyond it, and Radiance then clears SFOLLOW and
+/// gives shadow rays that reach the relay the source's unoccluded value
+/// (tests/prism_vs_radiance.rs, `prism2_local_source_and_mirror`).
 fn add_virtuals(vx: &VCtx, list: &mut Vec<Source>, sn: usize, nr: i32, warnings: &mut Vec<String>) {
     if nr <= 0 || list[sn].flags & SSKIP != 0 { return; }
     for o in vx.relays {
