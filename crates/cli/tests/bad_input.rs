@@ -136,3 +136,20 @@ fn bad_ray_input() {
     assert_ne!(code, 0);
     assert!(!err.contains("panicked") && err.contains("non-finite"), "{err}");
 }
+
+#[test]
+fn function_file_without_rayinit_cal() {
+    // Radiance stops when a primitive names a function file and rayinit.cal is not on
+    // RAYPATH; so do we (the scene would otherwise compile against undefined A1, PI, ...)
+    let scene = format!("{GOOD}void brightfunc glowy 2 A1*PI . 0 1 0.5\nglowy plastic red 0 0 5 .7 .2 .2 0 0\n");
+    let d = tmpdir("norayinit");
+    std::fs::write(d.join("s.rad"), &scene).unwrap();
+    let out = candela().arg("rtrace").arg("s.rad").current_dir(&d).env("RAYPATH", ".")
+        .stdin(Stdio::null()).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_clean_error(out.status.code().unwrap_or(-1), &err, "cannot find function file \"rayinit.cal\"");
+    assert!(err.contains("brightfunc \"glowy\""), "the message should name the primitive: {err}");
+    // with Radiance's library on RAYPATH the same scene loads
+    let (code, err, _) = rtrace_scene("withrayinit", scene.as_bytes(), b"0 0 1 0 0 -1\n", &["-h", "-ab", "0"]);
+    assert_eq!(code, 0, "{err}");
+}

@@ -134,6 +134,15 @@ pub struct Renderer {
     pub follow_sources: bool,
 }
 
+/// Types whose arguments name a function file (Radiance calls `getfunc` for them, which
+/// loads rayinit.cal first).
+fn uses_functions(t: candela_scene::ObjType) -> bool {
+    use candela_scene::ObjType::*;
+    matches!(t, Texfunc | Brightfunc | Colorfunc | Brightdata | Colordata | Texdata | Colorpict
+        | Mixfunc | Mixdata | Mixpict | Plasfunc | Metfunc | Transfunc | BRTDfunc | Plasdata
+        | Metdata | Transdata | Prism1 | Prism2 | WGMDfunc)
+}
+
 /// Load the function library: rayinit.cal along RAYPATH, then `-f`/`-e` definitions.
 pub fn load_cal(params: &RenderParams, raypath: &RayPath) -> Result<CalLibrary, SceneError> {
     let mut cal = CalLibrary::new();
@@ -156,6 +165,14 @@ pub fn load_cal(params: &RenderParams, raypath: &RayPath) -> Result<CalLibrary, 
 impl Renderer {
     /// Set up a renderer for a flattened world.
     pub fn new(mut world: World, params: RenderParams, raypath: &RayPath) -> Result<Renderer, SceneError> {
+        // Radiance loads rayinit.cal at the first function file a primitive names and stops
+        // when it is missing; without it the functions would compile or evaluate wrongly
+        // (undefined A1, PI, ...) or only warn (prism projections)
+        if raypath.find("rayinit.cal").is_none() {
+            if let Some(o) = world.objects.iter().find(|o| uses_functions(o.otype)) {
+                return Err(SceneError::at(&o.loc, format!("{}: cannot find function file \"rayinit.cal\" (RAYPATH should include Radiance's lib folder)", o.describe())));
+            }
+        }
         let mut cal = load_cal(&params, raypath)?;
         let mut mods = modifiers::Modifiers::compile(&mut world, &mut cal, raypath)?;
         let mut warnings = std::mem::take(&mut world.warnings);
