@@ -266,13 +266,18 @@ fn frozen_reference(shared: &Path, case: &str) -> bool {
 }
 
 fn radcheck(shared: &Path, rad: Option<&Path>, case: &str, set: &str, kind: &str, limit: Duration) -> Check {
+    radcheck_with(shared, rad, case, set, kind, limit, "-g-")
+}
+
+/// [`radcheck`] with candela's backend option `backend` (`-g-` CPU, `-g+` GPU).
+fn radcheck_with(shared: &Path, rad: Option<&Path>, case: &str, set: &str, kind: &str, limit: Duration, backend: &str) -> Check {
     let mut cmd = Command::new("python3");
     cmd.arg(shared.join("tools/radcheck.py"))
         .arg("rtrace")
         .arg(shared.join("corpus").join(case))
         .arg("--bin")
         .arg(format!("{} rtrace", candela()))
-        .args(["--set", set, "--kind", kind, "--opts=-g-"])
+        .args(["--set", set, "--kind", kind, &format!("--opts={backend}")])
         .env("PATH", path_with_radiance(rad));
     if frozen_reference(shared, case) {
         cmd.args(["--scene", "oct"]);
@@ -515,4 +520,43 @@ fn corpus_hit_distances() {
     assert!(problems.is_empty(), "hit-distance problems:\n  {}", problems.join("\n  "));
     assert!(total > 0, "no rays compared");
     assert!(frac >= 0.999, "only {agreeing} of {total} hit distances agree with Radiance");
+}
+
+/// The corpus gate on the GPU backend (`--opts=-g+`; lavapipe in CI): the same radcheck
+/// verdict against Radiance's references. CI runs rt_mirror's radiance rays (antimatter,
+/// mirrors with virtual sources, glass: one kernel compile of a few minutes on lavapipe);
+/// `CANDELA_FULL_GPU=1` runs the mc sets of every case the GPU renders. Two retries, as
+/// for the CPU. Without any Vulkan adapter the test says so and checks nothing.
+#[test]
+fn corpus_rtrace_gpu() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let shared = shared_dir();
+    let rad = radiance_dir();
+    let limit = Duration::from_secs(std::env::var("CANDELA_CORPUS_TIMEOUT").ok().and_then(|s| s.parse().ok()).unwrap_or(1800));
+    let mut runs: Vec<(&str, &str, &str)> = vec![("rt_mirror", "mc", "rad")];
+    if flag("CANDELA_FULL_GPU") {
+        runs = Vec::new();
+        for case in ["cornell_box", "tutorial_room", "room_jugs", "manhattan", "rt_mesh", "rt_inst", "rt_trans", "rt_mirror", "office_classic"] {
+            runs.push((case, "mc", "irr"));
+            runs.push((case, "mc", "rad"));
+        }
+    }
+    let mut problems = Vec::new();
+    say("\ncorpus rtrace on the GPU (-g+):\n");
+    for (case, set, kind) in runs {
+        let mut tries = 0;
+        let mut c = radcheck_with(&shared, rad.as_deref(), case, set, kind, limit, "-g+");
+        if c.note.contains("Vulkan adapter") || c.note.contains("no GPU") {
+            say(&format!("corpus_rtrace_gpu: no GPU adapter, nothing checked ({})\n", c.note));
+            return;
+        }
+        while !c.pass && !c.could_not_run && tries < 2 {
+            say(&format!("{case} {set} {kind}: failed (bias {} scatter {}), retrying\n", c.bias, c.scatter));
+            c = radcheck_with(&shared, rad.as_deref(), case, set, kind, limit, "-g+");
+            tries += 1;
+        }
+        say(&format!("{case:<15} {set:<8} {kind:<4} {:>8} {:>16} {:>16} {:<6} {:>8.1}  {}\n", c.bias, c.scatter, c.limit, if c.pass { "PASS" } else { "FAIL" }, c.wall, c.note));
+        if !c.pass { problems.push(format!("{case} {set} {kind}: {}", if c.note.is_empty() { format!("bias {} scatter {}", c.bias, c.scatter) } else { c.note.clone() })); }
+    }
+    assert!(problems.is_empty(), "GPU corpus gate: {}", problems.join("; "));
 }
