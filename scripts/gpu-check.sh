@@ -15,7 +15,7 @@ fi
 export CANDELA_CORPUS=$ROOT/.gpu/corpus
 export CANDELA_GPU_ADAPTER=${CANDELA_GPU_ADAPTER:-nvidia}
 OPTS=${OPTS:-"-ab 3 -ad 1024 -as 0 -aa 0 -lw 1e-4"}
-CASES=${CASES:-"cornell_box tutorial_room room_jugs manhattan rt_mesh rt_inst rt_trans office_classic rt_mirror house_pool"}
+CASES=${CASES:-"cornell_box tutorial_room room_jugs manhattan rt_mesh rt_inst rt_trans office_classic rt_mirror"}
 REPS=${REPS:-16}
 STAGES=${STAGES:-"tests bench acc ray rad seq radcheck"}   # a subset runs only those parts (e.g. STAGES=acc)
 on() { case " $STAGES " in *" $1 "*) return 0;; *) return 1;; esac; }

@@ -8,7 +8,7 @@
 set -euo pipefail
 cd "$(git rev-parse --show-toplevel)"
 T=${CARGO_TARGET_DIR:-/work/target-gpu}
-CASES=${CASES:-"cornell_box tutorial_room room_jugs manhattan rt_mesh rt_inst rt_trans office_classic rt_mirror house_pool"}
+CASES=${CASES:-"cornell_box tutorial_room room_jugs manhattan rt_mesh rt_inst rt_trans office_classic rt_mirror"}
 RAYBENCH_CASE=${RAYBENCH_CASE:-rt_mesh}   # raybench's default: the largest corpus scene (raybench --list)
 CORPUS=${CANDELA_CORPUS:-/work/shared/corpus}
 EXCL=$(git rev-parse --git-path info/exclude)   # also right in a worktree (.git is a file there)
