@@ -17,6 +17,8 @@
 //! Run with `cargo test --release -p candela --test corpus_rtrace` (the table is written
 //! to the terminal even without `--nocapture`, and to `$CARGO_TARGET_TMPDIR/corpus_rtrace.txt`).
 
+mod common;
+use common::{candela, case_field, flag, say, strip_comment};
 use std::collections::BTreeMap;
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -29,16 +31,7 @@ static SERIAL: Mutex<()> = Mutex::new(());
 
 const EXPECT_FILE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/corpus_expect.toml");
 
-fn candela() -> &'static str {
-    env!("CARGO_BIN_EXE_candela")
-}
 
-/// Write past the test harness' output capture, so the tables show in a plain `cargo test`.
-fn say(text: &str) {
-    let mut e = std::io::stderr().lock();
-    let _ = e.write_all(text.as_bytes());
-    let _ = e.flush();
-}
 
 fn shared_dir() -> PathBuf {
     if let Ok(d) = std::env::var("CANDELA_SHARED") {
@@ -164,37 +157,7 @@ fn parse_expect(text: &str) -> BTreeMap<String, BTreeMap<String, String>> {
     out
 }
 
-fn strip_comment(line: &str) -> &str {
-    let mut in_str = false;
-    for (i, c) in line.char_indices() {
-        match c {
-            '"' => in_str = !in_str,
-            '#' if !in_str => return &line[..i],
-            _ => {}
-        }
-    }
-    line
-}
 
-/// `key = "value"` or `key = ["a", "b"]` from a section of a case.toml (single-line values).
-fn case_field(text: &str, section: &str, key: &str) -> Option<String> {
-    let mut cur = String::new();
-    for raw in text.lines() {
-        let line = strip_comment(raw).trim();
-        if let Some(h) = line.strip_prefix('[') {
-            cur = h.trim_end_matches(']').trim().to_string();
-            continue;
-        }
-        if cur == section {
-            if let Some((k, v)) = line.split_once('=') {
-                if k.trim() == key {
-                    return Some(v.trim().to_string());
-                }
-            }
-        }
-    }
-    None
-}
 
 fn unquote_list(v: &str) -> Vec<String> {
     v.trim_start_matches('[').trim_end_matches(']').split(',').map(|s| s.trim().trim_matches('"').to_string()).filter(|s| !s.is_empty()).collect()
@@ -213,9 +176,6 @@ fn cases(corpus: &Path) -> Vec<String> {
     v
 }
 
-fn flag(name: &str) -> bool {
-    matches!(std::env::var(name).as_deref(), Ok("1") | Ok("true") | Ok("yes"))
-}
 
 // ------------------------------------------------------------ radcheck rtrace
 

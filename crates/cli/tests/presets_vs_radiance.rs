@@ -49,6 +49,8 @@
 //! Run with `cargo test --release -p candela --test presets_vs_radiance` (the table goes to
 //! stderr even without `--nocapture`, and to `$CARGO_TARGET_TMPDIR/presets_vs_radiance.txt`).
 
+mod common;
+use common::{candela, case_field, flag, say};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -83,20 +85,8 @@ const KNOWN: &[(&str, &str, &str)] = &[(
 /// Cases small enough for the high preset (`-ab 6 -ad 4096 -as 4096`) in the full run.
 const HIGH_CASES: &[&str] = &["tutorial_room", "cornell_box"];
 
-fn candela() -> &'static str {
-    env!("CARGO_BIN_EXE_candela")
-}
 
-/// Write past the test harness' output capture, so the table shows in a plain `cargo test`.
-fn say(text: &str) {
-    let mut e = std::io::stderr().lock();
-    let _ = e.write_all(text.as_bytes());
-    let _ = e.flush();
-}
 
-fn flag(name: &str) -> bool {
-    matches!(std::env::var(name).as_deref(), Ok("1") | Ok("true") | Ok("yes"))
-}
 
 fn env_num(name: &str, default: u64) -> u64 {
     std::env::var(name).ok().and_then(|s| s.parse().ok()).unwrap_or(default)
@@ -129,37 +119,7 @@ fn radiance_dir() -> Option<PathBuf> {
 
 // ------------------------------------------------------------ case.toml (subset)
 
-fn strip_comment(line: &str) -> &str {
-    let mut in_str = false;
-    for (i, c) in line.char_indices() {
-        match c {
-            '"' => in_str = !in_str,
-            '#' if !in_str => return &line[..i],
-            _ => {}
-        }
-    }
-    line
-}
 
-/// `key = "value"` or `key = ["a", "b"]` from a section of a case.toml (single-line values).
-fn case_field(text: &str, section: &str, key: &str) -> Option<String> {
-    let mut cur = String::new();
-    for raw in text.lines() {
-        let line = strip_comment(raw).trim();
-        if let Some(h) = line.strip_prefix('[') {
-            cur = h.trim_end_matches(']').trim().to_string();
-            continue;
-        }
-        if cur == section {
-            if let Some((k, v)) = line.split_once('=') {
-                if k.trim() == key {
-                    return Some(v.trim().to_string());
-                }
-            }
-        }
-    }
-    None
-}
 
 fn words(v: Option<String>) -> Vec<String> {
     v.map(|v| v.trim_matches('"').split_whitespace().map(String::from).collect()).unwrap_or_default()

@@ -24,3 +24,53 @@ pub fn run(cmd: &mut Command, input: &str) -> String {
 
 /// The numbers of a program's output.
 pub fn values(s: &str) -> Vec<f64> { s.split_whitespace().map(|w| w.parse().unwrap()).collect() }
+
+/// The candela binary Cargo built for these tests.
+pub fn candela() -> &'static str {
+    env!("CARGO_BIN_EXE_candela")
+}
+
+/// Write past the test harness' output capture, so the tables show in a plain `cargo test`.
+pub fn say(text: &str) {
+    let mut e = std::io::stderr().lock();
+    let _ = e.write_all(text.as_bytes());
+    let _ = e.flush();
+}
+
+/// An environment flag set to 1, true or yes.
+pub fn flag(name: &str) -> bool {
+    matches!(std::env::var(name).as_deref(), Ok("1") | Ok("true") | Ok("yes"))
+}
+
+/// A TOML line without its `#` comment (not inside a string).
+pub fn strip_comment(line: &str) -> &str {
+    let mut in_str = false;
+    for (i, c) in line.char_indices() {
+        match c {
+            '"' => in_str = !in_str,
+            '#' if !in_str => return &line[..i],
+            _ => {}
+        }
+    }
+    line
+}
+
+/// `key = "value"` or `key = ["a", "b"]` from a section of a case.toml (single-line values).
+pub fn case_field(text: &str, section: &str, key: &str) -> Option<String> {
+    let mut cur = String::new();
+    for raw in text.lines() {
+        let line = strip_comment(raw).trim();
+        if let Some(h) = line.strip_prefix('[') {
+            cur = h.trim_end_matches(']').trim().to_string();
+            continue;
+        }
+        if cur == section {
+            if let Some((k, v)) = line.split_once('=') {
+                if k.trim() == key {
+                    return Some(v.trim().to_string());
+                }
+            }
+        }
+    }
+    None
+}
