@@ -11,7 +11,6 @@ BACKENDS=${BACKENDS:-"-g+ -g-"}
 RAD_TIMEOUT=${RAD_TIMEOUT:-300}
 SIZE=${SIZE:-512}
 OUTD=${OUTD:-$(mktemp -d)}; mkdir -p "$OUTD"
-TOOLS=$(cd "$(dirname "$0")" && pwd)
 HB="-ab 3 -ad 2048 -as 2048 -ar 64 -aa .2 -dj .5 -ds .25 -dt .25 -dc .5 -dr 1 -dp 256 -st .5 -lr 6 -lw .01 -ss .7 -ps 4 -pt .10 -pj .9"
 cd "$CASE" || exit 1
 files=$(python3 -c "import tomllib;print(' '.join(tomllib.load(open('case.toml','rb'))['scene']['files']))")
@@ -30,35 +29,22 @@ if command -v rpict >/dev/null && command -v oconv >/dev/null; then
     echo "Radiance rpict (1 process) ${SIZE}x${SIZE} honeybee-medium: $sec s"; pics+=("$OUTD/radiance.hdr")
   else echo "Radiance rpict: did not finish within ${RAD_TIMEOUT} s; its last progress report: $(grep -a done "$OUTD/radiance.hdr.err" | tail -1)"; fi
 fi
-python3 - "${pics[@]}" <<'PY'
-import sys, math
-sys.path.insert(0, "/work/shared/tools")
-def rd(path):
-    import struct
-    d = open(path, "rb").read(); i = d.index(b"\n\n") + 2; j = d.index(b"\n", i)
-    res = d[i:j].split(); h, w = int(res[1]), int(res[3]); p = j + 1; rows = []
-    for _ in range(h):
-        if d[p] == 2 and d[p+1] == 2:
-            p += 4; ch = [[0]*w for _ in range(4)]
-            for c in range(4):
-                x = 0
-                while x < w:
-                    n = d[p]; p += 1
-                    if n > 128:
-                        n -= 128; v = d[p]; p += 1; ch[c][x:x+n] = [v]*n
-                    else:
-                        ch[c][x:x+n] = list(d[p:p+n]); p += n
-                    x += n
-            px = list(zip(*ch))
-        else:
-            px = [tuple(d[p+4*k:p+4*k+4]) for k in range(w)]; p += 4*w
-        rows.append([(0.0 if e == 0 else 179*(.265*r+.67*g+.065*b+.5*.0)*math.ldexp(1.0, e-136)) for r, g, b, e in px])
-    return rows
+# radcheck.py's picture reader: beside the corpus (../tools) or carried in .gpu/
+if [ -z "${RADCHECK_DIR:-}" ]; then
+  if [ -f "$CASE/../../tools/radcheck.py" ]; then RADCHECK_DIR=$(cd "$CASE/../../tools" && pwd); else RADCHECK_DIR=$(cd "$CASE/../.." && pwd); fi
+fi
+RADCHECK_DIR="$RADCHECK_DIR" python3 - "${pics[@]}" <<'PY'
+import os, sys, math
+sys.path.insert(0, os.environ["RADCHECK_DIR"])
+from radcheck import read_hdr
+def lum_rows(path):
+    _, _, rows = read_hdr(path)
+    return [[179 * (.265 * r + .670 * g + .065 * b) for r, g, b in row] for row in rows]
 def reduce(rows, n=128):
     n = min(n, len(rows), len(rows[0]))
     h, w = len(rows), len(rows[0]); by, bx = h // n, w // n
     return [sum(rows[y*by+j][x*bx+i] for j in range(by) for i in range(bx)) / (by*bx) for y in range(n) for x in range(n)]
-ims = [(p, reduce(rd(p))) for p in sys.argv[1:]]
+ims = [(p, reduce(lum_rows(p))) for p in sys.argv[1:]]
 if not ims: sys.exit()
 base = ims[0][1]; fl = 0.007 * sorted(base)[len(base)//2]
 for p, v in ims:

@@ -17,8 +17,9 @@
 //! backend with a message naming the modifier, the function and the file.
 
 mod common;
+use common::{prim, run};
 use candela_gpu::{AdapterPolicy, GpuBackend};
-use candela_render::{Backend, CpuBackend, PrimaryRay, RenderParams, Renderer, TraceMode, Traced};
+use candela_render::{CpuBackend, RenderParams, Renderer, TraceMode, Traced};
 use candela_scene::RayPath;
 use glam::DVec3;
 use std::path::PathBuf;
@@ -197,16 +198,6 @@ fn renderer_in(dir: &std::path::Path, scene: &str) -> Renderer {
     let mut p = RenderParams::rtrace();
     p.ab = 0; p.aa = 0.0; p.seed = 5; p.nproc = 1;
     Renderer::new(w, p, &raypath).expect("renderer")
-}
-
-fn run(b: &dyn Backend, rays: &[PrimaryRay], mode: TraceMode) -> Vec<Traced> {
-    let mut out = vec![Traced::default(); rays.len()];
-    b.trace_batch(rays, mode, &mut out);
-    out
-}
-
-fn prim(rays: &[(DVec3, DVec3)]) -> Vec<PrimaryRay> {
-    rays.iter().enumerate().map(|(i, &(o, d))| PrimaryRay { org: o, dir: d.normalize(), rmax: 0.0, index: i as u64 }).collect()
 }
 
 /// Stripe function-space coordinates of a floor point (the inverse of `-rz 20 -s 1.5`).

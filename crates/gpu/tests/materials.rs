@@ -26,8 +26,9 @@
 //! change the values (they are not ignored).
 
 mod common;
+use common::{lum, prim, run};
 use candela_gpu::{AdapterPolicy, GpuBackend};
-use candela_render::{Backend, CpuBackend, PrimaryRay, RenderParams, Renderer, TraceMode, Traced};
+use candela_render::{CpuBackend, RenderParams, Renderer, TraceMode, Traced};
 use candela_scene::RayPath;
 use glam::DVec3;
 use std::path::{Path, PathBuf};
@@ -255,18 +256,6 @@ fn renderer_with(dir: &Path, scene: &str, ab: i32, seed: u64, tweak: impl FnOnce
     Renderer::new(w, p, &raypath).expect("renderer")
 }
 
-fn run(b: &dyn Backend, rays: &[PrimaryRay], mode: TraceMode) -> Vec<Traced> {
-    let mut out = vec![Traced::default(); rays.len()];
-    b.trace_batch(rays, mode, &mut out);
-    out
-}
-
-fn prim(rays: &[(DVec3, DVec3)]) -> Vec<PrimaryRay> {
-    rays.iter().enumerate().map(|(i, &(o, d))| PrimaryRay { org: o, dir: d.normalize(), rmax: 0.0, index: i as u64 }).collect()
-}
-
-fn lum(v: DVec3) -> f64 { 179.0 * (0.265 * v.x + 0.670 * v.y + 0.065 * v.z) }
-
 /// GPU vs CPU at -ab 0: every ray within 1e-4 relative (absolute floor 1e-6 of the
 /// largest value, for black rays); returns the worst difference.
 fn compare(what: &str, g: &[Traced], c: &[Traced]) -> f64 {
@@ -400,35 +389,5 @@ fn materials_gpu_vs_cpu_mc() {
     let (rd, g) = (&f.mc, &f.gpu_mc);
     let cpu = CpuBackend::new(rd);
     let sens = sensors();
-    let reps = 8usize;
-    let mut rays = Vec::new();
-    for k in 0..reps { for (i, &(o, d)) in sens.iter().enumerate() { rays.push(PrimaryRay { org: o, dir: d, rmax: 0.0, index: (k * 100_000 + i) as u64 }); } }
-    let gv = run(g, &rays, TraceMode::IrradianceAtOrigin);
-    let rays_c: Vec<PrimaryRay> = rays.iter().map(|r| PrimaryRay { index: r.index + 50_000, ..*r }).collect();
-    let cv = run(&cpu, &rays_c, TraceMode::IrradianceAtOrigin);
-    let n = sens.len();
-    let (mut zsum, mut bad, mut mg, mut mc) = (0.0, 0, 0.0, 0.0);
-    let mut zmax = (0.0f64, 0usize);
-    for i in 0..n {
-        let a: Vec<f64> = (0..reps).map(|k| lum(gv[k * n + i].value)).collect();
-        let b: Vec<f64> = (0..reps).map(|k| lum(cv[k * n + i].value)).collect();
-        let m = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-        let var = |v: &[f64]| { let mm = m(v); v.iter().map(|x| (x - mm).powi(2)).sum::<f64>() / (v.len() - 1) as f64 };
-        let se = ((var(&a) + var(&b)) / reps as f64).sqrt().max(1e-9 * m(&b).abs()).max(1e-12);
-        let z = (m(&a) - m(&b)) / se;
-        zsum += z;
-        if z.abs() > 4.0 { bad += 1; }
-        if z.abs() > zmax.0.abs() { zmax = (z, i); }
-        mg += m(&a); mc += m(&b);
-    }
-    let failed = gv.iter().filter(|t| t.failed).count();
-    let zbar = zsum / n as f64;
-    let rel = (mg - mc) / mc;
-    eprintln!("materials mc: {n} sensors x {reps}: mean lux GPU {:.3} CPU {:.3} ({:+.2}%), mean z {zbar:.3} (x sqrt(N) = {:.2}), \
-        max |z| {:.2} at sensor {}, |z|>4: {bad}, failed {failed} ({})",
-        mg / n as f64, mc / n as f64, 100.0 * rel, zbar * (n as f64).sqrt(), zmax.0, zmax.1, g.fail_summary());
-    assert_eq!(failed, 0, "{failed} GPU rays failed ({})", g.fail_summary());
-    assert!(rel.abs() < 0.02, "mean differs by {:.2}%", 100.0 * rel);
-    assert!(zbar.abs() * (n as f64).sqrt() < 4.0, "bias: mean z {zbar:.3} over {n} sensors");
-    assert!(bad as f64 <= 0.05 * n as f64 + 1.0, "{bad} sensors off by more than 4 sigma");
+    common::mc_compare(g, &cpu, &sens, 8).check("materials mc", &g.fail_summary());
 }

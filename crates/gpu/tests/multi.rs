@@ -10,7 +10,7 @@ use candela_gpu::multi::Schedule;
 use candela_gpu::pack::pack_render;
 use candela_gpu::shader::KernelOpts;
 use candela_gpu::{AdapterPolicy, GpuBackend, GpuContext, MultiBackend};
-use candela_render::{Backend, PrimaryRay, RenderParams, TraceMode, Traced};
+use candela_render::{Backend, RenderParams, TraceMode, Traced};
 use common::*;
 use std::sync::atomic::Ordering;
 
@@ -18,12 +18,6 @@ fn params(ab: i32, ad: i32, seed: u64) -> RenderParams {
     let mut p = RenderParams::rtrace();
     p.ab = ab; p.ad = ad; p.as_ = 0; p.aa = 0.0; p.lw = 1e-4; p.seed = seed; p.nproc = 2;
     p
-}
-
-fn run(b: &dyn Backend, rays: &[PrimaryRay], mode: TraceMode) -> Vec<Traced> {
-    let mut out = vec![Traced::default(); rays.len()];
-    b.trace_batch(rays, mode, &mut out);
-    out
 }
 
 /// Same records bit for bit (value, first distance, point, object, modifier, failed).

@@ -28,8 +28,9 @@
 //! `FAIL_RECURSION` (code 8), the other half matches the CPU.
 
 mod common;
+use common::{prim, run};
 use candela_gpu::{AdapterPolicy, GpuBackend};
-use candela_render::{Backend, CpuBackend, PrimaryRay, RenderParams, Renderer, TraceMode, Traced};
+use candela_render::{CpuBackend, RenderParams, Renderer, TraceMode, Traced};
 use candela_scene::RayPath;
 use glam::DVec3;
 use std::path::{Path, PathBuf};
@@ -225,16 +226,6 @@ fn renderer_in(dir: &Path, scene: &str) -> Renderer {
     // -dt 0: the CPU shadow-tests every source sample, as the GPU does (docs/gpu.md)
     p.dt = 0.0;
     Renderer::new(w, p, &raypath).expect("renderer")
-}
-
-fn run(b: &dyn Backend, rays: &[PrimaryRay], mode: TraceMode) -> Vec<Traced> {
-    let mut out = vec![Traced::default(); rays.len()];
-    b.trace_batch(rays, mode, &mut out);
-    out
-}
-
-fn prim(rays: &[(DVec3, DVec3)]) -> Vec<PrimaryRay> {
-    rays.iter().enumerate().map(|(i, &(o, d))| PrimaryRay { org: o, dir: d.normalize(), rmax: 0.0, index: i as u64 }).collect()
 }
 
 /// GPU vs CPU: every ray within 1e-4 relative (absolute floor 1e-6 of the largest

@@ -14,18 +14,10 @@
 
 mod common;
 use candela_gpu::{AdapterPolicy, GpuBackend};
-use candela_render::{Backend, CpuBackend, PrimaryRay, RenderParams, Renderer, TraceMode, Traced};
+use candela_render::{CpuBackend, RenderParams, Renderer, TraceMode};
 use common::*;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
-
-fn lum(v: glam::DVec3) -> f64 { 179.0 * (0.265 * v.x + 0.670 * v.y + 0.065 * v.z) }
-
-fn run(b: &dyn Backend, rays: &[PrimaryRay], mode: TraceMode) -> Vec<Traced> {
-    let mut out = vec![Traced::default(); rays.len()];
-    b.trace_batch(rays, mode, &mut out);
-    out
-}
 
 fn params(ab: i32, ad: i32, seed: u64) -> RenderParams {
     let mut p = RenderParams::rtrace();
@@ -132,46 +124,12 @@ fn monte_carlo(case: &'static str, expensive: bool, split: Option<u32>) {
     let gpu = if split.is_some() { shared.set_split(split); &shared } else { &f.gpu_mc };
     let cpu = CpuBackend::new(&f.mc);
     let sens = read_rays(case, "sensors_irr.pts");
-    let reps = 8usize;
-    let mut rays = Vec::new();
-    for k in 0..reps { for (i, &(o, d)) in sens.iter().enumerate() { rays.push(PrimaryRay { org: o, dir: d, rmax: 0.0, index: (k * 100_000 + i) as u64 }); } }
     let t0 = std::time::Instant::now();
-    let g = run(gpu, &rays, TraceMode::IrradianceAtOrigin);
-    let tg = t0.elapsed().as_secs_f64();
-    let passes = gpu.last_passes();
-    let rays_c: Vec<PrimaryRay> = rays.iter().map(|r| PrimaryRay { index: r.index + 50_000, ..*r }).collect();
-    let t0 = std::time::Instant::now();
-    let c = run(&cpu, &rays_c, TraceMode::IrradianceAtOrigin);
-    let tc = t0.elapsed().as_secs_f64();
-    let n = sens.len();
-    let (mut zsum, mut bad, mut mg, mut mc) = (0.0, 0, 0.0, 0.0);
-    let (mut vg, mut vc) = (0.0, 0.0);
-    let mut zmax = (0.0f64, 0usize);
-    for i in 0..n {
-        let a: Vec<f64> = (0..reps).map(|k| lum(g[k * n + i].value)).collect();
-        let b: Vec<f64> = (0..reps).map(|k| lum(c[k * n + i].value)).collect();
-        let m = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-        let var = |v: &[f64]| { let mm = m(v); v.iter().map(|x| (x - mm).powi(2)).sum::<f64>() / (v.len() - 1) as f64 };
-        let se = ((var(&a) + var(&b)) / reps as f64).sqrt().max(1e-9 * m(&b).abs()).max(1e-12);
-        let z = (m(&a) - m(&b)) / se;
-        vg += var(&a);
-        vc += var(&b);
-        zsum += z;
-        if z.abs() > 4.0 { bad += 1; }
-        if z.abs() > zmax.0.abs() { zmax = (z, i); }
-        mg += m(&a); mc += m(&b);
-    }
-    let failed = g.iter().filter(|t| t.failed).count();
-    let zbar = zsum / n as f64;
-    let rel = (mg - mc) / mc;
-    eprintln!("{case} mc (split {}): {n} sensors x {reps}: mean lux GPU {:.3} CPU {:.3} ({:+.2}%), mean z {zbar:.3} (x sqrt(N) = {:.2}), \
-        max |z| {:.2} at sensor {}, |z|>4: {bad}, variance GPU/CPU {:.2}, failed {failed} ({}); GPU {tg:.2}s in {passes} dispatches, CPU {tc:.2}s",
-        gpu.split_for(rays.len()), mg / n as f64, mc / n as f64, 100.0 * rel, zbar * (n as f64).sqrt(), zmax.0, zmax.1, vg / vc.max(1e-300), gpu.fail_summary());
-    assert_eq!(failed, 0, "{case}: {failed} GPU rays failed ({})", gpu.fail_summary());
-    assert!(rel.abs() < 0.02, "{case}: mean differs by {:.2}%", 100.0 * rel);
-    assert!(zbar.abs() * (n as f64).sqrt() < 4.0, "{case}: bias: mean z {zbar:.3} over {n} sensors");
-    assert!(bad as f64 <= 0.05 * n as f64 + 1.0, "{case}: {bad} sensors off by more than 4 sigma");
-    let vr = vg / vc.max(1e-300);
+    let s = mc_compare(gpu, &cpu, &sens, 8);
+    eprintln!("{case} mc (split {}): GPU in {} dispatches, both backends {:.2}s",
+        gpu.split_for(8 * sens.len()), gpu.last_passes(), t0.elapsed().as_secs_f64());
+    s.check(&format!("{case} mc"), &gpu.fail_summary());
+    let vr = s.var_ratio;
     assert!((0.6..=1.6).contains(&vr), "{case}: GPU variance {vr:.2}x the CPU's over the repeats");
 }
 

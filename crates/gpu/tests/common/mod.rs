@@ -1,7 +1,7 @@
 //! Shared helpers for the GPU tests: corpus cases, rays, statistics.
 #![allow(dead_code)]
 
-use candela_render::{PrimaryRay, Renderer, RenderParams};
+use candela_render::{Backend, PrimaryRay, Renderer, RenderParams, TraceMode, Traced};
 use candela_scene::RayPath;
 use glam::DVec3;
 use std::path::PathBuf;
@@ -141,4 +141,85 @@ pub fn hit_check(case: &str, world: &candela_geom::World, gpu: HitFn, describe: 
     let frac = agree as f64 / rays.len() as f64;
     eprintln!("{case}: {} rays, {:.4}% agree, {failed} failed, GPU {:.3}s ({describe}), mismatches: {:?}", rays.len(), 100.0 * frac, dt.as_secs_f64(), worst);
     assert!(frac >= 0.999, "{case}: only {:.4}% of hit distances agree", 100.0 * frac);
+}
+
+/// Trace `rays` with backend `b`.
+pub fn run(b: &dyn Backend, rays: &[PrimaryRay], mode: TraceMode) -> Vec<Traced> {
+    let mut out = vec![Traced::default(); rays.len()];
+    b.trace_batch(rays, mode, &mut out);
+    out
+}
+
+/// Primary rays from (origin, direction) pairs, numbered in order.
+pub fn prim(rays: &[(DVec3, DVec3)]) -> Vec<PrimaryRay> {
+    rays.iter().enumerate().map(|(i, &(o, d))| PrimaryRay { org: o, dir: d.normalize(), rmax: 0.0, index: i as u64 }).collect()
+}
+
+/// Photopic luminance (lux or cd/m2) of a Radiance RGB value.
+pub fn lum(v: DVec3) -> f64 { 179.0 * (0.265 * v.x + 0.670 * v.y + 0.065 * v.z) }
+
+/// GPU vs CPU Monte Carlo on irradiance sensors (see [`mc_compare`]).
+pub struct McStats {
+    pub n: usize,
+    pub reps: usize,
+    pub mean_gpu: f64,
+    pub mean_cpu: f64,
+    /// Mean z over the sensors and the largest |z| (value, sensor).
+    pub zbar: f64,
+    pub zmax: (f64, usize),
+    /// Sensors with |z| > 4.
+    pub bad: usize,
+    /// GPU rays marked failed.
+    pub failed: usize,
+    /// Sum over the sensors of the GPU's variance over the repeats, over the CPU's.
+    pub var_ratio: f64,
+}
+
+/// Each sensor traced `reps` times by each backend, every repeat with its own random
+/// stream (distinct ray indices; the GPU and CPU streams disjoint, so the two samples are
+/// independent); per sensor i, with means m and sample variances s² over the repeats,
+/// the Welch statistic `z_i = (m_gpu - m_cpu) / sqrt((s²_gpu + s²_cpu) / R)`.
+pub fn mc_compare(gpu: &dyn Backend, cpu: &dyn Backend, sens: &[(DVec3, DVec3)], reps: usize) -> McStats {
+    let mut rays = Vec::new();
+    for k in 0..reps { for (i, &(o, d)) in sens.iter().enumerate() { rays.push(PrimaryRay { org: o, dir: d, rmax: 0.0, index: (k * 100_000 + i) as u64 }); } }
+    let g = run(gpu, &rays, TraceMode::IrradianceAtOrigin);
+    let rays_c: Vec<PrimaryRay> = rays.iter().map(|r| PrimaryRay { index: r.index + 50_000, ..*r }).collect();
+    let c = run(cpu, &rays_c, TraceMode::IrradianceAtOrigin);
+    let n = sens.len();
+    let (mut zsum, mut bad, mut mg, mut mc, mut vg, mut vc) = (0.0, 0, 0.0, 0.0, 0.0, 0.0);
+    let mut zmax = (0.0f64, 0usize);
+    let m = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let var = |v: &[f64]| { let mm = m(v); v.iter().map(|x| (x - mm).powi(2)).sum::<f64>() / (v.len() - 1) as f64 };
+    for i in 0..n {
+        let a: Vec<f64> = (0..reps).map(|k| lum(g[k * n + i].value)).collect();
+        let b: Vec<f64> = (0..reps).map(|k| lum(c[k * n + i].value)).collect();
+        let se = ((var(&a) + var(&b)) / reps as f64).sqrt().max(1e-9 * m(&b).abs()).max(1e-12);
+        let z = (m(&a) - m(&b)) / se;
+        vg += var(&a);
+        vc += var(&b);
+        zsum += z;
+        if z.abs() > 4.0 { bad += 1; }
+        if z.abs() > zmax.0.abs() { zmax = (z, i); }
+        mg += m(&a); mc += m(&b);
+    }
+    McStats { n, reps, mean_gpu: mg / n as f64, mean_cpu: mc / n as f64, zbar: zsum / n as f64, zmax, bad,
+        failed: g.iter().filter(|t| t.failed).count(), var_ratio: vg / vc.max(1e-300) }
+}
+
+impl McStats {
+    /// Print the figures and assert: no GPU ray failed; bias: `|mean z| * sqrt(N) < 4`
+    /// and the overall means within 2%; scatter: at most 5% + 1 of the sensors with |z| > 4.
+    /// `fails`: the GPU backend's failure summary, for the messages.
+    pub fn check(&self, what: &str, fails: &str) {
+        let n = self.n;
+        let rel = (self.mean_gpu - self.mean_cpu) / self.mean_cpu;
+        let zbar = self.zbar;
+        eprintln!("{what}: {n} sensors x {}: mean lux GPU {:.3} CPU {:.3} ({:+.2}%), mean z {zbar:.3} (x sqrt(N) = {:.2}), \
+            max |z| {:.2} at sensor {}, |z|>4: {}, variance GPU/CPU {:.2}, failed {} ({fails})",
+            self.reps, self.mean_gpu, self.mean_cpu, 100.0 * rel, zbar * (n as f64).sqrt(), self.zmax.0, self.zmax.1, self.bad, self.var_ratio, self.failed);
+        assert_eq!(self.failed, 0, "{what}: {} GPU rays failed ({fails})", self.failed);
+        assert!(rel.abs() < 0.02, "{what}: mean differs by {:.2}%", 100.0 * rel);
+        assert!(zbar.abs() * (n as f64).sqrt() < 4.0, "{what}: bias: mean z {zbar:.3} over {n} sensors");
+        assert!(self.bad as f64 <= 0.05 * n as f64 + 1.0, "{what}: {} sensors off by more than 4 sigma", self.bad);
+    }
 }
