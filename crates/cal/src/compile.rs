@@ -508,7 +508,11 @@ impl<'a> Compiler<'a> {
                 for i in 0..np {
                     vals.push(Some(self.push(Node::Param(i as u32))?));
                 }
-                let saved = std::mem::take(&mut self.inline_stack);
+                // the body starts with itself on the stack: a self-call with non-constant
+                // arguments stays a call (inlining one level into each of its call sites
+                // only multiplies the code, and the GPU generator's loop for tail
+                // recursion needs the self-calls)
+                let saved = std::mem::replace(&mut self.inline_stack, vec![slot]);
                 let fsc = Scope { vals: &vals, fns: &key_fns, frame: Frame::Func(fid), fname: &name };
                 let body = self.expr(&def.body, &fsc);
                 self.inline_stack = saved;

@@ -126,6 +126,9 @@ use crate::{CalError, CalLibrary, Expr};
 use std::collections::{HashMap, HashSet};
 use std::fmt::Write as _;
 
+/// Rounds of a tail-recursive function's loop before the GPU gives up (CAL_EDEPTH).
+const TAIL_ROUNDS: u32 = 256;
+
 const PRELUDE: &str = include_str!("wgsl/prelude.wgsl");
 const RAND: &str = include_str!("wgsl/rand.wgsl");
 const NOISE: &str = include_str!("wgsl/noise.wgsl");
@@ -360,6 +363,9 @@ struct ItemGen<'a> {
     helper_order: Vec<NodeId>,
     funcs_done: HashSet<(u32, u32)>,
     funcs_busy: Vec<u32>,
+    /// While a tail-recursive function is generated as a loop: the function and the
+    /// self-calls in tail position (each becomes "next arguments, go round again").
+    tail: Option<(u32, HashSet<NodeId>)>,
     max_rec: u32,
     /// Text of helper functions and out-of-line functions.
     fns: String,
@@ -392,6 +398,7 @@ impl<'a> ItemGen<'a> {
             funcs_done: HashSet::new(),
             max_rec: opts.max_recursion,
             funcs_busy: Vec::new(),
+            tail: None,
             fns: String::new(),
             frame_decls: Vec::new(),
             ninputs: 0,
@@ -821,6 +828,17 @@ impl<'a> ItemGen<'a> {
                     let x = self.ex(b, a, fr)?;
                     vs.push(self.name(b, x));
                 }
+                if let Some((tf, calls)) = &self.tail {
+                    if *tf == f && calls.contains(&id) && matches!(fr, Fr::Func(g) if g == f) {
+                        // a tail self-call of the loop being generated: its arguments are
+                        // the next round's parameters (gen_func); the value is unused
+                        for (k, v) in vs.iter().enumerate() {
+                            b.line(&format!("n{k} = {v};"));
+                        }
+                        b.line("tail_ = true;");
+                        return Ok(Val("0.0f".into()));
+                    }
+                }
                 let level = self.funcs_busy.iter().filter(|&&g| g == f).count() as u32;
                 if level > 0 && level >= self.max_rec {
                     if self.max_rec == 0 {
@@ -918,28 +936,90 @@ impl<'a> ItemGen<'a> {
         Ok(())
     }
 
+    /// The self-calls of function `f` if every one reachable from its body is in tail
+    /// position (reached through `if` branches only), else `None`.
+    fn tail_calls(&self, f: u32, body: NodeId) -> Result<Option<HashSet<NodeId>>, CalError> {
+        let mut tails = HashSet::new();
+        let mut stack = vec![body];
+        while let Some(id) = stack.pop() {
+            match self.node(id)? {
+                Node::If(_, x, y) => { stack.push(x); stack.push(y); }
+                Node::Call(g, _) if g == f => { tails.insert(id); }
+                _ => {}
+            }
+        }
+        if tails.is_empty() {
+            return Ok(None);
+        }
+        // every self-call reachable in the function's frame (not through globals)
+        let mut seen = HashSet::new();
+        let mut stack = vec![body];
+        while let Some(id) = stack.pop() {
+            if !seen.insert(id) {
+                continue;
+            }
+            let n = self.node(id)?;
+            match n {
+                Node::Var(..) => continue,
+                Node::Call(g, _) if g == f && !tails.contains(&id) => return Ok(None),
+                _ => {}
+            }
+            stack.extend(self.children(n)?);
+        }
+        Ok(Some(tails))
+    }
+
     fn gen_func(&mut self, f: u32, level: u32) -> Result<(), CalError> {
         if self.funcs_done.contains(&(f, level)) {
             return Ok(());
         }
         let func = self.prog.funcs.get(f as usize).ok_or_else(|| self.err("bad function"))?.clone();
+        // tail recursion (weave.cal's f_weave): one loop instead of nested copies, which
+        // drivers would inline into code exponential in the depth
+        let tails = if level == 0 && self.tail.is_none() { self.tail_calls(f, func.body)? } else { None };
+        let looped = tails.is_some();
+        let saved_tail = if looped { self.tail.replace((f, tails.unwrap_or_default())) } else { None };
         self.funcs_busy.push(f);
         let saved = std::mem::take(&mut self.frame_decls);
-        let mut b = Block::new(1);
+        let mut b = Block::new(if looped { 2 } else { 1 });
         let v = self.ex(&mut b, func.body, Fr::Func(f));
         let decls = std::mem::replace(&mut self.frame_decls, saved);
         self.funcs_busy.pop();
+        if looped {
+            self.tail = saved_tail;
+        }
         let v = v?;
         let v = self.name(&mut b, v);
-        let params: String = (0..func.nparams).map(|k| format!(", p{k}: f32")).collect();
+        let pn = if looped { "q" } else { "p" };
+        let params: String = (0..func.nparams).map(|k| format!(", {pn}{k}: f32")).collect();
         let mut out = String::new();
-        let _ = writeln!(out, "// {}() ({}), nesting level {level}", func.name, self.origin(&func.name));
+        let _ = writeln!(out, "// {}() ({}), nesting level {level}{}", func.name, self.origin(&func.name),
+            if looped { ", tail recursion as a loop" } else { "" });
         let _ = writeln!(out, "fn {}f{f}_{level}(env: ptr<function, CalEnv>{params}) -> f32 {{", self.pre);
-        for d in decls {
-            let _ = writeln!(out, "    {d}");
+        if looped {
+            for k in 0..func.nparams {
+                let _ = writeln!(out, "    var p{k} = q{k};\n    var n{k}: f32;");
+            }
+            let _ = writeln!(out, "    var res_ = 0.0f;");
+            let _ = writeln!(out, "    for (var rec_ = 0u; ; rec_++) {{");
+            let _ = writeln!(out, "        if (rec_ >= {TAIL_ROUNDS}u) {{ (*env).err |= 12u; break; }} // CAL_EFATAL | CAL_EDEPTH: recursion deeper than the loop's rounds");
+            let _ = writeln!(out, "        var tail_ = false;");
+            for d in decls {
+                let _ = writeln!(out, "        {d}");
+            }
+            out.push_str(&b.code);
+            let _ = writeln!(out, "        if (!tail_) {{ res_ = {v}; break; }}");
+            for k in 0..func.nparams {
+                let _ = writeln!(out, "        p{k} = n{k};");
+            }
+            let _ = writeln!(out, "    }}\n    return res_;\n}}");
+        } else {
+            for d in decls {
+                let _ = writeln!(out, "    {d}");
+            }
+            out.push_str(&b.code);
+            let _ = writeln!(out, "    return {v};\n}}");
         }
-        out.push_str(&b.code);
-        let _ = writeln!(out, "    return {v};\n}}");
         self.fns.push_str(&out);
         self.funcs_done.insert((f, level));
         Ok(())

@@ -180,8 +180,11 @@ impl Engine {
         if nbytes > lim.max_storage_buffer_binding_size || nbytes > lim.max_buffer_size {
             return Err(GpuError::Unsupported(format!("scene needs a {nbytes}-byte buffer, device allows {}", lim.max_storage_buffer_binding_size)));
         }
+        let t_gen = std::time::Instant::now();
         let src = generate(&pk, &opts);
         if let Ok(p) = std::env::var("CANDELA_GPU_DUMP") { let _ = std::fs::write(p, &src); }
+        let src_lines = src.lines().count();
+        let t_compile = std::time::Instant::now();
         let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
         let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("candela"), source: wgpu::ShaderSource::Wgsl(src.into()) });
         let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -206,6 +209,11 @@ impl Engine {
         let render = if opts.render { Some(mk("render_main")) } else { None };
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Shader(e.to_string()));
+        }
+        if std::env::var_os("CANDELA_VERBOSE").is_some() {
+            // kernel build cost: WGSL generation, then naga + the driver's compile (pipeline creation)
+            eprintln!("candela: GPU kernel: {src_lines} lines of WGSL generated in {:.3} s, compiled in {:.2} s ({})",
+                t_compile.duration_since(t_gen).as_secs_f64(), t_compile.elapsed().as_secs_f64(), ctx.info.name);
         }
         let nodes = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("nodes"), contents: bytemuck::cast_slice(&pk.nodes), usage: wgpu::BufferUsages::STORAGE });
         let data = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("data"), contents: bytemuck::cast_slice(&pk.data), usage: wgpu::BufferUsages::STORAGE });

@@ -867,6 +867,8 @@ const IT_RAY: u32 = 0u;        // a ray to trace; `roul` set: roulette decided w
 const IT_HEMI: u32 = 1u;       // an ambient hemisphere: generates its samples one by one
 const IT_GAUSST: u32 = 2u;     // gaussamp's transmitted sample, drawn when popped
 const IT_AGAUSST: u32 = 3u;    // agaussamp's transmitted sample (plastic2 family), drawn when popped
+/// The pseudo-material of -I's irradiance surface (a `push_shade` part, `rayshade_mat`).
+const MAT_IRR: u32 = 0xfffffffeu;
 const IT_SHADE: u32 = 4u;      // a mixture's part: shade the node with a material (mixture.wgsl)
 
 struct Item {
@@ -1892,7 +1894,6 @@ fn m_light(r: Node, mi: u32, pc: vec3f) {
 }
 
 /// Shade one node with the material of its modifier (`rayshade` / `raycont`).
-fn rayshade(r: Node, m: u32) { rayshade_mat(r, mat_of(m)); }
 
 /// `rayshade` with the GPU material `mi` (also the miss path's distant source).
 /// The material's pattern is evaluated here, once, before the material (the CPU's
@@ -1901,6 +1902,8 @@ fn rayshade(r: Node, m: u32) { rayshade_mat(r, mat_of(m)); }
 fn rayshade_mat(rin: Node, mi0: u32) {
     var r = rin;
     var mi = mi0;
+    // -I: a Lambertian surface of reflectance pi at the ray's origin (render_main)
+    if (mi == MAT_IRR) { direct(r, shade_normal(r, vec3f(PI), 0.0, 0.0, false, false, 0.0, 0.0)); return; }
 //#if AMAT
     // antimatter: passed on, or shaded with its first modifier (flipped)
     if (mtype(mi) == M_ANTI) { mi = m_clip(&r, mi); if (mi == NONE) { return; } }
@@ -1984,8 +1987,20 @@ fn smooth_pert(h: Best) -> vec3f {
     return sn - h.normal;
 }
 
-/// Trace one ray (`raytrace`): nearest surface, or a distant source, or nothing.
-fn raytrace(c: Item, primary: bool, o: ptr<function, RayOut>) {
+/// What a popped item leaves to shade: node `r` with GPU material `mi` (`go`). The
+/// render loop makes the one `rayshade_mat` call of the kernel from it: drivers inline
+/// every function, so each call site would be a whole copy of every material.
+struct Shade {
+    r: Node,
+    mi: u32,
+    go: bool,
+}
+
+/// Trace one ray (`raytrace`): nearest surface, or a distant source, or nothing; the
+/// shading is returned, not done (see `Shade`).
+fn raytrace(c: Item, primary: bool, o: ptr<function, RayOut>) -> Shade {
+    var sh: Shade;
+    sh.go = false;
     var r = node_from(c);
     let tmax = select(FHUGE, r.rmax, r.rmax > FTINY);
     let h = world_intersect(r.org, r.dir, tmax, c.skip, c.skip_inst);
@@ -2007,17 +2022,18 @@ fn raytrace(c: Item, primary: bool, o: ptr<function, RayOut>) {
             r.cp *= vec3f(ext1(e.x), ext1(e.y), ext1(e.z));
         }
         r.amk = am_mask(h.modifier);
-        if (clipped) { raytrans(r); return; }
-        rayshade(r, h.modifier);
-        return;
+        if (clipped) { raytrans(r); return sh; }
+        sh.r = r; sh.mi = mat_of(h.modifier); sh.go = true;   // rayshade
+        return sh;
     }
-    if (r.rmax > FTINY) { return; }
+    if (r.rmax > FTINY) { return sh; }
     let sn = sourcehit(r.dir, r.crtype);
-    if (sn == NONE) { return; }
+    if (sn == NONE) { return sh; }
     let sbase = sb(sn);
     if (primary) { (*o).obj = D[sbase + 1u]; (*o).modifier = D[sbase + 24u]; }
     r.amk = am_mask(D[sbase + 24u]);
-    rayshade_mat(r, D[sbase + 3u]);
+    sh.r = r; sh.mi = D[sbase + 3u]; sh.go = true;
+    return sh;
 }
 
 // Per-thread state between dispatches (the kernel is resumable: each dispatch
@@ -2077,8 +2093,7 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
             r.rod = 1.0;
             o.dist = r.rot; o.point = r.rop; o.normal = r.ron;
             mute = tk != 0u;
-            let nd = shade_normal(r, vec3f(PI), 0.0, 0.0, false, false, 0.0, 0.0);
-            direct(r, nd);
+            push_shade(r, MAT_IRR, 1.0);   // shaded in the loop (`M_IRR` in rayshade_mat)
         } else {
             mute = tk != 0u;
             push(c);
@@ -2107,12 +2122,16 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
 //#if ANISO
         if (it.kind == IT_AGAUSST) { agausst_step(it); continue; }
 //#endif
-//#if SHADE
-        if (it.kind == IT_SHADE) { shade_step(it); continue; }
-//#endif
-        if (!roulette(&it)) { continue; }
-        raytrace(it, first, &o);
-        first = false;
+        var sh: Shade;
+        if (it.kind == IT_SHADE) {
+            sh = shade_step(it);
+        } else {
+            if (!roulette(&it)) { continue; }
+            sh = raytrace(it, first, &o);
+            first = false;
+        }
+        // the kernel's one rayshade call site (see `Shade`)
+        if (sh.go) { rayshade_mat(sh.r, sh.mi); }
     }
     if (sp > 0u && fail == 0u) {
         if (guard >= MAXITEMS) {

@@ -77,7 +77,7 @@ pub fn generate(pk: &Packed, o: &KernelOpts) -> String {
         "INST" => f.inst, "NORMAL" => f.normal, "GLASS" => f.glass, "DIELECTRIC" => f.dielectric,
         "CALPAT" => f.calpat, "CALPAT_SHADOW" => f.calpat && f.calpat_shadow, "CALPAT_SRC" => f.calpat && f.calpat_src,
         "ASHIK" => f.ashik, "ANISO" => f.aniso, "ORIENT" => f.ashik || f.aniso, "MIX" => f.mix, "AMAT" => f.amat, "MIRROR" => f.mirror, "VIRTUAL" => f.virt, "TEX" => f.calpat && f.tex,
-        "BRDF" => f.calpat && f.brdf, "TEXT" => f.text, "SHADE" => f.mix || f.text,
+        "BRDF" => f.calpat && f.brdf, "TEXT" => f.text, "SHADE" => true, // push_shade/shade_step: mixtures, mixtext, and -I's irradiance surface
         "CHAIN" => f.calpat && f.chain, "NOCHAIN" => !f.chain, "PTEXT" => f.calpat && f.ptext, "RENDER" => o.render, "BENCH" => o.bench,
         _ => false,
     };

@@ -23,15 +23,18 @@ fn push_shade(r: Node, mi: u32, f: f32) {
     push(it);
 }
 
-/// Pop a mixture's part: rebuild the node and shade it (`rayshade` of the part's chain).
-fn shade_step(it: Item) {
+/// Pop a mixture's part (or -I's irradiance surface): rebuild the node, to be shaded
+/// (`rayshade` of the part's chain) by the render loop.
+fn shade_step(it: Item) -> Shade {
     var r: Node;
     r.org = it.vc; r.dir = it.dir; r.rop = it.org; r.ron = it.va; r.rod = it.alpha2; r.rot = it.prot;
     r.weight = it.weight; r.rlvl = it.rlvl; r.crtype = it.crtype; r.rmax = it.rmax; r.cext = it.cext;
     r.amb_depth = it.amb_depth; r.dist_before = it.dist_before; r.sdb = it.vb.x; r.pert = it.vd; r.cp = it.cp;
     r.surf = it.skip; r.inst = it.skip_inst; r.kind = it.n & 255u; r.flat = (it.n & 256u) != 0u; r.smoothed = (it.n & 512u) != 0u;
     r.clip = it.clip; r.newc = it.clip; r.cnt = it.cnt; r.amk = it.n >> 16u;
-    rayshade_mat(r, it.k);
+    var sh: Shade;
+    sh.r = r; sh.mi = it.k; sh.go = true;
+    return sh;
 }
 
 //#endif
