@@ -238,16 +238,22 @@ struct LHit { ok: bool, t: f32, n: vec3f, sn: vec3f }   // sn: a mesh's interpol
 
 fn no_hit() -> LHit { return LHit(false, 0.0, vec3f(0.0), vec3f(0.0)); }
 
-// inface: crossing test in the plane of the dominant axis
-fn inface(p: vec3f, first: u32, nv: u32, axis: u32) -> bool {
+// inface: crossing test in the plane of the dominant axis. The hit point is f32, so a
+// ray through the edge two polygons share (a room's corner) can land a rounding error
+// outside both, where the CPU's f64 finds one of them: a point outside but within
+// `tol` of an edge counts as inside (the nearer-hit rule `better` then picks one).
+fn inface(p: vec3f, first: u32, nv: u32, axis: u32, tol: f32) -> bool {
     let xi = (axis + 1u) % 3u;
     let yi = (xi + 1u) % 3u;
     let x = p[xi]; let y = p[yi];
     var ncross = 0u;
     var p0 = dv3(OFF_VERT + 3u * (first + nv - 1u));
+    var lo = vec2f(FHUGE); var hi = vec2f(-FHUGE);
     for (var k = 0u; k < nv; k++) {
         work++;
         let p1 = dv3(OFF_VERT + 3u * (first + k));
+        let q1 = vec2f(p1[xi], p1[yi]);
+        lo = min(lo, q1); hi = max(hi, q1);
         if ((p0[yi] > y) != (p1[yi] > y)) {
             let tst = select(0u, 1u, p0[xi] > x) + select(0u, 1u, p1[xi] > x);
             if (tst == 2u) {
@@ -260,7 +266,22 @@ fn inface(p: vec3f, first: u32, nv: u32, axis: u32) -> bool {
         }
         p0 = p1;
     }
-    return (ncross & 1u) == 1u;
+    if ((ncross & 1u) == 1u) { return true; }
+    let q = vec2f(x, y);
+    if (any(q < lo - vec2f(tol)) || any(q > hi + vec2f(tol))) { return false; }
+    // near an edge? (distance to each edge, in the projection plane)
+    var a = dv3(OFF_VERT + 3u * (first + nv - 1u));
+    for (var k = 0u; k < nv; k++) {
+        let b = dv3(OFF_VERT + 3u * (first + k));
+        let qa = vec2f(a[xi], a[yi]);
+        let d = vec2f(b[xi], b[yi]) - qa;
+        let dd = dot(d, d);
+        let s = select(0.0, clamp(dot(q - qa, d) / dd, 0.0, 1.0), dd > 0.0);
+        let e = q - qa - s * d;
+        if (dot(e, e) <= tol * tol) { return true; }
+        a = b;
+    }
+    return false;
 }
 
 fn hit_polygon(i: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
@@ -270,7 +291,10 @@ fn hit_polygon(i: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
     if (abs(rdot) <= 1e-7) { return no_hit(); }
     let t = (dot(org, n) - df(b + 3u)) / rdot;
     if (t <= eps || t > tmax + eps) { return no_hit(); }
-    if (!inface(org + dir * t, D[b + 4u], D[b + 5u], D[b + 6u])) { return no_hit(); }
+    let p = org + dir * t;
+    // the hit point's rounding: a few ulps of its coordinates and of the distance
+    let tol = 4e-7 * (max(max(abs(p.x), abs(p.y)), abs(p.z)) + t);
+    if (!inface(p, D[b + 4u], D[b + 5u], D[b + 6u], tol)) { return no_hit(); }
     return LHit(true, t, n, vec3f(0.0));
 }
 

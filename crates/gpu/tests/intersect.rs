@@ -8,6 +8,7 @@ mod common;
 use candela_gpu::{AdapterPolicy, GpuIntersector};
 use candela_render::RenderParams;
 use common::*;
+use glam::DVec3;
 
 fn check(case: &str, nrand: usize, expensive: bool) {
     if !gate(&format!("intersect {case}"), expensive) || !gpu_ok() { return; }
@@ -83,4 +84,49 @@ fn bench_kernel() {
     assert!(d.threads > 0 && d.threads <= view.len());
     assert_eq!((d.rays, d.failed), (8 * d.threads as u64, 0));
     assert!(d.hits > d.rays / 2, "diffuse rays inside the box should mostly hit: {d:?}");
+}
+
+/// Rays aimed exactly at the edges and corners where cornell_box's walls meet (its
+/// view rays include two): the f32 hit point can round outside both polygons that
+/// share the edge, so the GPU's polygon test takes points within a rounding error of
+/// an edge as inside. Every such ray must hit, at the CPU's distance.
+#[test]
+fn shared_edges_hit() {
+    if !gpu_ok() { return; }
+    let Some(rd) = load("cornell_box", RenderParams::rtrace()) else { eprintln!("cornell_box: skipped (not available)"); return };
+    let gi = GpuIntersector::new(&rd.world, AdapterPolicy::AllowSoftware).expect("gpu intersector");
+    let origins = [DVec3::new(0.49, 0.0, 0.0), DVec3::new(0.0, 0.0, 0.0), DVec3::new(-0.13, 0.21, -0.07), DVec3::new(0.3, -0.2, 0.1)];
+    let mut rays = Vec::new();
+    for o in origins {
+        // the box's 12 edges at 9 points each, and its 8 corners
+        for axis in 0..3 {
+            for (a, b) in [(-0.5, -0.5), (-0.5, 0.5), (0.5, -0.5), (0.5, 0.5)] {
+                for k in 1..10 {
+                    let s = -0.5 + 0.1 * k as f64;
+                    let p = match axis { 0 => DVec3::new(s, a, b), 1 => DVec3::new(a, s, b), _ => DVec3::new(a, b, s) };
+                    rays.push((o, (p - o).normalize()));
+                }
+            }
+        }
+        for c in 0..8 {
+            let p = DVec3::new(if c & 1 == 0 { -0.5 } else { 0.5 }, if c & 2 == 0 { -0.5 } else { 0.5 }, if c & 4 == 0 { -0.5 } else { 0.5 });
+            rays.push((o, (p - o).normalize()));
+        }
+    }
+    let hits = gi.intersect(&primaries(&rays)).expect("gpu intersect");
+    let (mut bad, mut extra) = (Vec::new(), 0);
+    for (r, g) in rays.iter().zip(&hits) {
+        let c = rd.world.intersect(r.0, r.1, 1e10);
+        let ok = match (c, g) {
+            (Some(c), Some(g)) => (g.t - c.t).abs() <= 1e-4 * c.t,
+            // the CPU, like Radiance (checked with rtrace: the same rays escape), has
+            // cracks of its own at a few exact corners; the GPU hitting there is fine
+            (None, Some(_)) => { extra += 1; true }
+            _ => false,
+        };
+        if !ok { bad.push((r.0, r.1, c.map(|h| h.t), g.map(|h| h.t))); }
+    }
+    eprintln!("{} rays at shared edges and corners: {} missed or off on the GPU, {extra} hit where the CPU (and Radiance) miss ({})",
+        rays.len(), bad.len(), gi.describe());
+    assert!(bad.is_empty(), "rays at shared edges missed on the GPU (origin, direction, CPU t, GPU t): {:?}", &bad[..bad.len().min(5)]);
 }
