@@ -4,9 +4,9 @@
 //! Default set: `tutorial_room` (a few CPU seconds). `cornell_box` (about a
 //! minute of CPU at the accurate set) and the other cases that render on the
 //! CPU path run with `CANDELA_FULL_CORPUS=1` (or `cargo test -- --ignored`).
-//! `room_jugs` and `house_pool` are left out: their references are too noisy
-//! for radcheck's limits (Radiance itself with another seed, `-u+`, fails them
-//! at rel RMS 0.34 and 0.21).
+//! `room_jugs`, `house_pool` and `rt_trans` are left out: their references are too
+//! noisy for radcheck's limits (Radiance itself with another seed, `-u+`, fails them
+//! at rel RMS 0.34, 0.21 and 0.184; candela's CPU gives 0.18 on rt_trans).
 //!
 //! Environment as for `corpus_rtrace.rs`: `CANDELA_SHARED`, `CANDELA_RADIANCE_BIN`.
 
