@@ -1926,66 +1926,69 @@ fn m_light(r: Node, mi: u32, pc: vec3f) {
 fn rayshade_mat(rin: Node, mi0: u32) {
     var r = rin;
     var mi = mi0;
-    // -I: a Lambertian surface of reflectance pi at the ray's origin (render_main)
-    if (mi == MAT_IRR) { direct(r, shade_normal(r, vec3f(PI), 0.0, 0.0, false, false, 0.0, 0.0)); return; }
+    var nd = nd_none();
+    if (mi0 == MAT_IRR) {
+        // -I: a Lambertian surface of reflectance pi at the ray's origin (render_main)
+        nd = shade_normal(r, vec3f(PI), 0.0, 0.0, false, false, 0.0, 0.0);
+    } else {
 //#if AMAT
-    // antimatter: passed on, or shaded with its first modifier (flipped)
-    if (mtype(mi) == M_ANTI) { mi = m_clip(&r, mi); if (mi == NONE) { return; } }
+        // antimatter: passed on, or shaded with its first modifier (flipped)
+        if (mtype(mi) == M_ANTI) { mi = m_clip(&r, mi); if (mi == NONE) { return; } }
 //#endif
 //#if MIRROR
-    // a mirror's alternate material
-    if (mtype(mi) == M_MIRROR) { mi = mirror_alt(r, mi); if (mi == NONE) { return; } }
+        // a mirror's alternate material
+        if (mtype(mi) == M_MIRROR) { mi = mirror_alt(r, mi); if (mi == NONE) { return; } }
 //#endif
-    let mt = mtype(mi);
-    var pc = vec3f(1.0);
-    var rt = r;
-    // (pert accumulates: a mixture's part inherits the perturbation of a texture before it)
-    // not where the CPU's material transmits a back face (without -bv) before raytexture
-    // (a pattern recursing too deep fails the ray, FAIL_RECURSION)
-    let tex_used = !(r.rod < 0.0 && (P.flags & 2u) == 0u) || mt == M_DIELECTRIC || mt == M_MIX;
-    if (mt != M_VOID && tex_used) { let tx = raytexture(mi, r); pc = tx.pc; rt.pert = r.pert + tx.pert; }
-    var nd = nd_none();
-//#if ORIENT
-    // the orientation frame of ashik2/plastic2 (one call site), for the surface as the
-    // material sees it (flipped when seen from behind with -bv+; unused if it transmits)
-    var fr: Frame;
-    if (mt == M_ASHIK || mt == M_ANISO) {
-        var rf = r;
-        if (r.rod < 0.0) { rf.ron = -r.ron; rf.rod = -r.rod; }
-        fr = orient_frame(D[OFF_MAT + 16u * mi + 12u], rf, rf.ron);
-    }
+        let mt = mtype(mi);
+        var pc = vec3f(1.0);
+        var rt = r;
+        // (pert accumulates: a mixture's part inherits the perturbation of a texture before it)
+        // not where the CPU's material transmits a back face (without -bv) before raytexture
+        // (a pattern recursing too deep fails the ray, FAIL_RECURSION)
+        let tex_used = !(r.rod < 0.0 && (P.flags & 2u) == 0u) || mt == M_DIELECTRIC || mt == M_MIX;
+        if (mt != M_VOID && tex_used) { let tx = raytexture(mi, r); pc = tx.pc; rt.pert = r.pert + tx.pert; }
+    //#if ORIENT
+        // the orientation frame of ashik2/plastic2 (one call site), for the surface as the
+        // material sees it (flipped when seen from behind with -bv+; unused if it transmits)
+        var fr: Frame;
+        if (mt == M_ASHIK || mt == M_ANISO) {
+            var rf = r;
+            if (r.rod < 0.0) { rf.ron = -r.ron; rf.rod = -r.rod; }
+            fr = orient_frame(D[OFF_MAT + 16u * mi + 12u], rf, rf.ron);
+        }
 //#endif
-    switch mt {
-        case 0u: { raytrans(r); }
+        switch mt {
+            case 0u: { raytrans(r); }
 //#if NORMAL
-        case 1u: { nd = m_normal(rt, mi, pc); }
+            case 1u: { nd = m_normal(rt, mi, pc); }
 //#endif
 //#if GLASS
-        case 2u: { m_glass(rt, mi, pc); }
+            case 2u: { m_glass(rt, mi, pc); }
 //#endif
 //#if DIELECTRIC
-        case 3u: { m_dielectric(r, mi, pc); }
+            case 3u: { m_dielectric(r, mi, pc); }
 //#endif
-        case 4u, 5u, 6u: { m_light(r, mi, pc); }
+            case 4u, 5u, 6u: { m_light(r, mi, pc); }
 //#if ASHIK
-        case 7u: { nd = m_ashik(r, mi, pc, fr); }
+            case 7u: { nd = m_ashik(r, mi, pc, fr); }
 //#endif
 //#if ANISO
-        case 8u: { nd = m_aniso(r, mi, pc, fr); }
+            case 8u: { nd = m_aniso(r, mi, pc, fr); }
 //#endif
 //#if MIX
-        case 9u: { raymixture(rt, mi); }
+            case 9u: { raymixture(rt, mi); }
 //#endif
 //#if BRDF
-        case 10u: { nd = m_brdf2(rt, mi, pc); }
+            case 10u: { nd = m_brdf2(rt, mi, pc); }
 //#endif
 //#if TEXT
-        case 11u: { raymixtext(rt, mi); }
+            case 11u: { raymixtext(rt, mi); }
 //#endif
 //#if MIRROR
-        case 13u: { m_mirror(rt, mi, pc); }
+            case 13u: { m_mirror(rt, mi, pc); }
 //#endif
-        default: { raytrans(r); }
+            default: { raytrans(r); }
+        }
     }
     // the one `direct` call of the path tracer (the CPU's materials call it last)
     if (nd.kind != ND_NONE) { direct(r, nd); }
