@@ -91,7 +91,7 @@ struct Params {
     dj: f32,
     st: f32,
     ss: f32,
-    flags: u32,     // bit0 dv, bit1 backvis
+    flags: u32,     // bit0 dv, bit1 backvis, bit2 -i (irradiance at the first surface)
     av: vec3f,
     eps: f32,       // intersection epsilon (scene-scale dependent)
     cube_size: f32,
@@ -1927,14 +1927,25 @@ fn rayshade_mat(rin: Node, mi0: u32) {
     var r = rin;
     var mi = mi0;
     var nd = nd_none();
-    if (mi0 == MAT_IRR) {
-        // -I: a Lambertian surface of reflectance pi at the ray's origin (render_main)
+//#if AMAT
+    // antimatter: passed on, or shaded with its first modifier (flipped)
+    if (mi != MAT_IRR && mtype(mi) == M_ANTI) { mi = m_clip(&r, mi); if (mi == NONE) { return; } }
+//#endif
+    // -i (rayshade's irradiance hack): what primary rays, and rays transmitted from them,
+    // meet is a white Lambertian, except light sources; transparent materials pass them on
+    if (mi != MAT_IRR && (P.flags & 4u) != 0u && (r.crtype & ~(PRIMARY | TRANS)) == 0u) {
+        let t0 = mtype(mi);
+        if (t0 != M_VOID && t0 != M_LIGHT && t0 != M_ILLUM && t0 != M_GLOW) {
+            let tf = (D[OFF_MAT + 16u * mi + 2u] & 2u) != 0u && (t0 == M_NORMAL || t0 == M_ANISO || t0 == 10u);
+            if (t0 == M_GLASS || t0 == M_DIELECTRIC || tf) { raytrans(r); return; }
+            if (r.rod < 0.0) { r.ron = -r.ron; r.rod = -r.rod; r.pert = -r.pert; }
+            mi = MAT_IRR;
+        }
+    }
+    if (mi == MAT_IRR) {
+        // -I: a Lambertian surface of reflectance pi at the ray's origin (render_main); -i: the surface hit
         nd = shade_normal(r, vec3f(PI), 0.0, 0.0, false, false, 0.0, 0.0);
     } else {
-//#if AMAT
-        // antimatter: passed on, or shaded with its first modifier (flipped)
-        if (mtype(mi) == M_ANTI) { mi = m_clip(&r, mi); if (mi == NONE) { return; } }
-//#endif
 //#if MIRROR
         // a mirror's alternate material
         if (mtype(mi) == M_MIRROR) { mi = mirror_alt(r, mi); if (mi == NONE) { return; } }

@@ -1020,7 +1020,6 @@ pub fn check_params(rd: &Renderer) -> Result<(), GpuError> {
     // -aa > 0 with -ab > 0: the cache is built in passes on the host (amb_passes.rs), the GPU traces
     if p.me.iter().any(|&x| x != 0.0) || p.ma.iter().any(|&x| x != 0.0) { return Err(GpuError::Unsupported("participating media (-me/-ma)".into())); }
     if !p.amb_list.is_empty() { return Err(GpuError::Unsupported("-ae/-ai ambient lists".into())); }
-    if p.irradiance { return Err(GpuError::Unsupported("-i (irradiance at the first surface); -I is supported".into())); }
     if p.ss > 1.5 { return Err(GpuError::Unsupported(format!("-ss {} (one specular sample per lobe on the GPU)", p.ss))); }
     // antimatter (antimatter.wgsl) and virtual sources through mirrors (m_mirror.wgsl) are
     // rendered; prisms relay sources too (refused as materials)

@@ -18,6 +18,7 @@ use candela_render::{CpuBackend, RenderParams, Renderer, TraceMode};
 use common::*;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
+use glam::DVec3;
 
 fn params(ab: i32, ad: i32, seed: u64) -> RenderParams {
     let mut p = RenderParams::rtrace();
@@ -142,6 +143,33 @@ fn direct_cornell_box() { direct_only("cornell_box", false); }
 fn mc_cornell_box() { monte_carlo("cornell_box", false, None); }
 #[test]
 fn mc_split_cornell_box() { monte_carlo("cornell_box", false, Some(7)); }
+
+/// `-i` (irradiance at the first surface: rayshade's hack of a white Lambertian, light
+/// sources kept, transparent materials passed through) on cornell_box's view rays and
+/// rays onto its two transparent spheres, `-ab 1`, GPU vs CPU (the Welch test of
+/// mc_compare on radiance rays); the values must differ from ordinary shading.
+#[test]
+fn irradiance_switch_cornell_box() {
+    let Some(f) = fixture("cornell_box") else { return };
+    let mut p = params(1, 64, 13);
+    p.irradiance = true;
+    let Some(rd) = load("cornell_box", p) else { return };
+    let gpu = f.gpu_direct.with_params(&rd);
+    let cpu = CpuBackend::new(&rd);
+    let mut rays = read_rays("cornell_box", "rays_view.txt");
+    let eye = DVec3::new(0.49, 0.0, 0.0);
+    rays.push((eye, DVec3::new(-0.2, 0.1, -0.3) - eye));   // the dielectric sphere
+    rays.push((eye, DVec3::new(0.0, -0.2, -0.3) - eye));
+    let s = mc_compare_mode(&gpu, &cpu, &rays, 8, TraceMode::Value);
+    s.check("cornell_box -i", &gpu.fail_summary());
+    // ordinary shading of the same rays (one pass each) is a different picture
+    let plain = CpuBackend::new(&f.mc);
+    let pr = prim(&rays);
+    let (a, b) = (run(&cpu, &pr, TraceMode::Value), run(&plain, &pr, TraceMode::Value));
+    let differ = a.iter().zip(&b).filter(|(x, y)| (lum(x.value) - lum(y.value)).abs() > 0.2 * lum(y.value).abs()).count();
+    eprintln!("cornell_box -i: {differ} of {} rays differ by >20% from ordinary shading", rays.len());
+    assert!(differ * 2 > rays.len(), "-i changed only {differ} of {} rays", rays.len());
+}
 
 // CANDELA_FULL_GPU=1
 #[test]

@@ -180,11 +180,16 @@ pub struct McStats {
 /// independent); per sensor i, with means m and sample variances s² over the repeats,
 /// the Welch statistic `z_i = (m_gpu - m_cpu) / sqrt((s²_gpu + s²_cpu) / R)`.
 pub fn mc_compare(gpu: &dyn Backend, cpu: &dyn Backend, sens: &[(DVec3, DVec3)], reps: usize) -> McStats {
+    mc_compare_mode(gpu, cpu, sens, reps, TraceMode::IrradianceAtOrigin)
+}
+
+/// [`mc_compare`] with rays traced in `mode` (`TraceMode::Value`: radiance rays).
+pub fn mc_compare_mode(gpu: &dyn Backend, cpu: &dyn Backend, sens: &[(DVec3, DVec3)], reps: usize, mode: TraceMode) -> McStats {
     let mut rays = Vec::new();
-    for k in 0..reps { for (i, &(o, d)) in sens.iter().enumerate() { rays.push(PrimaryRay { org: o, dir: d, rmax: 0.0, index: (k * 100_000 + i) as u64 }); } }
-    let g = run(gpu, &rays, TraceMode::IrradianceAtOrigin);
+    for k in 0..reps { for (i, &(o, d)) in sens.iter().enumerate() { rays.push(PrimaryRay { org: o, dir: d.normalize(), rmax: 0.0, index: (k * 100_000 + i) as u64 }); } }
+    let g = run(gpu, &rays, mode);
     let rays_c: Vec<PrimaryRay> = rays.iter().map(|r| PrimaryRay { index: r.index + 50_000, ..*r }).collect();
-    let c = run(cpu, &rays_c, TraceMode::IrradianceAtOrigin);
+    let c = run(cpu, &rays_c, mode);
     let n = sens.len();
     let (mut zsum, mut bad, mut mg, mut mc, mut vg, mut vc) = (0.0, 0, 0.0, 0.0, 0.0, 0.0);
     let mut zmax = (0.0f64, 0usize);
