@@ -114,6 +114,82 @@ impl<'a> Words<'a> {
     }
 }
 
+/// Run `cmd` through `sh` in `dir` (standard input closed, standard error passed on).
+fn run_command(cmd: &str, dir: &Path) -> std::io::Result<std::process::Output> {
+    std::process::Command::new("sh").arg("-c").arg(cmd).current_dir(dir)
+        .stdin(std::process::Stdio::null()).stderr(std::process::Stdio::inherit()).output()
+}
+
+/// Radiance's generators: programs that only write a scene to standard output, so
+/// several of them may run at once (house_pool has 61 `!xform` lines).
+const GENERATORS: &[&str] = &["xform", "genbox", "genrev", "genprism", "genworm", "gensurf", "genblinds",
+    "gensky", "gendaylit", "genbranch", "genclock", "gencat", "replmarks", "obj2rad", "mgf2rad", "rad2mgf"];
+
+/// A command that can run before its turn: a generator, without shell syntax that
+/// could write files or run other programs (redirection, pipes, lists, substitution).
+fn pure_generator(cmd: &str) -> bool {
+    let prog = cmd.split_whitespace().next().unwrap_or("");
+    let prog = prog.rsplit('/').next().unwrap_or(prog);
+    GENERATORS.contains(&prog) && !cmd.contains(['>', '<', '|', ';', '&', '`', '$', '\n'])
+}
+
+/// The outputs of the top-level generator commands of `data` (by the byte offset of
+/// their `!`), run in parallel before the buffer is parsed; each is parsed in its turn.
+/// Only when the buffer has several; the scan stops at the first other command (it
+/// runs in its turn, and so does everything after it) and at syntax it does not follow.
+fn prefetch(data: &[u8], dir: &Path) -> HashMap<usize, std::io::Result<std::process::Output>> {
+    let cmds = scan_generators(data);
+    let mut out = HashMap::new();
+    if cmds.len() < 2 { return out; }
+    let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).min(cmds.len());
+    if workers < 2 { return out; }
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let done = std::sync::Mutex::new(Vec::with_capacity(cmds.len()));
+    std::thread::scope(|sc| {
+        for _ in 0..workers {
+            sc.spawn(|| loop {
+                let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some((at, cmd)) = cmds.get(k) else { break };
+                let r = run_command(cmd, dir);
+                done.lock().unwrap_or_else(|e| e.into_inner()).push((*at, r));
+            });
+        }
+    });
+    out.extend(done.into_inner().unwrap_or_else(|e| e.into_inner()));
+    out
+}
+
+/// The leading generator commands of `data` for [`prefetch`]: (offset of the `!`, command).
+fn scan_generators(data: &[u8]) -> Vec<(usize, String)> {
+    let mut cmds: Vec<(usize, String)> = Vec::new();
+    let mut w = Words { b: data, pos: 0, line: 1 };
+    'scan: loop {
+        w.skip_ws();
+        match w.peek() {
+            None => break,
+            Some(b'#') => { w.rest_of_line(false); }
+            Some(b'!') => {
+                let at = w.pos;
+                w.pos += 1;
+                let cmd = w.rest_of_line(true);
+                // up to the first other command: it could write what a later one reads
+                if !pure_generator(&cmd) { break; }
+                cmds.push((at, cmd));
+            }
+            Some(_) => {
+                // modifier, type, name, then alias's reference or three counted argument lists
+                let (Some(_), Some(t), Some(_)) = (w.word(), w.word(), w.word()) else { break };
+                if t == "alias" { if w.word().is_none() { break } continue; }
+                for _ in 0..3 {
+                    let Some(n) = w.word().and_then(|s| s.parse::<usize>().ok()) else { break 'scan };
+                    for _ in 0..n { if w.word().is_none() { break 'scan } }
+                }
+            }
+        }
+    }
+    cmds
+}
+
 impl Parser {
     /// A parser whose relative file names are taken from `base_dir`.
     pub fn new(base_dir: &Path) -> Self {
@@ -143,11 +219,15 @@ impl Parser {
 
     /// Run a command through `sh` in `dir` and parse its output.
     pub fn parse_command(&mut self, cmd: &str, dir: &Path) -> Result<()> {
+        self.parse_command_output(cmd, dir, None)
+    }
+
+    /// [`Parser::parse_command`] with the command's output already at hand (`prefetch`).
+    fn parse_command_output(&mut self, cmd: &str, dir: &Path, ran: Option<std::io::Result<std::process::Output>>) -> Result<()> {
         if self.depth > 32 {
             return Err(SceneError::Other(format!("!{cmd}: commands nested too deeply")));
         }
-        let out = std::process::Command::new("sh").arg("-c").arg(cmd).current_dir(dir)
-            .stdin(std::process::Stdio::null()).stderr(std::process::Stdio::inherit()).output()
+        let out = ran.unwrap_or_else(|| run_command(cmd, dir))
             .map_err(|e| SceneError::Other(format!("cannot run command \"{cmd}\": {e}")))?;
         if !out.status.success() {
             // Radiance only warns here; a failed include (e.g. `!xform missing.rad`)
@@ -163,6 +243,7 @@ impl Parser {
     /// Parse a buffer of scene text. `name` is used in messages, `dir` for commands.
     pub fn parse_bytes(&mut self, data: &[u8], name: &str, dir: &Path) -> Result<()> {
         let file: Arc<str> = Arc::from(name);
+        let mut pre = prefetch(data, dir);
         let mut w = Words { b: data, pos: 0, line: 1 };
         loop {
             w.skip_ws();
@@ -170,10 +251,11 @@ impl Parser {
                 None => return Ok(()),
                 Some(b'#') => { w.rest_of_line(false); }
                 Some(b'!') => {
+                    let ran = pre.remove(&w.pos);
                     w.pos += 1;
                     let line = w.line;
                     let cmd = w.rest_of_line(true);
-                    self.parse_command(&cmd, dir).map_err(|e| match e {
+                    self.parse_command_output(&cmd, dir, ran).map_err(|e| match e {
                         SceneError::Other(m) => SceneError::at(Loc { file: file.clone(), line }, m),
                         e => e,
                     })?;
@@ -389,6 +471,35 @@ mod tests {
         let mut p = Parser::new(Path::new("."));
         p.parse_bytes(s.as_bytes(), "test.rad", Path::new("."))?;
         Ok(p.finish())
+    }
+
+    #[test]
+    fn generators_run_ahead_only_when_safe() {
+        assert!(pure_generator("xform -rz 90 -t 1 2 3 chair.rad"));
+        assert!(pure_generator("gensky 3 21 12 -a 40"));
+        for c in ["xform a.rad > b.rad", "xform a.rad | xform -s 2", "xform a; rm b", "echo void", "cat x.rad",
+            "xform `cat list`", "xform $HOME/a.rad", "genbox m b 1 1 1 && touch f"] {
+            assert!(!pure_generator(c), "{c}");
+        }
+        // the leading generators, through primitives, comments, aliases and continued lines,
+        // up to the first other command
+        let text = "!xform a.rad\n# c\nvoid plastic m 0 0 5 1 1 1 0 0\nm alias n m\n  !genbox m b \\\n 1 1 1\n!cat x\n!xform c.rad\n";
+        let got = scan_generators(text.as_bytes());
+        let want = vec![(0, "xform a.rad".to_string()), (text.find("!genbox").unwrap(), "genbox m b  1 1 1".to_string())];
+        assert_eq!(got.iter().map(|x| x.0).collect::<Vec<_>>(), want.iter().map(|x| x.0).collect::<Vec<_>>());
+        assert!(got[1].1.starts_with("genbox m b") && got[1].1.ends_with("1 1 1"), "{:?}", got[1].1);
+        // a primitive the scan cannot follow ends it
+        assert_eq!(scan_generators(b"!xform a\nvoid plastic m x\n!xform b\n").len(), 1);
+    }
+
+    #[test]
+    fn prefetched_commands_parse_in_their_turn() {
+        // commands run ahead must give the same scene, in file order (sh's echo stands in:
+        // not a generator, so this checks the in-turn path; the prefetch path is the same
+        // parse of the same output)
+        let s = parse("!echo void plastic a 0 0 5 1 1 1 0 0\nvoid plastic b 0 0 5 1 1 1 0 0\n!echo void plastic c 0 0 5 1 1 1 0 0\n").unwrap();
+        let names: Vec<&str> = s.objects.iter().map(|o| o.name.as_str()).collect();
+        assert_eq!(names, ["a", "b", "c"]);
     }
 
     #[test]

@@ -80,3 +80,32 @@ fn matches_xform_binary() {
 fn o_contains(f: &[f64], q: [f64; 3]) -> bool {
     f.chunks(3).any(|c| (0..3).all(|j| (c[j] - q[j]).abs() < 1e-6 * c[j].abs().max(1.0)))
 }
+
+/// `!xform` lines run ahead of their turn in parallel (parse.rs `prefetch`) give the
+/// scene that running them one at a time gives, in file order.
+#[test]
+fn prefetched_xforms_match_sequential() {
+    let Some((_corpus, bin)) = common::setup("prefetched_xforms_match_sequential") else { return };
+    let tmp = common::tmpdir("xform-prefetch");
+    std::fs::write(tmp.join("in.rad"), INPUT).unwrap();
+    let xf = bin.join("xform");
+    let args = ["-rz 30 -t 1 2 3", "-rx 45 -s 2", "-i 3 -ry 20 -t 0 0 1", "-mx", "-n copy -rz 90"];
+    let mut text = String::new();
+    for (k, a) in args.iter().enumerate() {
+        text.push_str(&format!("!{} {a} in.rad\nvoid plastic m{k} 0 0 5 .5 .5 .5 0 0\n", xf.display()));
+    }
+    let mut ahead = Parser::new(&tmp);
+    ahead.parse_bytes(text.as_bytes(), "ahead.rad", &tmp).unwrap();
+    let ahead = ahead.finish().objects;
+    let mut one = Parser::new(&tmp);
+    for (k, a) in args.iter().enumerate() {
+        one.parse_command(&format!("{} {a} in.rad", xf.display()), &tmp).unwrap();
+        one.parse_bytes(format!("void plastic m{k} 0 0 5 .5 .5 .5 0 0\n").as_bytes(), "one.rad", &tmp).unwrap();
+    }
+    let one = one.finish().objects;
+    assert_eq!(ahead.len(), one.len());
+    assert!(ahead.len() > 2 * args.len(), "xform gave nothing: {} objects", ahead.len());
+    for (a, b) in ahead.iter().zip(&one) {
+        assert_eq!((&a.name, a.otype, &a.fargs), (&b.name, b.otype, &b.fargs));
+    }
+}
