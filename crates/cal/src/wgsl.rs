@@ -881,13 +881,32 @@ impl<'a> ItemGen<'a> {
         match kind {
             Memo::Inline => self.ex(b, body, fr),
             Memo::Helper => {
+                // a cached variable, evaluated here unless already (module-level memo
+                // flag, reset per evaluation). Emitted in place rather than as a getter
+                // function: drivers inline every call anyway, and here the variables this
+                // block already computed are plain reads inside it (a getter's body had
+                // to test for every variable it uses: rt_trans's aniso.cal through
+                // rayinit.cal's chained variables was 34k inlined lines, see docs/gpu.md)
                 if b.done.contains(&id) {
                     return Ok(Val(format!("{pre}v{id}")));
                 }
-                self.gen_helper(id, body)?;
-                let v = self.call(b, format!("{pre}g{id}(env)"));
+                if !self.helpers_busy.insert(id) {
+                    return Err(self.err("a variable refers to itself (cannot be evaluated on the GPU)"));
+                }
+                if self.helpers_done.insert(id) {
+                    self.helper_order.push(id);
+                }
+                b.line(&format!("if (!{pre}m{id}) {{"));
+                let mut sb = b.sub();
+                let v = self.ex(&mut sb, body, Fr::Global);
+                self.helpers_busy.remove(&id);
+                let v = v?;
+                sb.line(&format!("{pre}v{id} = {};", v.0));
+                sb.line(&format!("{pre}m{id} = true;"));
+                b.append(&sb);
+                b.line("}");
                 b.done.insert(id);
-                Ok(v)
+                Ok(Val(format!("{pre}v{id}")))
             }
             Memo::FrameLocal => {
                 if b.done.contains(&id) {
@@ -909,31 +928,6 @@ impl<'a> ItemGen<'a> {
                 Ok(Val(format!("l{id}")))
             }
         }
-    }
-
-    fn gen_helper(&mut self, id: NodeId, body: NodeId) -> Result<(), CalError> {
-        if self.helpers_done.contains(&id) {
-            return Ok(());
-        }
-        if !self.helpers_busy.insert(id) {
-            return Err(self.err("a variable refers to itself (cannot be evaluated on the GPU)"));
-        }
-        let pre = self.pre.clone();
-        let mut b = Block::new(1);
-        let v = self.ex(&mut b, body, Fr::Global)?;
-        let v = self.name(&mut b, v);
-        self.helpers_busy.remove(&id);
-        self.helpers_done.insert(id);
-        self.helper_order.push(id);
-        let mut out = String::new();
-        let _ = writeln!(out, "fn {pre}g{id}(env: ptr<function, CalEnv>) -> f32 {{");
-        let _ = writeln!(out, "    if ({pre}m{id}) {{ return {pre}v{id}; }}");
-        out.push_str(&b.code);
-        let _ = writeln!(out, "    {pre}v{id} = {v};");
-        let _ = writeln!(out, "    {pre}m{id} = true;");
-        let _ = writeln!(out, "    return {v};\n}}");
-        self.fns.push_str(&out);
-        Ok(())
     }
 
     /// The self-calls of function `f` if every one reachable from its body is in tail
