@@ -159,11 +159,15 @@ pub struct WgslOptions {
     /// `CAL_EFATAL | CAL_EDEPTH` at run time (value 0). 0 refuses such functions with an `Err`
     /// naming the function and its file. Default 4. Drivers inline everything: each level multiplies the code by the number of recursive call sites, so keep this small.
     pub max_recursion: u32,
+    /// Count each round of a tail-recursion loop in `work`, a `var<private> work: u32`
+    /// the including shader declares (candela's kernel counts every loop iteration for
+    /// its dispatch budget on llvmpipe). Default false.
+    pub count_work: bool,
 }
 
 impl Default for WgslOptions {
     fn default() -> Self {
-        WgslOptions { max_args: 32, max_recursion: 4 }
+        WgslOptions { max_args: 32, max_recursion: 4, count_work: false }
     }
 }
 
@@ -367,6 +371,7 @@ struct ItemGen<'a> {
     /// self-calls in tail position (each becomes "next arguments, go round again").
     tail: Option<(u32, HashSet<NodeId>)>,
     max_rec: u32,
+    count_work: bool,
     /// Text of helper functions and out-of-line functions.
     fns: String,
     /// Declarations of function-local caches of the out-of-line function being generated.
@@ -397,6 +402,7 @@ impl<'a> ItemGen<'a> {
             helper_order: Vec::new(),
             funcs_done: HashSet::new(),
             max_rec: opts.max_recursion,
+            count_work: opts.count_work,
             funcs_busy: Vec::new(),
             tail: None,
             fns: String::new(),
@@ -997,6 +1003,9 @@ impl<'a> ItemGen<'a> {
             let _ = writeln!(out, "    var res_ = 0.0f;");
             let _ = writeln!(out, "    for (var rec_ = 0u; ; rec_++) {{");
             let _ = writeln!(out, "        if (rec_ >= {TAIL_ROUNDS}u) {{ (*env).err |= 12u; break; }} // CAL_EFATAL | CAL_EDEPTH: recursion deeper than the loop's rounds");
+            if self.count_work {
+                let _ = writeln!(out, "        work++;");
+            }
             let _ = writeln!(out, "        var tail_ = false;");
             for d in decls {
                 let _ = writeln!(out, "        {d}");

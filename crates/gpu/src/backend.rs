@@ -128,7 +128,9 @@ pub struct LookOut { pub acol: [f32; 3], pub wsum: f32, pub host: u32, pub pad: 
 /// 392 rays): 16 rays cut short (code 7) at 6000, none at 3000. Also used with virtual
 /// sources (each relayed source adds shadow chains through mirrors to every shading):
 /// tests/clipmirror.rs at -ab 2, 880 rays: 5 cut short at 6000, none at 3000.
-pub const SOFTWARE_BUDGET_CALPAT: u32 = 3000;
+/// Sixth session (one rayshade call site, cached variables evaluated in place):
+/// rt_inst's mc test (tmesh.cal textures, 480 rays) had 9 cut short at 3000, none at 2000.
+pub const SOFTWARE_BUDGET_CALPAT: u32 = 2000;
 
 /// Device buffers and pipelines for one scene.
 struct Engine {

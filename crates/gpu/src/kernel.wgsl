@@ -272,6 +272,7 @@ fn inface(p: vec3f, first: u32, nv: u32, axis: u32, tol: f32) -> bool {
     // near an edge? (distance to each edge, in the projection plane)
     var a = dv3(OFF_VERT + 3u * (first + nv - 1u));
     for (var k = 0u; k < nv; k++) {
+        work++;
         let b = dv3(OFF_VERT + 3u * (first + k));
         let qa = vec2f(a[xi], a[yi]);
         let d = vec2f(b[xi], b[yi]) - qa;

@@ -414,7 +414,7 @@ pub fn data_wgsl(k: usize, d: &candela_cal::data::DataArray, base: usize) -> Str
 pub const PAT_RECURSION: u32 = 4;
 
 fn cal_opts(max_args: u32) -> candela_cal::wgsl::WgslOptions {
-    candela_cal::wgsl::WgslOptions { max_args, max_recursion: PAT_RECURSION }
+    candela_cal::wgsl::WgslOptions { max_args, max_recursion: PAT_RECURSION, count_work: true }
 }
 
 impl PatFuncs {
