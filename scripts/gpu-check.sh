@@ -17,7 +17,7 @@ export CANDELA_GPU_ADAPTER=${CANDELA_GPU_ADAPTER:-nvidia}
 OPTS=${OPTS:-"-ab 3 -ad 1024 -as 0 -aa 0 -lw 1e-4"}
 CASES=${CASES:-"cornell_box tutorial_room room_jugs manhattan rt_mesh rt_inst rt_trans office_classic rt_mirror"}
 REPS=${REPS:-16}
-STAGES=${STAGES:-"tests bench acc ray rad seq radcheck"}   # a subset runs only those parts (e.g. STAGES=acc)
+STAGES=${STAGES:-"compile tests bench acc ray rad seq radcheck"}   # a subset runs only those parts (e.g. STAGES=acc)
 on() { case " $STAGES " in *" $1 "*) return 0;; *) return 1;; esac; }
 RAYBENCH_OPTS=${RAYBENCH_OPTS:-}   # e.g. "--size 1024 --per-thread 64 --reps 5" (the hardware defaults)
 HAVE_RAD=0
@@ -26,6 +26,11 @@ if ls .whl/pyradiance-*.whl >/dev/null 2>&1; then
     && export PYTHONPATH=/tmp/site && RB=$(ls -d /tmp/site/pyradiance/bin 2>/dev/null) \
     && export PATH=$RB:$PATH RAYPATH=.:$CANDELA_CORPUS/radlib && HAVE_RAD=1
 fi
+# kernel build cost per case, first (driver cache empty for it) and cached; runs first so
+# the later stages find every kernel in the driver's cache
+echo "== kernel build (scripts/gpu-compile.sh)"
+CT="$OUTD/compile.txt"; : > "$CT"
+on compile && CANDELA=$ROOT/.gpu/bin/candela CAP=${COMPILE_CAP:-90} timeout ${COMPILE_TIMEOUT:-400} bash scripts/gpu-compile.sh $CASES > "$CT" 2>&1
 echo "== tests"
 on tests && for t in .gpu/bin/test_*; do
   echo "-- $t"; timeout 900 "$t" --test-threads 1 --nocapture 2>&1 | grep -vE "XDG_RUNTIME_DIR" | tee -a "$OUTD/tests.log" | grep -E "agree|within|mc:|test result|panicked|skipped" || true
@@ -125,6 +130,7 @@ grep -h "amb passes" "$OUTD/bench.err" 2>/dev/null || true
 echo "Radiance: case rays seconds mean_lux"
 cat "$RADT"
 echo "-- the corpus gate on the GPU (radcheck.py, --opts=-g+)"; cat "$RCT"
+echo "-- kernel build, cold and cached (scripts/gpu-compile.sh)"; cat "$CT"
 echo "-- rpict -S, 120 fisheye views of tutorial_room (scripts/seq-bench.sh)"; cat "$SEQT"
 echo
 echo "== raybench: traversal throughput (GPU bench_main vs World::intersect on all cores; estimate 2-4 Grays/s primary, 1-2 diffuse)"
