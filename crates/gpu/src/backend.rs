@@ -780,7 +780,8 @@ impl GpuBackend {
                 ins.push(t);
             }
         }
-        let outs = self.eng.dispatch(render, p, &ins)?;
+        let mut outs = self.eng.dispatch(render, p, &ins)?;
+        if render { self.retry_limited(p, &ins, &mut outs)?; }
         if k == 1 { return Ok(outs); }
         // one result per ray: the shares' light summed, the rest from share 0
         Ok(outs.chunks(k).map(|sh| {
@@ -793,6 +794,32 @@ impl GpuBackend {
             if o.failed != 0 { o.value = [0.0; 3]; }
             o
         }).collect())
+    }
+
+    /// Rays the driver's loop limiter cut short (code 7, software adapters) traced once
+    /// more, each alone in its SIMD group: llvmpipe's 65535-iteration limiter counts the
+    /// loops of all lanes of a group together (docs/gpu.md "Resumable render kernel"), and a
+    /// single item may pass it with busy neighbours (house_pool at -ab 3: one `direct`
+    /// over 14 sources with shadow chains through water and glazing, each a BVH walk of a
+    /// 60k-triangle scene). The ray keeps its random stream (`RayIn.rng`), so its value is
+    /// the one it would have had; a ray that fails again stays failed.
+    fn retry_limited(&self, p: Params, ins: &[RayIn], outs: &mut [RayOut]) -> Result<(), GpuError> {
+        const FAIL_LIMIT: u32 = 7;
+        /// Threads per retried ray: one SIMD group of llvmpipe (8 lanes with AVX2, 16 with AVX-512).
+        const SPACING: usize = 16;
+        if !crate::device::is_software(&self.eng.ctx.info) { return Ok(()); }
+        let idx: Vec<usize> = (0..outs.len()).filter(|&i| outs[i].failed == FAIL_LIMIT).collect();
+        if idx.is_empty() { return Ok(()); }
+        let mut none = ins[idx[0]];
+        none.valid = 0;
+        let mut again = Vec::with_capacity(idx.len() * SPACING);
+        for &i in &idx {
+            again.push(ins[i]);
+            for _ in 1..SPACING { again.push(none); }
+        }
+        let res = self.eng.dispatch(true, p, &again)?;
+        for (n, &i) in idx.iter().enumerate() { outs[i] = res[n * SPACING]; }
+        Ok(())
     }
 
     /// Threads per primary ray for a batch of `nrays` (render kernel). With

@@ -1198,7 +1198,7 @@ fn srcvalue(sn0: u32, org0: vec3f, dir0: vec3f, db0: f32) -> vec3f {
 /// `crt`: the shaded node's crtype; `clip0`, `cnt0`: the shadow ray's antimatter clip set
 /// and counters (antimatter.wgsl). A virtual source (SVIRTUAL) is followed through its
 /// mirrors: aimed at one, the ray is reflected toward the source it relays (m_mirror.wgsl).
-fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, db: f32, crt: u32, clip0: u32, cnt0: u32) -> vec3f {
+fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, db: f32, crt: u32, clip0: u32, cnt0: u32, cext0: vec3f) -> vec3f {
     var b = sb(sn);
     var sobj = D[b + 1u];
     var distant = (D[b] & SDISTANT) != 0u;
@@ -1206,7 +1206,9 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, 
     var org = org0; var dir = dir0; var skip = skip0; var skip_inst = skip_inst0;
     var tr = vec3f(1.0);
     var bent = false;
-    var cext = vec3f(0.0);
+    // the extinction of the medium the shadow ray starts in (rayorigin copies the
+    // parent's: a surface under water sees its sources through the water)
+    var cext = cext0;
     var sd = 0.0;   // shadow distance before this segment
     for (var it = 0; it < 32; it++) {
         work++;
@@ -1222,6 +1224,7 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, 
             return tr;
         }
         let e = cext * h.t;
+        let tr_in = tr;   // before this segment's extinction (a dielectric may set its own)
         tr *= vec3f(ext1(e.x), ext1(e.y), ext1(e.z));
         if ((D[b] & SVIRTUAL) == 0u && D[OFF_SURF + 4u * h.surf + 2u] == sobj && h.inst == NONE) { return tr; }
         let p = org + dir * h.t;
@@ -1352,10 +1355,22 @@ fn shadow_trans(sn: u32, org0: vec3f, dir0: vec3f, skip0: u32, skip_inst0: u32, 
             // interface: the medium on the normal's side has colour 2 and index 2
             let iface = (D[OFF_MAT + 16u * mi + 2u] & 1u) != 0u;
             if (iface) { nratio /= mp(mi, 1u); }
+            // the extinction over the segment that arrived here is the one m_dielectric
+            // sets on the ray (leaving: colour 1; an interface entered: colour 2), else
+            // the inherited one (rayparticipate runs after shading)
             if (cos1 < 0.0) {
                 cos1 = -cos1; dnorm = -dnorm;
+                let ea = extinction(mcol(mi), pcd) * h.t;
+                tr = tr_in * vec3f(ext1(ea.x), ext1(ea.y), ext1(ea.z));
                 cext = select(vec3f(0.0), extinction(dv3(OFF_MAT + 16u * mi + 9u), pcd), iface);
-            } else { nratio = 1.0 / nratio; cext = extinction(mcol(mi), pcd); }
+            } else {
+                nratio = 1.0 / nratio;
+                if (iface) {
+                    let ea = extinction(dv3(OFF_MAT + 16u * mi + 9u), pcd) * h.t;
+                    tr = tr_in * vec3f(ext1(ea.x), ext1(ea.y), ext1(ea.z));
+                }
+                cext = extinction(mcol(mi), pcd);
+            }
             let d2 = 1.0 - nratio * nratio * (1.0 - cos1 * cos1);
             if (d2 < FTINY) { return vec3f(0.0); }
             let cos2 = sqrt(d2);
@@ -1450,7 +1465,14 @@ fn direct_sample(r: Node, np: NormDat, sn: u32, ct: vec3i, sz: vec3i, nparts: u3
     let coef = dircoef(np, dir, dom);
     if (intens(coef) <= 0.0) { return; }
     let db = r.dist_before + r.rot;
-    let srccol = srcvalue(sn, r.rop, dir, db);
+    var srccol = srcvalue(sn, r.rop, dir, db);
+    // the potential's own extinction (srcvalue's rayparticipate with the shaded ray's
+    // medium): a distant source is at FHUGE, so none is seen from inside an absorbing
+    // dielectric (a local one is attenuated by shadow_trans's first segment, the same)
+    if ((f & (SDISTANT | SVIRTUAL)) == SDISTANT && intens(r.cext) > 1.0 / FHUGE) {
+        let e = r.cext * FHUGE;
+        srccol *= vec3f(ext1(e.x), ext1(e.y), ext1(e.z));
+    }
     let val = srccol * coef;
     if (bright(val) <= 0.0) { return; }
     let skip = select(NONE, r.surf, r.flat || r.kind == K_MESHTRI);
@@ -1460,7 +1482,7 @@ fn direct_sample(r: Node, np: NormDat, sn: u32, ct: vec3i, sz: vec3i, nparts: u3
 //#if AMAT
     if ((r.rod > 0.0) != (dot(r.ron, dir) > 0.0)) { sclip = r.newc; scnt = am_count(r.cnt, r.amk, true); }
 //#endif
-    let tr = shadow_trans(sn, r.rop, dir, skip, r.inst, db, r.crtype, sclip, scnt);
+    let tr = shadow_trans(sn, r.rop, dir, skip, r.inst, db, r.crtype, sclip, scnt, r.cext);
     if (cmean(srccol * tr) <= FTINY) { return; }
     gather(r.cp * val * tr);
 }
@@ -2040,8 +2062,14 @@ fn raytrace(c: Item, primary: bool, o: ptr<function, RayOut>) -> Shade {
         }
         // antimatter (raycont): a surface whose modifier is in the clip set is passed
         let clipped = (r.clip & am_bit(h.modifier)) != 0u;
-        // rayparticipate: the ray's extinction over its length (dielectric handles its own)
-        if (clipped || mtype(mat_of(h.modifier)) != M_DIELECTRIC) {
+        // rayparticipate: the ray's extinction over its length (a dielectric handles its
+        // own, also where an antimatter shades with one: the CPU applies the ray's
+        // extinction after shading, with the value the dielectric set)
+        var smi = mat_of(h.modifier);
+//#if AMAT
+        if (!clipped && mtype(smi) == M_ANTI) { let a = am_shades(smi, r.cnt); if (a != NONE) { smi = a; } }
+//#endif
+        if (clipped || mtype(smi) != M_DIELECTRIC) {
             let e = r.cext * r.rot;
             r.cp *= vec3f(ext1(e.x), ext1(e.y), ext1(e.z));
         }
@@ -2056,6 +2084,9 @@ fn raytrace(c: Item, primary: bool, o: ptr<function, RayOut>) -> Shade {
     let sbase = sb(sn);
     if (primary) { (*o).obj = D[sbase + 1u]; (*o).modifier = D[sbase + 24u]; }
     r.amk = am_mask(D[sbase + 24u]);
+    // rayparticipate at rot = FHUGE: nothing distant is seen from inside an absorbing medium
+    let e = r.cext * r.rot;
+    r.cp *= vec3f(ext1(e.x), ext1(e.y), ext1(e.z));
     sh.r = r; sh.mi = D[sbase + 3u]; sh.go = true;
     return sh;
 }

@@ -965,10 +965,10 @@ impl<'a> MatBuilder<'a> {
                     r[9] = self.am_counter[&mat];
                     let gm = self.resolve(*shade)?;
                     let t = if gm == NONE { 0 } else { self.mats[gm as usize][0] };
-                    // (a dielectric would apply its extinction twice: raytrace applies the
-                    // ray's own before a material other than a dielectric)
-                    if gm == NONE || matches!(t, 3 | 9..=13) {
-                        return Err(GpuError::Unsupported(format!("{} shading with {} (void, a dielectric, a mixture, antimatter or a mirror)", self.name(mat), self.name(*shade))));
+                    // (a dielectric applies the ray's extinction itself: raytrace leaves it
+                    // to the dielectric an antimatter shades with, kernel.wgsl `am_shades`)
+                    if gm == NONE || matches!(t, 9..=13) {
+                        return Err(GpuError::Unsupported(format!("{} shading with {} (void, a mixture, antimatter or a mirror)", self.name(mat), self.name(*shade))));
                     }
                     r[12] = gm;
                 }

@@ -10,7 +10,11 @@
 //! * a mirror with a pink plastic alternate (as rt_mirror's) and a plain mirror, which
 //!   relay the lamp (and the plain one a distant sun) as virtual sources (-dr 2) onto the floor.
 //!
-//! * a cube of water (dielectric) holding a ruby bubble (interface, as rt_mirror's).
+//! * a cube of water (dielectric) holding a ruby bubble (interface, as rt_mirror's), a
+//!   pebble on its bottom and a small lamp in it (house_pool's pool: the pebble's shadow
+//!   rays start in the water's extinction, and no distant source is seen from under water);
+//! * an aquarium: a block of dielectric glass cut by an antimatter fish that shades with
+//!   the glass (house_pool's `Fish` and `AquariumGlass`), a stone inside the fish.
 //!
 //! Rays: irradiance sensors on the floor (lit through the hole, by the mirrors), radiance
 //! rays onto the floor, the mirrors, the cut corner, and rays that start inside the
@@ -182,6 +186,71 @@ ruby_iface bubble ruby
 0
 4 -3.5 1.5 .4 .25
 
+void plastic pebblemat
+0
+0
+5 .5 .6 .4 0 0
+
+pebblemat polygon pebble
+0
+0
+12 -3.85 1.15 .05  -3.15 1.15 .05  -3.15 1.32 .05  -3.85 1.32 .05
+
+lampmat sphere uwlamp
+0
+0
+4 -3.3 1.78 .15 .04
+
+void dielectric aqglass
+0
+0
+5 .8 .85 .9 1.5 0
+
+aqglass polygon aq_bottom
+0
+0
+12 3.2 2.2 0.001  3.2 3 0.001  4 3 0.001  4 2.2 0.001
+
+aqglass polygon aq_top
+0
+0
+12 3.2 2.2 .8  4 2.2 .8  4 3 .8  3.2 3 .8
+
+aqglass polygon aq_south
+0
+0
+12 3.2 2.2 0.001  4 2.2 0.001  4 2.2 .8  3.2 2.2 .8
+
+aqglass polygon aq_north
+0
+0
+12 3.2 3 0.001  3.2 3 .8  4 3 .8  4 3 0.001
+
+aqglass polygon aq_west
+0
+0
+12 3.2 2.2 0.001  3.2 2.2 .8  3.2 3 .8  3.2 3 0.001
+
+aqglass polygon aq_east
+0
+0
+12 4 2.2 0.001  4 3 0.001  4 3 .8  4 2.2 .8
+
+void antimatter fish
+1 aqglass
+0
+0
+
+fish sphere fish1
+0
+0
+4 3.6 2.6 .4 .2
+
+pebblemat polygon stone
+0
+0
+12 3.5 2.5 .3  3.7 2.5 .3  3.7 2.7 .3  3.5 2.7 .3
+
 void light solar
 0
 0
@@ -238,6 +307,10 @@ fn sensors() -> Vec<(DVec3, DVec3)> {
     for i in 0..9 { for j in 0..9 { v.push((DVec3::new(-4.0 + i as f64, -4.0 + j as f64, 0.01), DVec3::Z)); } }
     for i in 0..6 { for j in 0..4 { v.push((DVec3::new(-2.6 + 0.45 * i as f64, -4.7 + 0.5 * j as f64, 0.01), DVec3::Z)); } }
     for i in 0..5 { v.push((DVec3::new(1.3 + 0.25 * i as f64, -0.6 + 0.2 * i as f64, 1.21), DVec3::Z)); }
+    // on the pebble under water, on the stone in the aquarium's fish, beside the aquarium
+    for i in 0..3 { v.push((DVec3::new(-3.7 + 0.25 * i as f64, 1.22, 0.051), DVec3::Z)); }
+    for i in 0..2 { v.push((DVec3::new(3.55 + 0.1 * i as f64, 2.6, 0.301), DVec3::Z)); }
+    v.push((DVec3::new(4.3, 2.6, 0.01), DVec3::Z));
     v
 }
 
@@ -270,6 +343,14 @@ fn view_rays() -> Vec<(DVec3, DVec3)> {
     // the water cube with its ruby bubble (dielectric and interface)
     for k in 0..8 { v.push((eye, DVec3::new(-3.75 + 0.07 * k as f64, 1.5 - 0.05 * k as f64, 0.25 + 0.05 * k as f64) - eye)); }
     for k in 0..4 { v.push((DVec3::new(-3.5 + 0.03 * k as f64, 1.5, 2.5), DVec3::new(0.01 * k as f64, 0.02, -1.0))); }
+    // the pebble under water (lit through the water by the lamp, the sun and the
+    // underwater lamp: its shadow rays start in the water's extinction)
+    for k in 0..4 { v.push((DVec3::new(-3.7 + 0.1 * k as f64, 1.22, 2.5), DVec3::new(0.01 * k as f64, 0.01, -1.0))); }
+    for k in 0..2 { v.push((eye, DVec3::new(-3.5 + 0.2 * k as f64, 1.22, 0.05) - eye)); }
+    // the aquarium: dielectric glass cut by an antimatter fish that shades with the glass
+    // (raytrace leaves the ray's extinction to the dielectric), the stone inside the fish
+    for k in 0..6 { v.push((DVec3::new(3.55 + 0.03 * k as f64, 2.6, 2.5), DVec3::new(0.02 * k as f64 - 0.03, 0.01, -1.0))); }
+    for k in 0..4 { v.push((eye, DVec3::new(3.45 + 0.1 * k as f64, 2.6, 0.3 + 0.05 * k as f64) - eye)); }
     // the shelf from below, through its hole and beside it
     for k in 0..6 { v.push((DVec3::new(-1.5, -3.6, 0.3), DVec3::new(-0.12 + 0.05 * k as f64, 0.03 * k as f64, 1.0))); }
     v

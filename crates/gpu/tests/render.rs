@@ -4,7 +4,7 @@
 //! loaded and the render kernel compiled once (about a minute on lavapipe) and
 //! shared by the hit-distance, direct-only and Monte Carlo checks of that scene.
 //! The default set (CI) is cornell_box; tutorial_room, room_jugs, manhattan, rt_inst,
-//! rt_mesh, rt_trans, office_classic and rt_mirror (kernel compiles of minutes, 712 s for manhattan) run only with
+//! rt_mesh, rt_trans, office_classic, rt_mirror and house_pool (kernel compiles of minutes, 712 s for manhattan) run only with
 //! `CANDELA_FULL_GPU=1` and otherwise print "not run in CI".
 //!
 //! * hit distances: GPU `cast` kernel vs `World::intersect` (see common::hit_check);
@@ -183,3 +183,10 @@ fn mc_office_classic() { monte_carlo("office_classic", true, None); }
 fn direct_rt_mirror() { direct_only("rt_mirror", true); }
 #[test]
 fn mc_rt_mirror() { monte_carlo("rt_mirror", true, None); }
+// dielectric water lit by underwater brightdata luminaires and the sky (shadow rays from
+// surfaces under water carry the water's extinction), an aquarium of dielectric glass
+// cut by antimatter fish that shade with the glass, texfunc/brightfunc chains
+#[test]
+fn direct_house_pool() { direct_only("house_pool", true); }
+#[test]
+fn mc_house_pool() { monte_carlo("house_pool", true, None); }

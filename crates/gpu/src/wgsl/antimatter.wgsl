@@ -64,6 +64,15 @@ fn am_node(r: ptr<function, Node>, it: Item) {
 }
 
 //#if AMAT
+/// The GPU material antimatter material `mi` shades a ray with counters `cnt` with
+/// (m_clip: left from inside a clipped object), else NONE (it passes the ray).
+fn am_shades(mi: u32, cnt: u32) -> u32 {
+    let rec = OFF_MAT + 16u * mi;
+    let k = D[rec + 9u];
+    if (k != NONE && am_inside(cnt, k)) { return D[rec + 12u]; }
+    return NONE;
+}
+
 /// antimatter (`m_clip`) for node `r` of GPU material `mi`: entering adds its clip list to
 /// the children's set, leaving removes it; leaving a clipped object from the inside (its
 /// counter positive) shades the flipped surface with the first modifier, whose GPU
