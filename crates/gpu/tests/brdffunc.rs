@@ -18,10 +18,9 @@
 //! criterion of render.rs `monte_carlo`).
 
 mod common;
-use common::{lum, prim, run};
+use common::{compare_rays as compare, lum, prim, run};
 use candela_gpu::{AdapterPolicy, GpuBackend};
-use candela_render::{CpuBackend, RenderParams, Renderer, TraceMode, Traced};
-use candela_scene::RayPath;
+use candela_render::{CpuBackend, Renderer, TraceMode};
 use glam::DVec3;
 use std::path::{Path, PathBuf};
 
@@ -174,46 +173,10 @@ sign polygon signpanel
 12 4.998 1.2 0.7  4.998 -2 0.7  4.998 -2 2.1  4.998 1.2 2.1
 ";
 
-fn scene_dir(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("candela-brdffunc-{}-{tag}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    std::fs::write(dir.join("brdf.cal"), CAL).unwrap();
-    std::fs::write(dir.join("pd.dat"), DAT).unwrap();
-    dir
-}
+fn scene_dir(tag: &str) -> PathBuf { common::scene_dir("brdffunc", tag, &[("brdf.cal", CAL), ("pd.dat", DAT)]) }
 
-fn renderer_in(dir: &Path, scene: &str, ab: i32, seed: u64) -> Renderer {
-    let file = dir.join("scene.rad");
-    std::fs::write(&file, scene).unwrap();
-    let radlib = common::corpus().join("radlib");
-    let raypath = RayPath::parse(&format!("{}:{}", dir.display(), radlib.display()));
-    let s = candela_scene::load_scene(&[file.display().to_string()]).expect("scene");
-    let w = candela_geom::World::build(s, &raypath).expect("world");
-    let mut p = RenderParams::rtrace();
-    p.ab = ab; p.ad = 64; p.as_ = 0; p.aa = 0.0; p.lw = 1e-4; p.seed = seed; p.nproc = 2;
-    // -dt 0: the CPU shadow-tests every source sample, as the GPU does
-    p.dt = 0.0;
-    Renderer::new(w, p, &raypath).expect("renderer")
-}
+fn renderer_in(dir: &Path, scene: &str, ab: i32, seed: u64) -> Renderer { common::scene_renderer(dir, scene, common::scene_params(ab, seed)) }
 
-/// GPU vs CPU at -ab 0: every ray within 1e-4 relative (absolute floor 1e-6 of the
-/// largest value, for black rays); returns the worst difference.
-fn compare(what: &str, g: &[Traced], c: &[Traced]) -> f64 {
-    assert_eq!(g.len(), c.len());
-    let scale = c.iter().map(|t| t.value.abs().max_element()).fold(0.0, f64::max).max(1e-30);
-    let mut worst = (0f64, 0usize);
-    let mut bad = Vec::new();
-    for (i, (g, c)) in g.iter().zip(c).enumerate() {
-        assert!(!g.failed, "{what} ray {i}: GPU ray failed");
-        let d = (g.value - c.value).abs().max_element();
-        let r = d / c.value.abs().max_element().max(1e-6 * scale);
-        if r > worst.0 { worst = (r, i); }
-        if r > 1e-4 { bad.push(format!("ray {i}: GPU {:?} vs CPU {:?} (rel {r:.2e})", g.value, c.value)); }
-    }
-    eprintln!("{what}: {} rays, worst relative difference {:.2e} (ray {}), {} above 1e-4", g.len(), worst.0, worst.1, bad.len());
-    assert!(bad.is_empty(), "{what}: {}", bad.join("; "));
-    worst.0
-}
 
 /// Irradiance sensors: a fine grid under the label, a coarse one over the floor.
 fn sensors() -> Vec<(DVec3, DVec3)> {

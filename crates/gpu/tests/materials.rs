@@ -26,10 +26,9 @@
 //! change the values (they are not ignored).
 
 mod common;
-use common::{lum, prim, run};
+use common::{compare_rays as compare, lum, prim, run};
 use candela_gpu::{AdapterPolicy, GpuBackend};
-use candela_render::{CpuBackend, RenderParams, Renderer, TraceMode, Traced};
-use candela_scene::RayPath;
+use candela_render::{CpuBackend, RenderParams, Renderer, TraceMode};
 use glam::DVec3;
 use std::path::{Path, PathBuf};
 
@@ -228,50 +227,18 @@ mbumps sphere mixball
 4 0 2.5 .5 .5
 ";
 
-fn scene_dir(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("candela-materials-{}-{tag}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    std::fs::write(dir.join("mat.cal"), CAL).unwrap();
-    std::fs::write(dir.join("lum.dat"), DAT).unwrap();
-    dir
-}
+fn scene_dir(tag: &str) -> PathBuf { common::scene_dir("materials", tag, &[("mat.cal", CAL), ("lum.dat", DAT)]) }
 
 fn renderer_in(dir: &Path, scene: &str, ab: i32, seed: u64) -> Renderer {
     renderer_with(dir, scene, ab, seed, |_| {})
 }
 
 fn renderer_with(dir: &Path, scene: &str, ab: i32, seed: u64, tweak: impl FnOnce(&mut RenderParams)) -> Renderer {
-    let file = dir.join("scene.rad");
-    std::fs::write(&file, scene).unwrap();
-    let radlib = common::corpus().join("radlib");
-    let raypath = RayPath::parse(&format!("{}:{}", dir.display(), radlib.display()));
-    let s = candela_scene::load_scene(&[file.display().to_string()]).expect("scene");
-    let w = candela_geom::World::build(s, &raypath).expect("world");
-    let mut p = RenderParams::rtrace();
-    p.ab = ab; p.ad = 64; p.as_ = 0; p.aa = 0.0; p.lw = 1e-4; p.seed = seed; p.nproc = 2;
-    // -dt 0: the CPU shadow-tests every source sample, as the GPU does (with -dt > 0 it
-    // skips weak ones at points that see more than 2 samples, docs/gpu.md)
-    p.dt = 0.0;
+    let mut p = common::scene_params(ab, seed);
     tweak(&mut p);
-    Renderer::new(w, p, &raypath).expect("renderer")
+    common::scene_renderer(dir, scene, p)
 }
 
-/// GPU vs CPU at -ab 0: every ray within 1e-4 relative (absolute floor 1e-6 of the
-/// largest value, for black rays); returns the worst difference.
-fn compare(what: &str, g: &[Traced], c: &[Traced]) -> f64 {
-    assert_eq!(g.len(), c.len());
-    let scale = c.iter().map(|t| t.value.abs().max_element()).fold(0.0, f64::max).max(1e-30);
-    let mut worst = (0f64, 0usize);
-    for (i, (g, c)) in g.iter().zip(c).enumerate() {
-        assert!(!g.failed, "{what} ray {i}: GPU ray failed");
-        let d = (g.value - c.value).abs().max_element();
-        let r = d / c.value.abs().max_element().max(1e-6 * scale);
-        if r > worst.0 { worst = (r, i); }
-        assert!(r <= 1e-4, "{what} ray {i}: GPU {:?} vs CPU {:?} (rel {r:.2e})", g.value, c.value);
-    }
-    eprintln!("{what}: {} rays, worst relative difference {:.2e} (ray {})", g.len(), worst.0, worst.1);
-    worst.0
-}
 
 /// Irradiance sensors: a grid on the floor and one on the back wall.
 fn sensors() -> Vec<(DVec3, DVec3)> {

@@ -28,10 +28,9 @@
 //! `FAIL_RECURSION` (code 8), the other half matches the CPU.
 
 mod common;
-use common::{prim, run};
+use common::{compare_rays as compare, prim, run};
 use candela_gpu::{AdapterPolicy, GpuBackend};
-use candela_render::{CpuBackend, RenderParams, Renderer, TraceMode, Traced};
-use candela_scene::RayPath;
+use candela_render::{CpuBackend, Renderer, TraceMode, Traced};
 use glam::DVec3;
 use std::path::{Path, PathBuf};
 
@@ -206,46 +205,13 @@ fn picture(path: &Path) {
 }
 
 fn scene_dir(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("candela-patterns-{}-{tag}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    std::fs::write(dir.join("pat.cal"), CAL).unwrap();
-    std::fs::write(dir.join("label.txt"), TEXT).unwrap();
+    let dir = common::scene_dir("patterns", tag, &[("pat.cal", CAL), ("label.txt", TEXT)]);
     picture(&dir.join("test.hdr"));
     dir
 }
 
-fn renderer_in(dir: &Path, scene: &str) -> Renderer {
-    let file = dir.join("scene.rad");
-    std::fs::write(&file, scene).unwrap();
-    let radlib = common::corpus().join("radlib");
-    let raypath = RayPath::parse(&format!("{}:{}", dir.display(), radlib.display()));
-    let s = candela_scene::load_scene(&[file.display().to_string()]).expect("scene");
-    let w = candela_geom::World::build(s, &raypath).expect("world");
-    let mut p = RenderParams::rtrace();
-    p.ab = 0; p.lw = 1e-4; p.seed = 5; p.nproc = 2;
-    // -dt 0: the CPU shadow-tests every source sample, as the GPU does (docs/gpu.md)
-    p.dt = 0.0;
-    Renderer::new(w, p, &raypath).expect("renderer")
-}
+fn renderer_in(dir: &Path, scene: &str) -> Renderer { common::scene_renderer(dir, scene, common::scene_params(0, 5)) }
 
-/// GPU vs CPU: every ray within 1e-4 relative (absolute floor 1e-6 of the largest
-/// value); returns the worst difference.
-fn compare(what: &str, g: &[Traced], c: &[Traced]) -> f64 {
-    assert_eq!(g.len(), c.len());
-    let scale = c.iter().map(|t| t.value.abs().max_element()).fold(0.0, f64::max).max(1e-30);
-    let mut worst = (0f64, 0usize);
-    let mut bad = Vec::new();
-    for (i, (g, c)) in g.iter().zip(c).enumerate() {
-        assert!(!g.failed, "{what} ray {i}: GPU ray failed");
-        let d = (g.value - c.value).abs().max_element();
-        let r = d / c.value.abs().max_element().max(1e-6 * scale);
-        if r > worst.0 { worst = (r, i); }
-        if r > 1e-4 { bad.push(format!("ray {i}: GPU {:?} vs CPU {:?} (rel {r:.2e})", g.value, c.value)); }
-    }
-    eprintln!("{what}: {} rays, worst relative difference {:.2e} (ray {}), {} above 1e-4", g.len(), worst.0, worst.1, bad.len());
-    assert!(bad.is_empty(), "{what}: {} rays differ:\n{}", bad.len(), bad.join("\n"));
-    worst.0
-}
 
 /// How many rays of `a` differ from `b` by more than 1% (the patterns change them).
 fn changed(a: &[Traced], b: &[Traced]) -> usize {

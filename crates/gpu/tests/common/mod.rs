@@ -4,7 +4,7 @@
 use candela_render::{Backend, PrimaryRay, Renderer, RenderParams, TraceMode, Traced};
 use candela_scene::RayPath;
 use glam::DVec3;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 /// Scene loading changes the working directory: one at a time.
@@ -227,4 +227,53 @@ impl McStats {
         assert!(zbar.abs() * (n as f64).sqrt() < 4.0, "{what}: bias: mean z {zbar:.3} over {n} sensors");
         assert!(self.bad as f64 <= 0.05 * n as f64 + 1.0, "{what}: {} sensors off by more than 4 sigma", self.bad);
     }
+}
+
+/// A fresh temporary folder for the written scene of test `name` (`tag` tells its
+/// variants apart), with the auxiliary files (`.cal`, data, text) it reads.
+pub fn scene_dir(name: &str, tag: &str, files: &[(&str, &str)]) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("candela-{name}-{}-{tag}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (f, text) in files { std::fs::write(dir.join(f), text).unwrap(); }
+    dir
+}
+
+/// The settings of the written-scene tests: `-ab ab -ad 64 -as 0 -aa 0 -lw 1e-4`, `seed`,
+/// 2 threads, and `-dt 0`: the CPU then shadow-tests every source sample, as the GPU does
+/// (with -dt > 0 it skips weak ones at points that see more than 2 samples, docs/gpu.md).
+pub fn scene_params(ab: i32, seed: u64) -> RenderParams {
+    let mut p = RenderParams::rtrace();
+    p.ab = ab; p.ad = 64; p.as_ = 0; p.aa = 0.0; p.lw = 1e-4; p.seed = seed; p.nproc = 2;
+    p.dt = 0.0;
+    p
+}
+
+/// `scene` written to `dir`/scene.rad and loaded with `p` (RAYPATH: `dir`, then the
+/// corpus's radlib).
+pub fn scene_renderer(dir: &Path, scene: &str, p: RenderParams) -> Renderer {
+    let file = dir.join("scene.rad");
+    std::fs::write(&file, scene).unwrap();
+    let raypath = RayPath::parse(&format!("{}:{}", dir.display(), corpus().join("radlib").display()));
+    let s = candela_scene::load_scene(&[file.display().to_string()]).expect("scene");
+    let w = candela_geom::World::build(s, &raypath).expect("world");
+    Renderer::new(w, p, &raypath).expect("renderer")
+}
+
+/// GPU vs CPU ray by ray: no GPU ray failed and every value within 1e-4 relative (of the
+/// larger channel, with a floor of 1e-6 of the largest value); returns the worst.
+pub fn compare_rays(what: &str, g: &[Traced], c: &[Traced]) -> f64 {
+    assert_eq!(g.len(), c.len());
+    let scale = c.iter().map(|t| t.value.abs().max_element()).fold(0.0, f64::max).max(1e-30);
+    let mut worst = (0f64, 0usize);
+    let mut bad = Vec::new();
+    for (i, (g, c)) in g.iter().zip(c).enumerate() {
+        assert!(!g.failed, "{what} ray {i}: GPU ray failed");
+        let d = (g.value - c.value).abs().max_element();
+        let r = d / c.value.abs().max_element().max(1e-6 * scale);
+        if r > worst.0 { worst = (r, i); }
+        if r > 1e-4 { bad.push(format!("ray {i}: GPU {:?} vs CPU {:?} (rel {r:.2e})", g.value, c.value)); }
+    }
+    eprintln!("{what}: {} rays, worst relative difference {:.2e} (ray {}), {} above 1e-4", g.len(), worst.0, worst.1, bad.len());
+    assert!(bad.is_empty(), "{what}: {} of {} rays differ:\n{}", bad.len(), g.len(), bad.join("\n"));
+    worst.0
 }
