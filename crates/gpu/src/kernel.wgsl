@@ -299,29 +299,23 @@ fn hit_polygon(i: u32, org: vec3f, dir: vec3f, tmax: f32, eps: f32) -> LHit {
     return LHit(true, t, n, vec3f(0.0));
 }
 
+/// Roots of `a t² + b t + c` as (r0, r1, count), the numerically stable way.
 fn quadratic(a: f32, b: f32, c: f32) -> vec3f {
-    // returns (r0, r1, count)
-    if (abs(a) <= 1e-12) {
-        if (abs(b) > 1e-12) { return vec3f(-c / b, 0.0, 1.0); }
-        return vec3f(0.0);
-    }
     let hb = 0.5 * b;
-    let disc = hb * hb - a * c;
-    if (disc < 0.0) { return vec3f(0.0); }
-    let d = sqrt(disc);
-    // numerically stable roots
-    let q = -(hb + select(-d, d, hb >= 0.0));
-    var r0: f32; var r1: f32;
-    if (q == 0.0) { r0 = 0.0; r1 = 0.0; } else { r0 = q / a; r1 = c / q; }
-    return vec3f(min(r0, r1), max(r0, r1), 2.0);
+    return quadratic_d(a, hb, c, hb * hb - a * c);
 }
 
 /// `quadratic(a, 2 hb, c)` with the discriminant `hb² - ac` given (computed without
 /// cancellation by the caller).
 fn quadratic_d(a: f32, hb: f32, c: f32, disc: f32) -> vec3f {
-    if (abs(a) <= 1e-12) { return quadratic(a, 2.0 * hb, c); }
+    if (abs(a) <= 1e-12) {
+        // linear
+        if (abs(hb) > 5e-13) { return vec3f(-c / (2.0 * hb), 0.0, 1.0); }
+        return vec3f(0.0);
+    }
     if (disc < 0.0) { return vec3f(0.0); }
     let d = sqrt(disc);
+    // q/a and c/q: exact near-zero roots
     let q = -(hb + select(-d, d, hb >= 0.0));
     var r0: f32; var r1: f32;
     if (q == 0.0) { r0 = 0.0; r1 = 0.0; } else { r0 = q / a; r1 = c / q; }
