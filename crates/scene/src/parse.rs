@@ -159,10 +159,14 @@ fn prefetch(data: &[u8], dir: &Path) -> HashMap<usize, std::io::Result<std::proc
     out
 }
 
+/// Primitives the scan for generator commands passes without finding one before it stops.
+const SCAN_PRIMITIVES: usize = 64;
+
 /// The leading generator commands of `data` for [`prefetch`]: (offset of the `!`, command).
 fn scan_generators(data: &[u8]) -> Vec<(usize, String)> {
     let mut cmds: Vec<(usize, String)> = Vec::new();
     let mut w = Words { b: data, pos: 0, line: 1 };
+    let mut prims_since = 0;
     'scan: loop {
         w.skip_ws();
         match w.peek() {
@@ -175,8 +179,13 @@ fn scan_generators(data: &[u8]) -> Vec<(usize, String)> {
                 // up to the first other command: it could write what a later one reads
                 if !pure_generator(&cmd) { break; }
                 cmds.push((at, cmd));
+                prims_since = 0;
             }
             Some(_) => {
+                // a geometry file has no commands to find: the scan reads the text a second
+                // time, so it gives up after a few primitives without one
+                prims_since += 1;
+                if prims_since > SCAN_PRIMITIVES { break; }
                 // modifier, type, name, then alias's reference or three counted argument lists
                 let (Some(_), Some(t), Some(_)) = (w.word(), w.word(), w.word()) else { break };
                 if t == "alias" { if w.word().is_none() { break } continue; }
@@ -490,6 +499,11 @@ mod tests {
         assert!(got[1].1.starts_with("genbox m b") && got[1].1.ends_with("1 1 1"), "{:?}", got[1].1);
         // a primitive the scan cannot follow ends it
         assert_eq!(scan_generators(b"!xform a\nvoid plastic m x\n!xform b\n").len(), 1);
+        // and so does a run of primitives without a command (a geometry file is not read twice)
+        let many: String = (0..SCAN_PRIMITIVES + 1).map(|k| format!("void plastic m{k} 0 0 5 1 1 1 0 0\n")).collect();
+        assert_eq!(scan_generators(format!("!xform a\n{many}!xform b\n").as_bytes()).len(), 1);
+        let few: String = (0..SCAN_PRIMITIVES).map(|k| format!("void plastic m{k} 0 0 5 1 1 1 0 0\n")).collect();
+        assert_eq!(scan_generators(format!("!xform a\n{few}!xform b\n").as_bytes()).len(), 2);
     }
 
     #[test]
