@@ -108,6 +108,12 @@ if on radcheck && [ -f .gpu/radcheck.py ] && [ $HAVE_RAD = 1 ]; then
     timeout "${RADCHECK_TIMEOUT:-150}" python3 .gpu/radcheck.py rpict "$CANDELA_CORPUS/$c" --bin "$ROOT/.gpu/bin/candela rpict" --opts=-g+ 2>>"$OUTD/radcheck.err" | tee -a "$RCT" || echo "$c rpict: no result" | tee -a "$RCT"
   done
 fi
+# issue 6's rpict goal (scripts/hb512.sh): rt_mesh, honeybee-medium, HB_SIZE pixels square, GPU
+# with stage timings (CANDELA_RPICT_STATS, CANDELA_AMB_STATS on stderr, kept in hb/)
+HBT="$OUTD/hb.txt"; : > "$HBT"
+on hb && CANDELA_RPICT_STATS=1 CANDELA_AMB_STATS=1 CANDELA=$ROOT/.gpu/bin/candela BACKENDS="${HB_BACKENDS:--g+}" SIZE=${HB_SIZE:-256} \
+  CANDELA_TIMEOUT=${HB_TIMEOUT:-120} RAD_TIMEOUT=${HB_RAD_TIMEOUT:-0} RADCHECK_DIR=$ROOT/.gpu OUTD=$OUTD/hb \
+  bash scripts/hb512.sh "$CANDELA_CORPUS/rt_mesh" > "$HBT" 2>&1
 RADT="$OUTD/radiance.txt"; : > "$RADT"
 if [ $HAVE_RAD = 1 ] && on rad; then
   for c in $CASES; do
@@ -131,6 +137,7 @@ echo "Radiance: case rays seconds mean_lux"
 cat "$RADT"
 echo "-- the corpus gate on the GPU (radcheck.py, --opts=-g+)"; cat "$RCT"
 echo "-- kernel build, cold and cached (scripts/gpu-compile.sh)"; cat "$CT"
+echo "-- rpict honeybee-medium on rt_mesh (scripts/hb512.sh, ${HB_SIZE:-256}x${HB_SIZE:-256})"; cat "$HBT"; grep -ah "stats\|amb\|round\|done" "$OUTD"/hb/*.err 2>/dev/null | tail -40
 echo "-- rpict -S, 120 fisheye views of tutorial_room (scripts/seq-bench.sh)"; cat "$SEQT"
 echo
 echo "== raybench: traversal throughput (GPU bench_main vs World::intersect on all cores; estimate 2-4 Grays/s primary, 1-2 diffuse)"

@@ -3,7 +3,7 @@
 # with the honeybee "medium" preset (rpict additions -ps 4 -pt .10 -pj .9), on each backend in
 # BACKENDS and (if on PATH, capped by RAD_TIMEOUT seconds) Radiance's rpict. Prints wall seconds
 # and the picture's mean and its relative RMS against the first backend's picture (128x128 blocks).
-#   scripts/hb512.sh [CASE_DIR]   Environment: CANDELA, BACKENDS ("-g+ -g-"), RAD_TIMEOUT (300), OUTD.
+#   scripts/hb512.sh [CASE_DIR]   Environment: CANDELA, BACKENDS ("-g+ -g-"), RAD_TIMEOUT (300; 0 skips Radiance), OUTD.
 set -uo pipefail
 CASE=${1:-${CANDELA_CORPUS:-/work/shared/corpus}/rt_mesh}
 BIN=${CANDELA:-candela}
@@ -20,10 +20,10 @@ t() { local out=$1; shift; local s e; s=$(date +%s.%N); "$@" > "$out" 2> "$out.e
 pics=()
 for b in $BACKENDS; do
   p="$OUTD/hb${SIZE}$(echo "$b" | tr -d ' +-' )$([ "$b" = "-g+" ] && echo gpu || echo cpu).hdr"
-  sec=$(t "$p" timeout "${CANDELA_TIMEOUT:-240}" "$BIN" rpict $b $view -x $SIZE -y $SIZE $HB $files) || { echo "candela rpict $b: failed: $(tail -2 "$p.err")"; continue; }
+  sec=$(t "$p" timeout "${CANDELA_TIMEOUT:-240}" "$BIN" rpict -t 5 $b $view -x $SIZE -y $SIZE $HB $files) || { echo "candela rpict $b: failed: $(tail -2 "$p.err")"; continue; }
   echo "candela rpict $b ${SIZE}x${SIZE} honeybee-medium: $sec s"; pics+=("$p")
 done
-if command -v rpict >/dev/null && command -v oconv >/dev/null; then
+if [ "$RAD_TIMEOUT" != 0 ] && command -v rpict >/dev/null && command -v oconv >/dev/null; then
   oconv $files > "$OUTD/scene.oct"
   if sec=$(t "$OUTD/radiance.hdr" timeout "$RAD_TIMEOUT" rpict -t 10 $view -x $SIZE -y $SIZE $HB "$OUTD/scene.oct"); then
     echo "Radiance rpict (1 process) ${SIZE}x${SIZE} honeybee-medium: $sec s"; pics+=("$OUTD/radiance.hdr")
