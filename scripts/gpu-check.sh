@@ -111,7 +111,7 @@ fi
 # issue 6's rpict goal (scripts/hb512.sh): rt_mesh, honeybee-medium, HB_SIZE pixels square, GPU
 # with stage timings (CANDELA_RPICT_STATS, CANDELA_AMB_STATS on stderr, kept in hb/)
 HBT="$OUTD/hb.txt"; : > "$HBT"
-on hb && CANDELA_RPICT_STATS=1 CANDELA_AMB_STATS=1 CANDELA=$ROOT/.gpu/bin/candela BACKENDS="${HB_BACKENDS:--g+}" SIZE=${HB_SIZE:-256} \
+on hb && CANDELA_RPICT_STATS=1 CANDELA_AMB_STATS=${CANDELA_AMB_STATS:-1} CANDELA=$ROOT/.gpu/bin/candela BACKENDS="${HB_BACKENDS:--g+}" SIZE=${HB_SIZE:-256} \
   CANDELA_TIMEOUT=${HB_TIMEOUT:-120} RAD_TIMEOUT=${HB_RAD_TIMEOUT:-0} RADCHECK_DIR=$ROOT/.gpu OUTD=$OUTD/hb \
   bash scripts/hb512.sh "$CANDELA_CORPUS/rt_mesh" > "$HBT" 2>&1
 RADT="$OUTD/radiance.txt"; : > "$RADT"

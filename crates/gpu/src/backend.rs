@@ -259,6 +259,9 @@ impl Engine {
         let qbuf = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("queries"), size: (qcap_most * std::mem::size_of::<Query>()) as u64, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
         let rb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("rays"), size: (most * std::mem::size_of::<RayIn>()) as u64, usage: storage, mapped_at_creation: false });
         let ob = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("out"), size: (most * std::mem::size_of::<RayOut>()) as u64, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
+        let timing = std::env::var_os("CANDELA_GPU_TIMING").is_some();
+        let t_start = std::time::Instant::now();
+        let (mut t_kernel, mut t_back) = (0.0f64, 0.0f64);
         for (ci, chunk) in rays.chunks(bsz).enumerate() {
             let mut p = params;
             p.nrays = chunk.len() as u32;
@@ -271,6 +274,7 @@ impl Engine {
             let maxg = dev.limits().max_compute_workgroups_per_dimension.max(1);
             let (gx, gy) = (groups.min(maxg), groups.div_ceil(maxg).max(1));
             let mut pass_no = 0u32;
+            let t_k = std::time::Instant::now();
             // one params buffer and bind group per chunk; each dispatch rewrites the pass number
             let ub = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("params"), size: std::mem::size_of::<Params>() as u64, usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
             let bg = self.bind_main("candela", &ub, &rb, &ob, &qbuf, &sbuf);
@@ -301,6 +305,8 @@ impl Engine {
                 if pass_no > 1 << 20 { return Err(GpuError::Runtime(format!("{left} rays still pending after {pass_no} dispatches"))); }
             }
             if render { self.last_passes.store(pass_no, std::sync::atomic::Ordering::Relaxed); }
+            if timing { t_kernel += t_k.elapsed().as_secs_f64(); }
+            let t_b = std::time::Instant::now();
             if qper > 0 {
                 let nq = (self.read_words(&self.pending_rb)?[1] as usize).min(qcap);
                 if nq > 0 {
@@ -310,6 +316,11 @@ impl Engine {
                 }
             }
             out.extend_from_slice(bytemuck::cast_slice::<u8, RayOut>(&self.copy_back(&ob, osize)?));
+            if timing { t_back += t_b.elapsed().as_secs_f64(); }
+        }
+        if timing {
+            eprintln!("gpu dispatch: mode {}, {} rays in {} chunks, {} queries: total {:.4} s, kernel {:.4} s, read-back {:.4} s",
+                params.mode, rays.len(), rays.len().div_ceil(bsz), queries.len(), t_start.elapsed().as_secs_f64(), t_kernel, t_back);
         }
         Ok((out, queries))
     }
@@ -1019,13 +1030,19 @@ impl candela_render::amb_passes::PassTracer for GpuBackend {
         if !self.gpu_lookup { return None; }
         let c = self.eng.pk.centre;
         let cube = &rd.world.cube;
+        let t0 = std::time::Instant::now();
         let flat = rd.ambcache.flat(DVec3::from_array(cube.org), cube.size, c);
+        let t_flat = t0.elapsed().as_secs_f64();
         let f = |v: DVec3| v.as_vec3().to_array();
         let ins: Vec<LookIn> = idx.iter().map(|&k| {
             let q = &qs[k];
             LookIn { pos: f(q.pos - c), weight: q.weight as f32, ron: f(q.ron), level, nrm: f(q.nrm), pad: 0 }
         }).collect();
-        match self.eng.amb_lookup(&flat, rd.params.aa, rd.minarad, &ins) {
+        let res = self.eng.amb_lookup(&flat, rd.params.aa, rd.minarad, &ins);
+        if std::env::var_os("CANDELA_GPU_TIMING").is_some() {
+            eprintln!("gpu lookup: {} queries, {} records: flatten {:.4} s, total {:.4} s", ins.len(), rd.ambcache.len(), t_flat, t0.elapsed().as_secs_f64());
+        }
+        match res {
             Ok(v) => Some(v.iter().map(|o| (o.host == 0).then(|| (glam::Vec3::from_array(o.acol).as_dvec3(), o.wsum as f64))).collect()),
             Err(e) => {
                 if !self.lookup_failed.swap(true, std::sync::atomic::Ordering::Relaxed) { eprintln!("candela: GPU cache lookups failed ({e}); looking up on the host"); }

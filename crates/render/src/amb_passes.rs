@@ -158,13 +158,16 @@ pub struct PassBackend<'a, T: PassTracer> {
     pub sample_rays: AtomicU64,
     /// Sample-ray batches traced per record level (diagnostics: each is a round trip on a GPU).
     pub rounds: [AtomicU64; 8],
-    /// Nanoseconds spent in: lookups, site set-up, tracing (backend), adding samples, making records.
-    pub nanos: [AtomicU64; 5],
+    /// Nanoseconds spent in: lookups, site set-up, tracing (backend), adding samples, making
+    /// records, and the device's part of the lookups.
+    pub nanos: [AtomicU64; 6],
     /// Queries, and lookups made (a query is looked up once per pass until covered).
     pub queries: AtomicU64,
     pub lookups: AtomicU64,
     /// Lookups the device left to the host (leak tests).
     pub host_lookups: AtomicU64,
+    /// `CANDELA_AMB_STATS`: 0 quiet, 1 totals when dropped, 2 also a line per sample batch.
+    verbose: u32,
 }
 
 /// Adds the time `f` takes to `acc` (diagnostics).
@@ -193,7 +196,8 @@ struct Site {
 
 impl<'a, T: PassTracer> PassBackend<'a, T> {
     pub fn new(rd: &'a Renderer, tracer: T) -> Self {
-        PassBackend { rd, tracer, counter: AtomicU64::new(1 << 40), records: AtomicU64::new(0), sample_rays: AtomicU64::new(0), rounds: Default::default(), nanos: Default::default(), queries: AtomicU64::new(0), lookups: AtomicU64::new(0), host_lookups: AtomicU64::new(0) }
+        PassBackend { rd, tracer, counter: AtomicU64::new(1 << 40), records: AtomicU64::new(0), sample_rays: AtomicU64::new(0), rounds: Default::default(), nanos: Default::default(), queries: AtomicU64::new(0), lookups: AtomicU64::new(0), host_lookups: AtomicU64::new(0),
+            verbose: std::env::var("CANDELA_AMB_STATS").ok().map(|v| v.parse().unwrap_or(1)).unwrap_or(0) }
     }
 
     /// Cache values of queries `idx` at `level` (None: not covered): on the
@@ -203,9 +207,12 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
         let rd = self.rd;
         let ns = rd.sources.list.len();
         self.lookups.fetch_add(idx.len() as u64, Ordering::Relaxed);
-        timed(&self.nanos[0], || {
-            let dev = if rd.ambcache.is_empty() { None } else { self.tracer.lookup(rd, qs, idx, level) };
-            idx.par_iter().enumerate().map_init(|| Tls::new(ns), |t, (n, &k)| {
+        let t0 = std::time::Instant::now();
+        let host0 = self.host_lookups.load(Ordering::Relaxed);
+        let r = timed(&self.nanos[0], || {
+            let dev = if rd.ambcache.is_empty() { None } else { timed(&self.nanos[5], || self.tracer.lookup(rd, qs, idx, level)) };
+            let t_dev = t0.elapsed().as_secs_f64();
+            let r = idx.par_iter().enumerate().map_init(|| Tls::new(ns), |t, (n, &k)| {
                 let (acol, w) = match dev.as_ref().and_then(|d| d[n]) {
                     Some(v) => v,
                     None => {
@@ -215,8 +222,15 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
                     }
                 };
                 (w > FTINY).then(|| acol / w)
-            }).collect()
-        })
+            }).collect::<Vec<_>>()
+            ;
+            if self.verbose >= 2 {
+                eprintln!("amb lookup: level {level}, {} queries, {} records, device {:.4} s, {} left to the host, total {:.4} s",
+                    idx.len(), rd.ambcache.len(), t_dev, self.host_lookups.load(Ordering::Relaxed) - host0, t0.elapsed().as_secs_f64());
+            }
+            r
+        });
+        r
     }
 
     /// Values of level-`level` queries, building records where the cache has none.
@@ -347,7 +361,11 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
         for (k, r) in rays.iter_mut().enumerate() { r.index = base + k as u64; }
         let deeper = level + 1 < self.rd.params.ab;
         self.rounds[(level as usize).min(7)].fetch_add(1, Ordering::Relaxed);
+        let t0 = std::time::Instant::now();
         let (mut outs, sub) = timed(&self.nanos[2], || self.tracer.samples(&rays, deeper));
+        if self.verbose >= 2 {
+            eprintln!("amb batch: level {level}, {} rays, {:.4} s, {} queries", rays.len(), t0.elapsed().as_secs_f64(), sub.len());
+        }
         if !sub.is_empty() {
             let v = self.resolve(&sub, level + 1);
             timed(&self.nanos[2], || self.tracer.complete_samples(&rays, &mut outs, &sub, &v));
@@ -399,10 +417,10 @@ fn spaced_sites(qs: &[AmbQuery], left: &[usize], cell: f64) -> Vec<usize> {
 impl<'a, T: PassTracer> Drop for PassBackend<'a, T> {
     /// `CANDELA_AMB_STATS=1`: records, sample rays and rounds per level on stderr.
     fn drop(&mut self) {
-        if std::env::var_os("CANDELA_AMB_STATS").is_none() { return; }
+        if self.verbose == 0 { return; }
         let r: Vec<u64> = self.rounds.iter().map(|a| a.load(Ordering::Relaxed)).collect();
         let t: Vec<String> = self.nanos.iter().map(|a| format!("{:.2}", a.load(Ordering::Relaxed) as f64 * 1e-9)).collect();
-        eprintln!("amb passes: {} record sites, {} sample rays, sample batches per level {:?}; seconds lookup/setup/trace/add/record {:?}; {} queries, {} lookups ({} of them left to the host by the device)",
+        eprintln!("amb passes: {} record sites, {} sample rays, sample batches per level {:?}; seconds lookup/setup/trace/add/record/device-lookup {:?}; {} queries, {} lookups ({} of them left to the host by the device)",
             self.records.load(Ordering::Relaxed), self.sample_rays.load(Ordering::Relaxed), r, t, self.queries.load(Ordering::Relaxed), self.lookups.load(Ordering::Relaxed), self.host_lookups.load(Ordering::Relaxed));
     }
 }
