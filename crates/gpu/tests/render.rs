@@ -216,6 +216,7 @@ fn mc_rt_mirror() { monte_carlo("rt_mirror", true, None); }
 // cut by antimatter fish that shade with the glass, texfunc/brightfunc chains
 #[test]
 fn direct_house_pool() { direct_only("house_pool", true); }
+// (ignored in the sixth session: 1 of 320 rays failed with FAIL_SHADOW; none since the
+// edge-tolerance and quadratic fixes, 0 of 320 on lavapipe in the seventh)
 #[test]
-#[ignore = "known (sixth session): 1 of 320 rays fails with FAIL_SHADOW, a shadow path that loops (also at limits 64 and 256); the mean agrees (-0.71%, max |z| 2.60). Run with --ignored"]
 fn mc_house_pool() { monte_carlo("house_pool", true, None); }

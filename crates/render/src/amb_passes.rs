@@ -168,6 +168,21 @@ pub struct PassBackend<'a, T: PassTracer> {
     pub host_lookups: AtomicU64,
     /// `CANDELA_AMB_STATS`: 0 quiet, 1 totals when dropped, 2 also a line per sample batch.
     verbose: u32,
+    /// Level-0 queries resolved so far (the group schedule, [`PassBackend::group_size`]).
+    primary_done: AtomicU64,
+    /// `CANDELA_AMB_GROUP`: `all` (one group per batch), a number (fixed size), else doubling.
+    group: GroupRule,
+}
+
+/// How the level-0 queries of a batch are split into groups resolved one after another.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum GroupRule {
+    /// The whole batch at once.
+    All,
+    /// Groups of this many queries.
+    Fixed(usize),
+    /// A group as large as all queries resolved before it (1, 1, 2, 4, 8, ...).
+    Doubling,
 }
 
 /// Adds the time `f` takes to `acc` (diagnostics).
@@ -197,7 +212,13 @@ struct Site {
 impl<'a, T: PassTracer> PassBackend<'a, T> {
     pub fn new(rd: &'a Renderer, tracer: T) -> Self {
         PassBackend { rd, tracer, counter: AtomicU64::new(1 << 40), records: AtomicU64::new(0), sample_rays: AtomicU64::new(0), rounds: Default::default(), nanos: Default::default(), queries: AtomicU64::new(0), lookups: AtomicU64::new(0), host_lookups: AtomicU64::new(0),
-            verbose: std::env::var("CANDELA_AMB_STATS").ok().map(|v| v.parse().unwrap_or(1)).unwrap_or(0) }
+            verbose: std::env::var("CANDELA_AMB_STATS").ok().map(|v| v.parse().unwrap_or(1)).unwrap_or(0),
+            primary_done: AtomicU64::new(0),
+            group: match std::env::var("CANDELA_AMB_GROUP").as_deref() {
+                Ok("all") => GroupRule::All,
+                Ok(v) => v.parse::<usize>().map(|n| GroupRule::Fixed(n.max(1))).unwrap_or(GroupRule::Doubling),
+                Err(_) => GroupRule::Doubling,
+            } }
     }
 
     /// Cache values of queries `idx` at `level` (None: not covered): on the
@@ -231,6 +252,15 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
             r
         });
         r
+    }
+
+    /// Size of the next group of level-0 queries after `done` of them.
+    fn group_size(&self, done: u64) -> usize {
+        match self.group {
+            GroupRule::All => usize::MAX,
+            GroupRule::Fixed(n) => n,
+            GroupRule::Doubling => (done as usize).max(1),
+        }
     }
 
     /// Values of level-`level` queries, building records where the cache has none.
@@ -429,7 +459,16 @@ impl<'a, T: PassTracer> Backend for PassBackend<'a, T> {
     fn trace_batch(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]) {
         let qs = self.tracer.defer(rays, mode, out);
         if qs.is_empty() { return; }
-        let amb = self.resolve(&qs, 0);
+        // the level-0 queries in groups, in ray order, each group resolved with the records
+        // of the groups before it (see `group_size`)
+        let mut amb = Vec::with_capacity(qs.len());
+        while amb.len() < qs.len() {
+            let done = self.primary_done.load(Ordering::Relaxed);
+            let g = self.group_size(done).min(qs.len() - amb.len());
+            let a = amb.len();
+            amb.extend(self.resolve(&qs[a..a + g], 0));
+            self.primary_done.fetch_add(g as u64, Ordering::Relaxed);
+        }
         self.tracer.complete(rays, mode, out, &qs, &amb);
     }
     fn describe(&self) -> String { format!("{}, irradiance cache in passes", self.tracer.describe()) }
