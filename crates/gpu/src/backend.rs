@@ -114,12 +114,16 @@ struct LookParams { n: u32, nnodes: u32, aa: f32, minarad: f32, cube_org: [f32; 
 /// One cache lookup (amblook.wgsl `LookIn`): point (relative to the scene centre), weight, surface normal, level, shading normal.
 #[derive(Clone, Copy, Debug, Pod, Zeroable, Default)]
 #[repr(C)]
-pub struct LookIn { pub pos: [f32; 3], pub weight: f32, pub ron: [f32; 3], pub level: i32, pub nrm: [f32; 3], pub pad: u32 }
+pub struct LookIn {
+    pub pos: [f32; 3], pub weight: f32, pub ron: [f32; 3], pub level: i32, pub nrm: [f32; 3],
+    /// The surface the query lies on if planar, and its instance (the leak test's first ray skips it).
+    pub skip: u32, pub skip_inst: u32, pub pad: [u32; 3],
+}
 
-/// A lookup's result: weighted sum of record values, sum of weights, and 1 if the host must look it up (a leak test).
+/// A lookup's result: weighted sum of record values, sum of weights, and 1 if the host must look it up (an octree too deep).
 #[derive(Clone, Copy, Debug, Pod, Zeroable, Default)]
 #[repr(C)]
-pub struct LookOut { pub acol: [f32; 3], pub wsum: f32, pub host: u32, pub pad: [u32; 3] }
+pub struct LookOut { pub acol: [f32; 3], pub wsum: f32, pub host: u32, pub leaks: u32, pub pad: [u32; 2] }
 
 /// [`SOFTWARE_BUDGET`] for kernels with generated pattern functions. llvmpipe also
 /// counts loops (and switches, which it may turn into loops) that a SIMD group passes
@@ -356,12 +360,14 @@ impl Engine {
     }
 
     /// Irradiance cache lookups on the device (amblook.wgsl, the twin of `sumambient`).
-    fn amb_lookup(&self, flat: &candela_render::ambient::AmbFlat, aa: f64, minarad: f64, q: &[LookIn]) -> Result<Vec<LookOut>, GpuError> {
+    fn amb_lookup(&self, params: &Params, flat: &candela_render::ambient::AmbFlat, aa: f64, minarad: f64, q: &[LookIn]) -> Result<Vec<LookOut>, GpuError> {
         if q.is_empty() { return Ok(Vec::new()); }
         let dev = &self.ctx.device;
         let built = self.amblook.get_or_init(|| {
             let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
-            let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("amblook"), source: wgpu::ShaderSource::Wgsl(include_str!("amblook.wgsl").into()) });
+            // the cast-only kernel (traversal for the leak tests) with the lookup appended
+            let src = generate(&self.pk, &KernelOpts { render: false, bench: false, amblook: true, ..self.opts });
+            let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("amblook"), source: wgpu::ShaderSource::Wgsl(src.into()) });
             let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
                 label: Some("amblook"),
                 entries: &[
@@ -370,7 +376,7 @@ impl Engine {
                     storage(1, true), storage(2, true), storage(3, true), storage(4, true), storage(5, false),
                 ],
             });
-            let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("amblook"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
+            let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("amblook"), bind_group_layouts: &[Some(&self.layout), Some(&layout)], immediate_size: 0 });
             let pipe = dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some("amb_lookup_main"), layout: Some(&pl), module: &module, entry_point: Some("amb_lookup_main"),
                 compilation_options: Default::default(), cache: None,
@@ -385,6 +391,12 @@ impl Engine {
         let nodes: &[[u32; 4]] = if flat.nodes.is_empty() { &[[u32::MAX, 0, 0, 0]] } else { &flat.nodes };
         let keys: &[u32] = if flat.keys.is_empty() { &[0] } else { &flat.keys };
         let recs: &[f32] = if flat.recs.is_empty() { &[0.0; candela_render::ambient::AmbFlat::REC_WORDS] } else { &flat.recs };
+        // group 0: the kernel's own (its params for the traversal's epsilon, the scene
+        // buffers; the per-ray buffers are not used by the lookup)
+        let pub_ = init("look kernel params", bytemuck::bytes_of(params), wgpu::BufferUsages::UNIFORM);
+        let dummy = |label| dev.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: 4096, usage: st | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+        let (d_r, d_o, d_q, d_s) = (dummy("look rays"), dummy("look out"), dummy("look queries"), dummy("look samples"));
+        let bg0 = self.bind_main("amblook kernel", &pub_, &d_r, &d_o, &d_q, &d_s);
         let nb = init("amb nodes", bytemuck::cast_slice(nodes), st);
         let kb = init("amb keys", bytemuck::cast_slice(keys), st);
         let rb = init("amb records", bytemuck::cast_slice(recs), st);
@@ -414,7 +426,8 @@ impl Engine {
             {
                 let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("amblook"), timestamp_writes: None });
                 pass.set_pipeline(pipe);
-                pass.set_bind_group(0, &bg, &[]);
+                pass.set_bind_group(0, &bg0, &[]);
+                pass.set_bind_group(1, &bg, &[]);
                 pass.dispatch_workgroups(gx, gy, 1);
             }
             self.ctx.queue.submit([enc.finish()]);
@@ -717,6 +730,8 @@ pub struct GpuBackend {
     /// Irradiance cache lookups on the device (`CANDELA_GPU_LOOKUP=0`: on the host).
     pub gpu_lookup: bool,
     lookup_failed: std::sync::atomic::AtomicBool,
+    /// Leak tests the device's lookups cast (diagnostics, [`GpuBackend::leak_tests`]).
+    leak_tests: std::sync::atomic::AtomicU64,
 }
 
 /// Names of the kernel's failure codes (`RayOut.failed`), index = code.
@@ -759,7 +774,7 @@ impl GpuBackend {
         let split = std::env::var("CANDELA_GPU_SPLIT").ok().and_then(|v| v.parse().ok());
         // lookups on the device by default on hardware; a software adapter is slower at them than the host
         let gpu_lookup = std::env::var("CANDELA_GPU_LOOKUP").map(|v| v != "0").unwrap_or(!crate::device::is_software(&eng.ctx.info));
-        GpuBackend { eng, params, seed: p.seed, aa: p.aa, split, failures: Default::default(), fail_reasons: Default::default(), gpu_lookup, lookup_failed: Default::default() }
+        GpuBackend { eng, params, seed: p.seed, aa: p.aa, split, failures: Default::default(), fail_reasons: Default::default(), gpu_lookup, lookup_failed: Default::default(), leak_tests: Default::default() }
     }
 
     /// The kernel's raw results (diagnostics: `failed` = reason code, `pad` = items | stack left << 24).
@@ -910,6 +925,9 @@ impl GpuBackend {
     /// Device description.
     pub fn device(&self) -> String { self.eng.ctx.describe() }
 
+    /// Leak tests (`plugaleak`) the device's cache lookups have cast so far.
+    pub fn leak_tests(&self) -> u64 { self.leak_tests.load(std::sync::atomic::Ordering::Relaxed) }
+
     /// The device this backend runs on.
     pub fn context(&self) -> &GpuContext { &self.eng.ctx }
 
@@ -956,15 +974,16 @@ impl candela_render::amb_passes::PassTracer for GpuBackend {
         p.mode = Self::mode_word(mode);
         p.split = 1;
         p.pad[0] = 0;
-        let ins: Vec<RayIn> = rays.iter().map(|r| self.eng.ray_in(r, self.seed)).collect();
+        use rayon::prelude::*;
+        let ins: Vec<RayIn> = rays.par_iter().map(|r| self.eng.ray_in(r, self.seed)).collect();
         match self.eng.dispatch_q(mode != TraceMode::CastOnly, p, &ins, None, QUERIES_PER_RAY) {
             Ok((outs, mut qs)) => {
                 // queries arrive in the order threads appended them: put them in ray order
                 // (stable: one ray's queries keep their order), as the CPU twin notes them,
                 // so that record sites, and so the cache, do not depend on thread timing
-                qs.sort_by_key(|q| q.ray);
+                qs.par_sort_by_key(|q| q.ray);
                 self.to_traced(rays, mode, &outs, out);
-                qs.iter().filter(|q| !out[q.ray as usize].failed).map(|q| self.amb_query(q)).collect()
+                qs.par_iter().filter(|q| !out[q.ray as usize].failed).map(|q| self.amb_query(q)).collect()
             }
             Err(e) => {
                 eprintln!("candela: GPU error: {e}");
@@ -989,24 +1008,25 @@ impl candela_render::amb_passes::PassTracer for GpuBackend {
         p.mode = 3;
         p.split = 1;
         p.pad[0] = if defer { s.first().map(|r| r.level).unwrap_or(0) as u32 } else { u32::MAX };
-        let ins: Vec<RayIn> = s.iter().map(|r| RayIn {
+        use rayon::prelude::*;
+        let ins: Vec<RayIn> = s.par_iter().map(|r| RayIn {
             org: (r.org - c).as_vec3().to_array(), rmax: 0.0, dir: r.dir.as_vec3().to_array(), valid: 1,
             rng: Pcg32::for_ray(self.seed ^ SAMPLE_SALT, r.index).words(),
         }).collect();
         let f = |v: glam::DVec3| v.as_vec3().to_array();
-        let si: Vec<SampIn> = s.iter().map(|r| SampIn {
+        let si: Vec<SampIn> = s.par_iter().map(|r| SampIn {
             cext: f(r.cext), weight: r.weight as f32, rtype: r.rtype, crtype: r.crtype, rlvl: r.rlvl, level: r.level,
             skip: r.skip, skip_inst: r.skip_inst, pad: [0; 2],
         }).collect();
         match self.eng.dispatch_q(true, p, &ins, Some(&si), if defer { QUERIES_PER_RAY } else { 0 }) {
             Ok((outs, mut qs)) => {
-                qs.sort_by_key(|q| q.ray);
-                let so: Vec<SampleOut> = outs.iter().map(|o| SampleOut {
+                qs.par_sort_by_key(|q| q.ray);
+                let so: Vec<SampleOut> = outs.par_iter().map(|o| SampleOut {
                     value: glam::Vec3::from_array(o.value).as_dvec3(),
                     dist: if o.dist >= 1e9 { 1e10 } else { o.dist as f64 },
                     ok: o.failed == 0,
                 }).collect();
-                let q = qs.iter().filter(|q| so[q.ray as usize].ok).map(|q| self.amb_query(q)).collect();
+                let q = qs.par_iter().filter(|q| so[q.ray as usize].ok).map(|q| self.amb_query(q)).collect();
                 (so, q)
             }
             Err(e) => {
@@ -1036,14 +1056,17 @@ impl candela_render::amb_passes::PassTracer for GpuBackend {
         let f = |v: DVec3| v.as_vec3().to_array();
         let ins: Vec<LookIn> = idx.iter().map(|&k| {
             let q = &qs[k];
-            LookIn { pos: f(q.pos - c), weight: q.weight as f32, ron: f(q.ron), level, nrm: f(q.nrm), pad: 0 }
+            LookIn { pos: f(q.pos - c), weight: q.weight as f32, ron: f(q.ron), level, nrm: f(q.nrm), skip: q.skip, skip_inst: q.skip_inst, pad: [0; 3] }
         }).collect();
-        let res = self.eng.amb_lookup(&flat, rd.params.aa, rd.minarad, &ins);
+        let res = self.eng.amb_lookup(&self.params, &flat, rd.params.aa, rd.minarad, &ins);
         if std::env::var_os("CANDELA_GPU_TIMING").is_some() {
-            eprintln!("gpu lookup: {} queries, {} records: flatten {:.4} s, total {:.4} s", ins.len(), rd.ambcache.len(), t_flat, t0.elapsed().as_secs_f64());
+            eprintln!("gpu lookup: {} queries, {} records: flatten {:.4} s, total {:.4} s; {} leak tests so far", ins.len(), rd.ambcache.len(), t_flat, t0.elapsed().as_secs_f64(), self.leak_tests());
         }
         match res {
-            Ok(v) => Some(v.iter().map(|o| (o.host == 0).then(|| (glam::Vec3::from_array(o.acol).as_dvec3(), o.wsum as f64))).collect()),
+            Ok(v) => {
+                self.leak_tests.fetch_add(v.iter().map(|o| o.leaks as u64).sum(), std::sync::atomic::Ordering::Relaxed);
+                Some(v.iter().map(|o| (o.host == 0).then(|| (glam::Vec3::from_array(o.acol).as_dvec3(), o.wsum as f64))).collect())
+            }
             Err(e) => {
                 if !self.lookup_failed.swap(true, std::sync::atomic::Ordering::Relaxed) { eprintln!("candela: GPU cache lookups failed ({e}); looking up on the host"); }
                 None

@@ -50,10 +50,16 @@ pub struct KernelOpts {
     pub budget: Option<u32>,
     /// Include the traversal benchmark (`bench_main`, see [`crate::GpuIntersector::bench`]).
     pub bench: bool,
+    /// Append the irradiance cache lookup (amblook.wgsl, entry `amb_lookup_main`, its
+    /// buffers in bind group 1), which casts leak-test rays with the kernel's traversal.
+    pub amblook: bool,
 }
 
+/// The cache lookup, appended to a kernel by [`generate`] with [`KernelOpts::amblook`].
+pub const AMBLOOK: &str = include_str!("amblook.wgsl");
+
 impl Default for KernelOpts {
-    fn default() -> Self { KernelOpts { workgroup: 64, stack: 48, max_items: 1 << 22, render: true, budget: None, bench: false } }
+    fn default() -> Self { KernelOpts { workgroup: 64, stack: 48, max_items: 1 << 22, render: true, budget: None, bench: false, amblook: false } }
 }
 
 /// Keep or drop `//#if` blocks (they nest).
@@ -93,6 +99,8 @@ pub fn generate(pk: &Packed, o: &KernelOpts) -> String {
         pk.centre.x as f32, pk.centre.y as f32, pk.centre.z as f32);
     // the scene's pattern functions (candela_cal::wgsl), only with the render kernel
     let calpat = if f.calpat && o.render { pk.calpat.as_str() } else { "" };
-    preprocess(&template(), &on).replace("//{{CONSTS}}", &consts).replace("//{{CALPAT}}", calpat)
+    let mut src = preprocess(&template(), &on).replace("//{{CONSTS}}", &consts).replace("//{{CALPAT}}", calpat);
+    if o.amblook { src.push_str(AMBLOOK); }
+    src
 }
 

@@ -66,9 +66,16 @@ fn passes_cornell_box() {
 /// sensors; acceptance and values agree (f32 on the device, f64 on the host).
 #[test]
 fn gpu_lookups_match_host() {
+    // cornell_box: few records with corral flags; rt_mesh (the furniture of a diorama):
+    // many, so the device's leak tests are exercised
+    lookups_match_host("cornell_box", glam::DVec3::ZERO, 0);
+    lookups_match_host("rt_mesh", glam::DVec3::new(-0.2, 3.07, 2.78), 100);
+}
+
+fn lookups_match_host(case: &'static str, centre: glam::DVec3, min_leak_tests: u64) {
     use candela_render::amb_passes::PassTracer;
     if !gpu_ok() { eprintln!("skipped: no GPU adapter"); return; }
-    let Some(rd) = load("cornell_box", params(0.15, 32, 2, 64)) else { return };
+    let Some(rd) = load(case, params(0.15, 32, 2, 64)) else { return };
     // radiance rays fanned out from near the box's centre: the serial renderer fills the
     // cache with the first fan, the queries are the ambient evaluations of a second one
     let fan = |o: glam::DVec3, m: usize| -> Vec<PrimaryRay> {
@@ -80,11 +87,11 @@ fn gpu_lookups_match_host() {
         }}
         v
     };
-    let first = fan(glam::DVec3::new(0.0, 0.0, 0.0), 24);
+    let first = fan(centre, 24);
     let mut o1 = vec![Traced::default(); first.len()];
     CpuBackend::new(&rd).trace_batch(&first, TraceMode::Value, &mut o1);
     assert!(rd.ambcache.len() > 50, "cache has {} records", rd.ambcache.len());
-    let prim = fan(glam::DVec3::new(0.01, 0.02, 0.03), 40);
+    let prim = fan(centre + glam::DVec3::new(0.01, 0.02, 0.03), 40);
     let twin = CpuPassTracer::new(&rd);
     let mut out = vec![Traced::default(); prim.len()];
     let qs = twin.defer(&prim, TraceMode::Value, &mut out);
@@ -108,10 +115,12 @@ fn gpu_lookups_match_host() {
             let rel = (hv - dv).abs().max_element() / hv.max_element().max(1e-9);
             if rel > 1e-3 { val_diff += 1; }
         }
-        eprintln!("level {level}: {} queries, {host} left to the host, {covered} covered, {cover_diff} differ in coverage, {val_diff} in value > 1e-3", qs.len());
-        assert!(host * 2 < qs.len(), "level {level}: {host} of {} left to the host", qs.len());
-        assert!(covered * 4 > n, "level {level}: only {covered} of {n} covered: the test checks little");
-        assert!(cover_diff * 100 <= n, "level {level}: coverage differs for {cover_diff} of {n}");
-        assert!(val_diff * 100 <= covered, "level {level}: values differ for {val_diff} of {covered}");
+        eprintln!("{case} level {level}: {} queries, {host} left to the host, {covered} covered, {cover_diff} differ in coverage, {val_diff} in value > 1e-3; {} leak tests so far", qs.len(), g.leak_tests());
+        // leak tests run on the device: only an octree deeper than the walk's stack is left
+        assert!(host * 1000 <= qs.len(), "{case} level {level}: {host} of {} left to the host", qs.len());
+        assert!(covered * 4 > n, "{case} level {level}: only {covered} of {n} covered: the test checks little");
+        assert!(cover_diff * 100 <= n, "{case} level {level}: coverage differs for {cover_diff} of {n}");
+        assert!(val_diff * 100 <= covered, "{case} level {level}: values differ for {val_diff} of {covered}");
     }
+    assert!(g.leak_tests() >= min_leak_tests, "{case}: only {} leak tests: the test checks little of plugaleak", g.leak_tests());
 }
