@@ -193,6 +193,9 @@ fn timed<R>(acc: &AtomicU64, f: impl FnOnce() -> R) -> R {
     r
 }
 
+/// Uncovered queries few enough to become sites all at once (see `resolve`).
+const TAIL_SITES: usize = 16;
+
 const SITE_SALT: u64 = 0xA5B1_0C0D_E5EE_D001;
 
 /// A record being built: its hemisphere, settings, random stream and the
@@ -282,8 +285,10 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
             if left.is_empty() { break; }
             // at the finest cell, passes go on until every query is covered
             // (a record covers at least minarad·aa around itself); the last
-            // resort, after many passes, makes every query left a site
-            let last = pass >= 24;
+            // resort, after many passes, makes every query left a site, as does a
+            // tail of a few queries (another round trip for them costs more on a
+            // GPU than the records they might share)
+            let last = pass >= 24 || left.len() <= TAIL_SITES;
             let sites: Vec<usize> = if last { left.clone() } else { spaced_sites(qs, &left, cell) };
             let vals = self.build(qs, &sites, level);
             for (&k, v) in sites.iter().zip(vals) { amb[k] = v; }
