@@ -231,7 +231,14 @@ fn radcheck(shared: &Path, rad: Option<&Path>, case: &str, set: &str, kind: &str
 
 /// [`radcheck`] with candela's backend option `backend` (`-g-` CPU, `-g+` GPU).
 fn radcheck_with(shared: &Path, rad: Option<&Path>, case: &str, set: &str, kind: &str, limit: Duration, backend: &str) -> Check {
+    radcheck_env(shared, rad, case, set, kind, limit, backend, &[])
+}
+
+/// [`radcheck_with`] with environment variables for candela (e.g. `CANDELA_AMB=passes`).
+#[allow(clippy::too_many_arguments)]
+fn radcheck_env(shared: &Path, rad: Option<&Path>, case: &str, set: &str, kind: &str, limit: Duration, backend: &str, env: &[(&str, &str)]) -> Check {
     let mut cmd = Command::new("python3");
+    cmd.envs(env.iter().copied());
     cmd.arg(shared.join("tools/radcheck.py"))
         .arg("rtrace")
         .arg(shared.join("corpus").join(case))
@@ -482,10 +489,45 @@ fn corpus_hit_distances() {
     assert!(frac >= 0.999, "only {agreeing} of {total} hit distances agree with Radiance");
 }
 
+/// Issue 7's fidelity gate for the GPU's cache algorithm, run through its CPU twin
+/// (`CANDELA_AMB=passes -g-`: the irradiance cache built in passes, level-0 queries in
+/// doubling groups, the GPU's order and rules with the CPU tracing): radcheck's accurate
+/// set (Radiance's own cache settings) against Radiance's cached references. CI runs
+/// cornell_box, where resolving all sensors at once failed (Radiance's serial order puts
+/// its cached answers +0.5% above the converged one) and rt_mesh; `CANDELA_FULL_PASSES=1`
+/// every case. Two retries, as for the serial cache.
+#[test]
+fn corpus_rtrace_cache_in_passes() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let shared = shared_dir();
+    let rad = radiance_dir();
+    let limit = Duration::from_secs(std::env::var("CANDELA_CORPUS_TIMEOUT").ok().and_then(|s| s.parse().ok()).unwrap_or(1800));
+    let mut cases = vec!["cornell_box", "rt_mesh"];
+    if flag("CANDELA_FULL_PASSES") {
+        cases = vec!["cornell_box", "tutorial_room", "room_jugs", "manhattan", "rt_mesh", "rt_inst", "rt_trans", "rt_mirror", "office_classic", "house_pool"];
+    }
+    let mut problems = Vec::new();
+    say("\ncorpus rtrace, accurate set, cache in passes (CPU twin of the GPU's):\n");
+    for case in cases {
+        let run = || radcheck_env(&shared, rad.as_deref(), case, "accurate", "irr", limit, "-g-", &[("CANDELA_AMB", "passes")]);
+        let mut c = run();
+        let mut tries = 0;
+        while !c.pass && !c.could_not_run && tries < 2 {
+            say(&format!("{case} accurate irr (passes): failed (bias {} scatter {}), retrying\n", c.bias, c.scatter));
+            c = run();
+            tries += 1;
+        }
+        say(&format!("{case:<15} accurate irr  {:>8} {:>16} {:>16} {:<6} {:>8.1}  {}\n", c.bias, c.scatter, c.limit, if c.pass { "PASS" } else { "FAIL" }, c.wall, c.note));
+        if !c.pass { problems.push(format!("{case} accurate irr (passes): {}", if c.note.is_empty() { format!("bias {} scatter {}", c.bias, c.scatter) } else { c.note.clone() })); }
+    }
+    assert!(problems.is_empty(), "cache in passes: {}", problems.join("; "));
+}
+
 /// The corpus gate on the GPU backend (`--opts=-g+`; lavapipe in CI): the same radcheck
 /// verdict against Radiance's references. CI runs rt_mirror's radiance rays (antimatter,
 /// mirrors with virtual sources, glass: one kernel compile of a few minutes on lavapipe);
-/// `CANDELA_FULL_GPU=1` runs the mc sets of every case the GPU renders. Two retries, as
+/// `CANDELA_FULL_GPU_CORPUS=1` runs the mc sets of every case the GPU renders (hours on
+/// lavapipe; CI's `CANDELA_FULL_GPU=1` is for the GPU crate's own tests of every case). Two retries, as
 /// for the CPU. Without any Vulkan adapter the test says so and checks nothing.
 #[test]
 fn corpus_rtrace_gpu() {
@@ -494,7 +536,7 @@ fn corpus_rtrace_gpu() {
     let rad = radiance_dir();
     let limit = Duration::from_secs(std::env::var("CANDELA_CORPUS_TIMEOUT").ok().and_then(|s| s.parse().ok()).unwrap_or(1800));
     let mut runs: Vec<(&str, &str, &str)> = vec![("rt_mirror", "mc", "rad")];
-    if flag("CANDELA_FULL_GPU") {
+    if flag("CANDELA_FULL_GPU_CORPUS") {
         runs = Vec::new();
         for case in ["cornell_box", "tutorial_room", "room_jugs", "manhattan", "rt_mesh", "rt_inst", "rt_trans", "rt_mirror", "office_classic"] {
             runs.push((case, "mc", "irr"));

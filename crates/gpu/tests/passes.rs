@@ -67,9 +67,9 @@ fn passes_cornell_box() {
 #[test]
 fn gpu_lookups_match_host() {
     // cornell_box: few records with corral flags; rt_mesh (the furniture of a diorama):
-    // many, so the device's leak tests are exercised
+    // many, so the device's leak tests are exercised (48-136 of them, as threads fill the cache)
     lookups_match_host("cornell_box", glam::DVec3::ZERO, 0);
-    lookups_match_host("rt_mesh", glam::DVec3::new(-0.2, 3.07, 2.78), 100);
+    lookups_match_host("rt_mesh", glam::DVec3::new(-0.2, 3.07, 2.78), 30);
 }
 
 fn lookups_match_host(case: &'static str, centre: glam::DVec3, min_leak_tests: u64) {

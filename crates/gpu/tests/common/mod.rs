@@ -95,15 +95,16 @@ pub fn gpu_ok() -> bool {
     }
 }
 
-/// `CANDELA_FULL_GPU=1`: also run the expensive GPU cases (kernel compiles of
-/// 1 to 12 minutes each on lavapipe). Without it they print why they did not run.
+/// `CANDELA_FULL_GPU=1` (set by `.ci/run`): also run the expensive GPU cases, every
+/// corpus scene (the whole crate takes ~15 min on lavapipe with Mesa's shader cache
+/// empty). Without it they print why they did not run.
 pub fn full() -> bool { std::env::var("CANDELA_FULL_GPU").is_ok_and(|v| v == "1") }
 
 /// True if `test` may run; otherwise prints the "not run in CI" line.
 pub fn gate(test: &str, expensive: bool) -> bool {
     if !expensive || full() { return true; }
-    eprintln!("{test}: not run in CI: set CANDELA_FULL_GPU=1 (expensive lavapipe kernel compile)");
-    println!("{test}: not run in CI: set CANDELA_FULL_GPU=1");
+    eprintln!("{test}: not run: set CANDELA_FULL_GPU=1 (expensive lavapipe kernel compile; CI sets it)");
+    println!("{test}: not run: set CANDELA_FULL_GPU=1");
     false
 }
 
