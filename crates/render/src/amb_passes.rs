@@ -172,6 +172,8 @@ pub struct PassBackend<'a, T: PassTracer> {
     primary_done: AtomicU64,
     /// `CANDELA_AMB_GROUP`: `all` (one group per batch), a number (fixed size), else doubling.
     group: GroupRule,
+    /// [`TAIL_SITES`], or `CANDELA_AMB_TAIL` (diagnostics).
+    tail_sites: usize,
 }
 
 /// How the level-0 queries of a batch are split into groups resolved one after another.
@@ -217,6 +219,7 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
         PassBackend { rd, tracer, counter: AtomicU64::new(1 << 40), records: AtomicU64::new(0), sample_rays: AtomicU64::new(0), rounds: Default::default(), nanos: Default::default(), queries: AtomicU64::new(0), lookups: AtomicU64::new(0), host_lookups: AtomicU64::new(0),
             verbose: std::env::var("CANDELA_AMB_STATS").ok().map(|v| v.parse().unwrap_or(1)).unwrap_or(0),
             primary_done: AtomicU64::new(0),
+            tail_sites: std::env::var("CANDELA_AMB_TAIL").ok().and_then(|v| v.parse().ok()).unwrap_or(TAIL_SITES),
             group: match std::env::var("CANDELA_AMB_GROUP").as_deref() {
                 Ok("all") => GroupRule::All,
                 Ok(v) => v.parse::<usize>().map(|n| GroupRule::Fixed(n.max(1))).unwrap_or(GroupRule::Doubling),
@@ -288,7 +291,7 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
             // resort, after many passes, makes every query left a site, as does a
             // tail of a few queries (another round trip for them costs more on a
             // GPU than the records they might share)
-            let last = pass >= 24 || left.len() <= TAIL_SITES;
+            let last = pass >= 24 || left.len() <= self.tail_sites;
             let sites: Vec<usize> = if last { left.clone() } else { spaced_sites(qs, &left, cell) };
             let vals = self.build(qs, &sites, level);
             for (&k, v) in sites.iter().zip(vals) { amb[k] = v; }

@@ -174,6 +174,8 @@ pub struct McStats {
     pub failed: usize,
     /// Sum over the sensors of the GPU's variance over the repeats, over the CPU's.
     pub var_ratio: f64,
+    /// Standard error of `mean_gpu - mean_cpu` (from the per-sensor variances).
+    pub mean_se: f64,
 }
 
 /// Each sensor traced `reps` times by each backend, every repeat with its own random
@@ -209,22 +211,28 @@ pub fn mc_compare_mode(gpu: &dyn Backend, cpu: &dyn Backend, sens: &[(DVec3, DVe
         mg += m(&a); mc += m(&b);
     }
     McStats { n, reps, mean_gpu: mg / n as f64, mean_cpu: mc / n as f64, zbar: zsum / n as f64, zmax, bad,
-        failed: g.iter().filter(|t| t.failed).count(), var_ratio: vg / vc.max(1e-300) }
+        failed: g.iter().filter(|t| t.failed).count(), var_ratio: vg / vc.max(1e-300),
+        mean_se: ((vg + vc) / reps as f64).sqrt() / n as f64 }
 }
 
 impl McStats {
     /// Print the figures and assert: no GPU ray failed; bias: `|mean z| * sqrt(N) < 4`
-    /// and the overall means within 2%; scatter: at most 5% + 1 of the sensors with |z| > 4.
+    /// and the overall means within 2% or, in a scene noisier than that at this sample
+    /// count (room_jugs), within 4 standard errors of their difference; scatter: at most
+    /// 5% + 1 of the sensors with |z| > 4.
     /// `fails`: the GPU backend's failure summary, for the messages.
     pub fn check(&self, what: &str, fails: &str) {
         let n = self.n;
         let rel = (self.mean_gpu - self.mean_cpu) / self.mean_cpu;
         let zbar = self.zbar;
         eprintln!("{what}: {n} sensors x {}: mean lux GPU {:.3} CPU {:.3} ({:+.2}%), mean z {zbar:.3} (x sqrt(N) = {:.2}), \
-            max |z| {:.2} at sensor {}, |z|>4: {}, variance GPU/CPU {:.2}, failed {} ({fails})",
-            self.reps, self.mean_gpu, self.mean_cpu, 100.0 * rel, zbar * (n as f64).sqrt(), self.zmax.0, self.zmax.1, self.bad, self.var_ratio, self.failed);
+            max |z| {:.2} at sensor {}, |z|>4: {}, variance GPU/CPU {:.2}, failed {} ({fails}); mean difference {:.2} standard errors",
+            self.reps, self.mean_gpu, self.mean_cpu, 100.0 * rel, zbar * (n as f64).sqrt(), self.zmax.0, self.zmax.1, self.bad, self.var_ratio, self.failed,
+            (self.mean_gpu - self.mean_cpu) / self.mean_se.max(1e-300));
         assert_eq!(self.failed, 0, "{what}: {} GPU rays failed ({fails})", self.failed);
-        assert!(rel.abs() < 0.02, "{what}: mean differs by {:.2}%", 100.0 * rel);
+        let dm = self.mean_gpu - self.mean_cpu;
+        assert!(rel.abs() < 0.02 || dm.abs() < 4.0 * self.mean_se,
+            "{what}: mean differs by {:.2}% ({:.1} standard errors)", 100.0 * rel, dm / self.mean_se.max(1e-300));
         assert!(zbar.abs() * (n as f64).sqrt() < 4.0, "{what}: bias: mean z {zbar:.3} over {n} sensors");
         assert!(self.bad as f64 <= 0.05 * n as f64 + 1.0, "{what}: {} sensors off by more than 4 sigma", self.bad);
     }
