@@ -45,11 +45,23 @@ fn passes_cornell_box() {
         let g = GpuBackend::new(&rd3, AdapterPolicy::AllowSoftware).unwrap_or_else(|e| panic!("GPU backend refused: {e}"));
         let gp = PassBackend::new(&rd3, g);
         let gpu_passes = run(&gp, &rays);
+        // the same with the lookups (and their leak tests) on the device, as on hardware
+        let rd4 = load("cornell_box", params(aa, ar, ab, 64)).expect("scene");
+        let mut g4 = GpuBackend::new(&rd4, AdapterPolicy::AllowSoftware).unwrap_or_else(|e| panic!("GPU backend refused: {e}"));
+        g4.gpu_lookup = true;
+        let gpl = PassBackend::new(&rd4, g4);
+        let gpu_lookups = run(&gpl, &rays);
         let refmc = run(&CpuBackend::new(&mc), &rays);
-        eprintln!("{name}: mean lux serial {:.1}, CPU passes {:.1} ({} records), GPU passes {:.1} ({} records, {} sample rays), MC {:.1}",
-            mean(&serial), mean(&cpu_passes), twin.records.load(std::sync::atomic::Ordering::Relaxed),
-            mean(&gpu_passes), gp.records.load(std::sync::atomic::Ordering::Relaxed), gp.sample_rays.load(std::sync::atomic::Ordering::Relaxed), mean(&refmc));
-        for (what, v) in [("CPU passes", &cpu_passes), ("GPU passes", &gpu_passes)] {
+        let recs = |b: &std::sync::atomic::AtomicU64| b.load(std::sync::atomic::Ordering::Relaxed);
+        eprintln!("{name}: mean lux serial {:.1}, CPU passes {:.1} ({} records), GPU passes {:.1} ({} records, {} sample rays), \
+            GPU passes with device lookups {:.1} ({} records, {} left to the host), MC {:.1}",
+            mean(&serial), mean(&cpu_passes), recs(&twin.records),
+            mean(&gpu_passes), recs(&gp.records), recs(&gp.sample_rays),
+            mean(&gpu_lookups), recs(&gpl.records), recs(&gpl.host_lookups), mean(&refmc));
+        // device lookups decide coverage as the host does: the same number of records
+        let (a, b) = (recs(&gp.records) as f64, recs(&gpl.records) as f64);
+        assert!((a - b).abs() <= 0.03 * a + 5.0, "{name}: {b} records with device lookups, {a} with host lookups");
+        for (what, v) in [("CPU passes", &cpu_passes), ("GPU passes", &gpu_passes), ("GPU passes, device lookups", &gpu_lookups)] {
             let rel = mean(v) / mean(&serial) - 1.0;
             assert!(rel.abs() < 0.03, "{name}: {what} mean differs from the serial cache by {:.2}%", 100.0 * rel);
             for (i, (&a, &m)) in v.iter().zip(&refmc).enumerate() {
@@ -72,10 +84,22 @@ fn gpu_lookups_match_host() {
     lookups_match_host("rt_mesh", glam::DVec3::new(-0.2, 3.07, 2.78), 30);
 }
 
+/// The same at honeybee-medium's cache settings (`-aa .2 -ar 64`, three levels) on rt_mesh,
+/// where the device's leak tests meet many corral flags (a diagnostic: slow on lavapipe).
+#[test]
+#[ignore = "diagnostic, minutes on lavapipe: cargo test --release -p candela-gpu --test passes -- --ignored"]
+fn gpu_lookups_match_host_honeybee() {
+    lookups_match_host_with("rt_mesh", glam::DVec3::new(-0.2, 3.07, 2.78), 30, params(0.2, 64, 3, 128), &[0, 1, 2]);
+}
+
 fn lookups_match_host(case: &'static str, centre: glam::DVec3, min_leak_tests: u64) {
+    lookups_match_host_with(case, centre, min_leak_tests, params(0.15, 32, 2, 64), &[0, 1]);
+}
+
+fn lookups_match_host_with(case: &'static str, centre: glam::DVec3, min_leak_tests: u64, p: RenderParams, levels: &[i32]) {
     use candela_render::amb_passes::PassTracer;
     if !gpu_ok() { eprintln!("skipped: no GPU adapter"); return; }
-    let Some(rd) = load(case, params(0.15, 32, 2, 64)) else { return };
+    let Some(rd) = load(case, p) else { return };
     // radiance rays fanned out from near the box's centre: the serial renderer fills the
     // cache with the first fan, the queries are the ambient evaluations of a second one
     let fan = |o: glam::DVec3, m: usize| -> Vec<PrimaryRay> {
@@ -99,7 +123,7 @@ fn lookups_match_host(case: &'static str, centre: glam::DVec3, min_leak_tests: u
     let mut g = GpuBackend::new(&rd, AdapterPolicy::AllowSoftware).unwrap_or_else(|e| panic!("GPU backend refused: {e}"));
     g.gpu_lookup = true;
     let idx: Vec<usize> = (0..qs.len()).collect();
-    for level in [0, 1] {
+    for &level in levels {
         let dev = g.lookup(&rd, &qs, &idx, level).expect("device lookups");
         let mut t = candela_render::trace::Tls::new(rd.sources.list.len());
         let (mut n, mut host, mut cover_diff, mut val_diff, mut covered) = (0, 0, 0, 0, 0);
