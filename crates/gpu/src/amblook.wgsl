@@ -7,8 +7,11 @@
 // list, the early return when the children's weight is enough, the level and
 // weight order of each list, the normal, position and Hessian-radius tests,
 // gradient extrapolation (`extambient`). A record with corral flags in the
-// query's direction needs a leak test (a ray cast, `plugaleak`): the thread
-// then stops and flags the query for the al_host, which looks it up itself.
+// query's direction gets the CPU's leak test (`plugaleak`, a ray cast through
+// transparent surfaces with the kernel's `world_intersect`): this file is
+// appended to the cast-only kernel (shader.rs, `KernelOpts::amblook`), its own
+// buffers in bind group 1. Only an octree deeper than DEPTH leaves a query to
+// the host (flag `host`), which then looks it up itself.
 
 struct LookParams {
     n: u32,
@@ -27,8 +30,8 @@ struct LookIn {
 }
 
 struct LookOut {
-    al_acol: vec3f, wsum: f32,
-    host: u32, p0: u32, p1: u32, p2: u32,
+    acol: vec3f, wsum: f32,
+    host: u32, leaks: u32, p1: u32, p2: u32,
 }
 
 @group(1) @binding(0) var<uniform> LP: LookParams;
@@ -56,7 +59,7 @@ var<private> f_w: array<f32, DEPTH>;
 
 var<private> al_acol: vec3f;
 var<private> al_host: bool;
-var<private> al_leaks: u32;   // leak tests cast (diagnostics, LookOut.p0)
+var<private> al_leaks: u32;   // leak tests cast (diagnostics, LookOut.leaks)
 
 /// `plugaleak` (ambient.rs) for a record at `apos` with normal `andir` whose corral flag
 /// covers the query's direction: does an opaque surface lie between the query and the
@@ -208,9 +211,9 @@ fn amb_lookup_main(@builtin(global_invocation_id) gid: vec3u, @builtin(num_workg
             f_w[sp - 1u] += w;
         }
     }
-    out.al_acol = al_acol;
+    out.acol = al_acol;
     out.wsum = wsum;
     out.host = select(0u, 1u, al_host);
-    out.p0 = al_leaks;
+    out.leaks = al_leaks;
     LOUT[i] = out;
 }

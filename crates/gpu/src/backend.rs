@@ -151,7 +151,7 @@ struct Engine {
     /// The traversal benchmark kernel (`bench_main`), compiled on first use.
     bench: std::sync::OnceLock<wgpu::ComputePipeline>,
     /// The irradiance cache lookup kernel (amblook.wgsl), built when first used.
-    amblook: std::sync::OnceLock<Result<(wgpu::ComputePipeline, wgpu::BindGroupLayout), GpuError>>,
+    amblook: std::sync::OnceLock<Result<AmbLook, GpuError>>,
     workgroup: u32,
     batch: usize,
     /// Per-thread ray-tree stack storage (render kernel).
@@ -167,6 +167,16 @@ struct Engine {
     last_passes: std::sync::atomic::AtomicU32,
     /// Serialises dispatches (the Backend trait is `Sync`).
     lock: Mutex<()>,
+    /// `CANDELA_GPU_TIMING`: dispatch and lookup timings on stderr (diagnostics).
+    timing: bool,
+}
+
+/// The cache lookup kernel ([`Engine::amb_lookup`]): pipeline, its bind group 1 layout, and
+/// the per-ray buffers of bind group 0, which the lookup does not use but the layout needs.
+struct AmbLook {
+    pipe: wgpu::ComputePipeline,
+    layout: wgpu::BindGroupLayout,
+    unused: [wgpu::Buffer; 4],
 }
 
 fn storage(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
@@ -237,7 +247,7 @@ impl Engine {
         let pending_rb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pending_rb"), size: 16, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
         let budget = opts.budget.or_else(|| std::env::var("CANDELA_GPU_BUDGET").ok().and_then(|v| v.parse().ok())).unwrap_or(if !crate::device::is_software(&ctx.info) { u32::MAX } else if (pk.feat.calpat || pk.feat.virt) && opts.render { SOFTWARE_BUDGET_CALPAT } else { SOFTWARE_BUDGET });
         Ok(Engine { ctx, pk, nodes, data, layout, cast, render, opts, pipeline_layout: pl, bench: Default::default(), amblook: Default::default(), workgroup: opts.workgroup, batch, stack, tstate, pending, pending_rb, budget,
-            last_passes: Default::default(), lock: Mutex::new(()) })
+            last_passes: Default::default(), lock: Mutex::new(()), timing: std::env::var_os("CANDELA_GPU_TIMING").is_some() })
     }
 
     /// Run `entry` over `rays`, in batches.
@@ -263,7 +273,7 @@ impl Engine {
         let qbuf = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("queries"), size: (qcap_most * std::mem::size_of::<Query>()) as u64, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
         let rb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("rays"), size: (most * std::mem::size_of::<RayIn>()) as u64, usage: storage, mapped_at_creation: false });
         let ob = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("out"), size: (most * std::mem::size_of::<RayOut>()) as u64, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC, mapped_at_creation: false });
-        let timing = std::env::var_os("CANDELA_GPU_TIMING").is_some();
+        let timing = self.timing;
         let t_start = std::time::Instant::now();
         let (mut t_kernel, mut t_back) = (0.0f64, 0.0f64);
         for (ci, chunk) in rays.chunks(bsz).enumerate() {
@@ -381,9 +391,11 @@ impl Engine {
                 label: Some("amb_lookup_main"), layout: Some(&pl), module: &module, entry_point: Some("amb_lookup_main"),
                 compilation_options: Default::default(), cache: None,
             });
-            match pollster::block_on(scope.pop()) { Some(e) => Err(GpuError::Shader(e.to_string())), None => Ok((pipe, layout)) }
+            let unused = ["look rays", "look out", "look queries", "look samples"].map(|label| dev.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label), size: 4096, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false }));
+            match pollster::block_on(scope.pop()) { Some(e) => Err(GpuError::Shader(e.to_string())), None => Ok(AmbLook { pipe, layout, unused }) }
         });
-        let (pipe, layout) = built.as_ref().map_err(|e| e.clone())?;
+        let AmbLook { pipe, layout, unused } = built.as_ref().map_err(|e| e.clone())?;
         let _g = self.lock.lock().map_err(|_| GpuError::Runtime("lock poisoned".into()))?;
         let init = |label, bytes: &[u8], usage| dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: bytes, usage });
         let st = wgpu::BufferUsages::STORAGE;
@@ -394,9 +406,7 @@ impl Engine {
         // group 0: the kernel's own (its params for the traversal's epsilon, the scene
         // buffers; the per-ray buffers are not used by the lookup)
         let pub_ = init("look kernel params", bytemuck::bytes_of(params), wgpu::BufferUsages::UNIFORM);
-        let dummy = |label| dev.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: 4096, usage: st | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
-        let (d_r, d_o, d_q, d_s) = (dummy("look rays"), dummy("look out"), dummy("look queries"), dummy("look samples"));
-        let bg0 = self.bind_main("amblook kernel", &pub_, &d_r, &d_o, &d_q, &d_s);
+        let bg0 = self.bind_main("amblook kernel", &pub_, &unused[0], &unused[1], &unused[2], &unused[3]);
         let nb = init("amb nodes", bytemuck::cast_slice(nodes), st);
         let kb = init("amb keys", bytemuck::cast_slice(keys), st);
         let rb = init("amb records", bytemuck::cast_slice(recs), st);
@@ -1059,7 +1069,7 @@ impl candela_render::amb_passes::PassTracer for GpuBackend {
             LookIn { pos: f(q.pos - c), weight: q.weight as f32, ron: f(q.ron), level, nrm: f(q.nrm), skip: q.skip, skip_inst: q.skip_inst, pad: [0; 3] }
         }).collect();
         let res = self.eng.amb_lookup(&self.params, &flat, rd.params.aa, rd.minarad, &ins);
-        if std::env::var_os("CANDELA_GPU_TIMING").is_some() {
+        if self.eng.timing {
             eprintln!("gpu lookup: {} queries, {} records: flatten {:.4} s, total {:.4} s; {} leak tests so far", ins.len(), rd.ambcache.len(), t_flat, t0.elapsed().as_secs_f64(), self.leak_tests());
         }
         match res {

@@ -164,7 +164,7 @@ pub struct PassBackend<'a, T: PassTracer> {
     /// Queries, and lookups made (a query is looked up once per pass until covered).
     pub queries: AtomicU64,
     pub lookups: AtomicU64,
-    /// Lookups the device left to the host (leak tests).
+    /// Lookups the device left to the host (an octree deeper than its walk's stack).
     pub host_lookups: AtomicU64,
     /// `CANDELA_AMB_STATS`: 0 quiet, 1 totals when dropped, 2 also a line per sample batch.
     verbose: u32,
@@ -236,10 +236,10 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
         self.lookups.fetch_add(idx.len() as u64, Ordering::Relaxed);
         let t0 = std::time::Instant::now();
         let host0 = self.host_lookups.load(Ordering::Relaxed);
-        let r = timed(&self.nanos[0], || {
+        timed(&self.nanos[0], || {
             let dev = if rd.ambcache.is_empty() { None } else { timed(&self.nanos[5], || self.tracer.lookup(rd, qs, idx, level)) };
             let t_dev = t0.elapsed().as_secs_f64();
-            let r = idx.par_iter().enumerate().map_init(|| Tls::new(ns), |t, (n, &k)| {
+            let found: Vec<Option<Color>> = idx.par_iter().enumerate().map_init(|| Tls::new(ns), |t, (n, &k)| {
                 let (acol, w) = match dev.as_ref().and_then(|d| d[n]) {
                     Some(v) => v,
                     None => {
@@ -249,15 +249,13 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
                     }
                 };
                 (w > FTINY).then(|| acol / w)
-            }).collect::<Vec<_>>()
-            ;
+            }).collect();
             if self.verbose >= 2 {
                 eprintln!("amb lookup: level {level}, {} queries, {} records, device {:.4} s, {} left to the host, total {:.4} s",
                     idx.len(), rd.ambcache.len(), t_dev, self.host_lookups.load(Ordering::Relaxed) - host0, t0.elapsed().as_secs_f64());
             }
-            r
-        });
-        r
+            found
+        })
     }
 
     /// Size of the next group of level-0 queries after `done` of them.
