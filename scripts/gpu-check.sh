@@ -102,11 +102,15 @@ on seq && CANDELA=$ROOT/.gpu/bin/candela BACKENDS="-g+ -g-" OUTD=/tmp/seq timeou
 RCT="$OUTD/radcheck.txt"; : > "$RCT"
 if on radcheck && [ -f .gpu/radcheck.py ] && [ $HAVE_RAD = 1 ]; then
   for c in ${RADCHECK_CASES:-$CASES}; do
-    for sk in "mc irr" "mc rad" "accurate irr"; do
-      set -- $sk
+    # RADCHECK_SETS: set:kind pairs and/or "rpict" (e.g. RADCHECK_SETS="accurate:irr rpict")
+    for sk in ${RADCHECK_SETS:-mc:irr mc:rad accurate:irr rpict}; do
+      if [ "$sk" = rpict ]; then
+        timeout "${RADCHECK_TIMEOUT:-150}" python3 .gpu/radcheck.py rpict "$CANDELA_CORPUS/$c" --bin "$ROOT/.gpu/bin/candela rpict" --opts=-g+ 2>>"$OUTD/radcheck.err" | tee -a "$RCT" || echo "$c rpict: no result" | tee -a "$RCT"
+        continue
+      fi
+      set -- ${sk/:/ }
       timeout "${RADCHECK_TIMEOUT:-150}" python3 .gpu/radcheck.py rtrace "$CANDELA_CORPUS/$c" --bin "$ROOT/.gpu/bin/candela rtrace" --set $1 --kind $2 --opts=-g+ 2>>"$OUTD/radcheck.err" | tee -a "$RCT" || echo "$c $1 $2: no result (exit $?)" | tee -a "$RCT"
     done
-    timeout "${RADCHECK_TIMEOUT:-150}" python3 .gpu/radcheck.py rpict "$CANDELA_CORPUS/$c" --bin "$ROOT/.gpu/bin/candela rpict" --opts=-g+ 2>>"$OUTD/radcheck.err" | tee -a "$RCT" || echo "$c rpict: no result" | tee -a "$RCT"
   done
 fi
 # issue 6's rpict goal (scripts/hb512.sh): rt_mesh, honeybee-medium, HB_SIZE pixels square, GPU

@@ -127,19 +127,19 @@ impl World {
 
     /// Nearest hit along a ray (unit `dir`) closer than `tmax`.
     pub fn intersect(&self, org: DVec3, dir: DVec3, tmax: f64) -> Option<Hit> {
-        let mut best = Best { t: tmax, hit: None };
+        let mut hit = None;
+        let mut best = Best { t: tmax, hit: &mut hit };
         self.intersect_geom(0, org, dir, None, NONE, &mut best);
-        best.hit
+        hit
     }
 
     /// Like [`World::intersect`], writing the hit into `out` (avoids copying a
     /// large `Hit` around); returns true on a hit.
     pub fn intersect_into(&self, org: DVec3, dir: DVec3, tmax: f64, out: &mut Option<Hit>) -> bool {
         *out = None;
-        let mut best = Best { t: tmax, hit: out.take() };
+        let mut best = Best { t: tmax, hit: out };
         self.intersect_geom(0, org, dir, None, NONE, &mut best);
-        *out = best.hit;
-        out.is_some()
+        best.hit.is_some()
     }
 
     fn rank(&self, modifier: u32) -> u8 {
@@ -152,7 +152,7 @@ impl World {
     /// Should a new hit at `t` replace the current best (Radiance's `rayreject`, inverted)?
     fn better(&self, best: &Best, t: f64, rod: f64, modifier: u32) -> bool {
         if t <= FTINY || t > best.t + FTINY { return false; }
-        let Some(h) = &best.hit else { return true };
+        let Some(h) = &*best.hit else { return true };
         if t < best.t - FTINY { return true; }
         let (rn, ro) = (self.rank(modifier), self.rank(h.modifier));
         if rn != ro { return rn > ro; }
@@ -167,12 +167,10 @@ impl World {
         let g = &self.geoms[gi as usize];
         if g.bvh.prims.is_empty() { return; }
         let inv = DVec3::new(1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z);
-        let mut stack = [(0u32, 0.0f64); 64];
-        let mut sp = 0;
-        if let Some(t0) = ray_box(&g.bvh.nodes[0], org, inv, best.t + FTINY) { stack[0] = (0, t0); sp = 1; }
-        while sp > 0 {
-            sp -= 1;
-            let (ni, tnear) = stack[sp];
+        // traversal stack, left uninitialised: zeroing 1 KiB per call was a tenth of its time
+        let mut stack = NodeStack::new();
+        if let Some(t0) = ray_box(&g.bvh.nodes[0], org, inv, best.t + FTINY) { stack.push((0, t0)); }
+        while let Some((ni, tnear)) = stack.pop() {
             if tnear > best.t + FTINY { continue; }
             let node = &g.bvh.nodes[ni as usize];
             if node.count == 0 {
@@ -182,12 +180,10 @@ impl World {
                 let dr = ray_box(&g.bvh.nodes[r as usize], org, inv, best.t + FTINY);
                 match (dl, dr) {
                     (Some(a), Some(b)) => {
-                        if sp + 2 > stack.len() { continue; }
-                        if a <= b { stack[sp] = (r, b); stack[sp + 1] = (l, a); } else { stack[sp] = (l, a); stack[sp + 1] = (r, b); }
-                        sp += 2;
+                        if a <= b { stack.push((r, b)); stack.push((l, a)); } else { stack.push((l, a)); stack.push((r, b)); }
                     }
-                    (Some(a), None) => { if sp < stack.len() { stack[sp] = (l, a); sp += 1; } }
-                    (None, Some(b)) => { if sp < stack.len() { stack[sp] = (r, b); sp += 1; } }
+                    (Some(a), None) => stack.push((l, a)),
+                    (None, Some(b)) => stack.push((r, b)),
                     (None, None) => {}
                 }
                 continue;
@@ -204,11 +200,12 @@ impl World {
                     if len == 0.0 { continue; }
                     let ld = ld / len;
                     // local distance = world distance * len
-                    let mut sub = Best { t: best.t * len, hit: None };
+                    let mut sub_hit = None;
+                    let mut sub = Best { t: best.t * len, hit: &mut sub_hit };
                     let fwd = match xf { Some((outer, _)) => inst.fwd.then(outer), None => inst.fwd };
                     let om = if override_mod != NONE { override_mod } else { inst.modifier };
                     self.intersect_geom(inst.geom, DVec3::from_array(lo), ld, Some((&fwd, len)), om, &mut sub);
-                    if let Some(mut h) = sub.hit {
+                    if let Some(mut h) = sub_hit {
                         let tw = h.t / len;
                         // transform the hit to this geometry's space
                         h.point = DVec3::from_array(inst.fwd.point(h.point.to_array()));
@@ -222,7 +219,7 @@ impl World {
                         h.xf = Some(fwd);
                         if self.better(best, tw, h.rod, h.modifier) {
                             best.t = tw;
-                            best.hit = Some(h);
+                            *best.hit = Some(h);
                         }
                     }
                     continue;
@@ -254,7 +251,7 @@ impl World {
                 }
                 best.t = lh.t;
                 let point = org + dir * lh.t;
-                match &mut best.hit {
+                match best.hit {
                     // update in place: a Hit is large, and candidates are frequent
                     Some(h) => {
                         h.t = lh.t; h.point = point; h.normal = lh.normal; h.rod = rod; h.obj = s.obj;
@@ -264,7 +261,7 @@ impl World {
                             (Some((x, _)), hx) => *hx = Some(*x),
                         }
                     }
-                    None => best.hit = Some(Hit { t: lh.t, point, normal: lh.normal, rod, obj: s.obj,
+                    None => *best.hit = Some(Hit { t: lh.t, point, normal: lh.normal, rod, obj: s.obj,
                         modifier, kind, uv, smooth_normal: smooth, xf: xf.map(|(x, _)| *x) }),
                 }
             }
@@ -305,9 +302,34 @@ impl World {
 
 const FHUGE_T: f64 = 1e10;
 
-struct Best {
+/// The BVH traversal stack: (node, entry distance), at most [`NodeStack::CAP`]
+/// entries (a push beyond is dropped, as before: the tree is far shallower).
+struct NodeStack {
+    items: [std::mem::MaybeUninit<(u32, f64)>; NodeStack::CAP],
+    len: usize,
+}
+
+impl NodeStack {
+    const CAP: usize = 64;
+    #[inline]
+    fn new() -> NodeStack { NodeStack { items: [std::mem::MaybeUninit::uninit(); NodeStack::CAP], len: 0 } }
+    #[inline]
+    fn push(&mut self, v: (u32, f64)) {
+        if self.len < Self::CAP { self.items[self.len] = std::mem::MaybeUninit::new(v); self.len += 1; }
+    }
+    #[inline]
+    fn pop(&mut self) -> Option<(u32, f64)> {
+        if self.len == 0 { return None; }
+        self.len -= 1;
+        // SAFETY: every slot below `len` was written by `push`
+        Some(unsafe { self.items[self.len].assume_init() })
+    }
+}
+
+struct Best<'a> {
     t: f64,
-    hit: Option<Hit>,
+    /// The caller's slot, updated in place (a `Hit` is large: no copies per candidate).
+    hit: &'a mut Option<Hit>,
 }
 
 impl Builder {

@@ -602,7 +602,15 @@ fn cyl_partit(ro: DVec3, out: &mut Vec<Part>, mp: i32, cent: DVec3, axis: DVec3,
     cyl_partit(ro, out, mp / 2, cent + half, half, d2 * 0.25, hi);
 }
 
-struct Contrib {
+/// The buffers `direct` fills per call, kept in the thread's [`Tls`].
+#[derive(Default)]
+pub(crate) struct DirectBufs {
+    cnts: Vec<Contrib>,
+    parts: Vec<Part>,
+    tail: Vec<f64>,
+}
+
+pub(crate) struct Contrib {
     sno: usize,
     coef: Color,
     val: Color,
@@ -727,13 +735,19 @@ impl Renderer {
     /// `f(ldir, omega)` is the material's coefficient function.
     pub fn direct(&self, r: &mut Ray, f: &mut dyn FnMut(DVec3, f64) -> Color, t: &mut Tls) {
         if self.sources.ndirect == 0 { return; }
-        let mut cnts: Vec<Contrib> = Vec::new();
-        let mut parts = Vec::new();
+        let mut bufs = t.direct_pool.pop().unwrap_or_default();
+        self.direct_in(r, f, t, &mut bufs);
+        t.direct_pool.push(bufs);
+    }
+
+    fn direct_in(&self, r: &mut Ray, f: &mut dyn FnMut(DVec3, f64) -> Color, t: &mut Tls, bufs: &mut DirectBufs) {
+        let DirectBufs { cnts, parts, tail } = bufs;
+        cnts.clear();
         let org = r.rop;
         let mut sr = Ray::blank();
         for sn in 0..self.sources.list.len() {
             if self.srcskip(sn, org) { continue; }
-            self.partitions(sn, org, r.weight, &mut parts);
+            self.partitions(sn, org, r.weight, parts);
             let np = parts.len();
             for pi in 0..np {
                 let p = parts[pi];
@@ -759,7 +773,8 @@ impl Renderer {
         if ncnts == 0 { return; }
         cnts.sort_by(|a, b| b.brt.partial_cmp(&a.brt).unwrap_or(std::cmp::Ordering::Equal));
         // tail sums
-        let mut tail = vec![0.0; ncnts + 1];
+        tail.clear();
+        tail.resize(ncnts + 1, 0.0);
         for i in (0..ncnts).rev() { tail[i] = tail[i + 1] + cnts[i].brt; }
         let nshadcheck = ((ncnts as f64).powf(self.params.dc) + 0.5) as usize;
         let ourthresh = self.params.dt / r.weight;

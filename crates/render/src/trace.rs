@@ -31,12 +31,15 @@ pub struct Tls {
     /// computed (the cache built in passes, amb_passes.rs).
     pub defer: Option<crate::amb_passes::Defer>,
     pub defer_level: i32,
+    /// Reusable buffers of `direct` (one per nesting level: shadow rays through
+    /// transparent surfaces call it again), so it allocates nothing per call.
+    pub(crate) direct_pool: Vec<crate::source::DirectBufs>,
 }
 
 impl Tls {
     /// Fresh state for one worker.
     pub fn new(nsources: usize) -> Tls {
-        Tls { rng: crate::rng::Rng::for_ray(0, 0), amb_depth: 0, src_stats: vec![(1, 2); nsources], errors: 0, depth: 0, nrays: 0, trace_out: None, defer: None, defer_level: 0 }
+        Tls { rng: crate::rng::Rng::for_ray(0, 0), amb_depth: 0, src_stats: vec![(1, 2); nsources], errors: 0, depth: 0, nrays: 0, trace_out: None, defer: None, defer_level: 0, direct_pool: Vec::new() }
     }
     /// Uniform random number.
     #[inline]
