@@ -362,7 +362,7 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
                 if hp.samp_ok == 0 { return Err(rd.dumbamb(Color::ONE)); }
                 let n = hp.ns;
                 if hp.samp_ok > 0 && (hp.samp_ok as usize) < n * n { hp.samp_ok = -hp.samp_ok; }
-                let res = rd.amb_result(hp, r.rop, wt, true, true);
+                let res = rd.amb_result(&mut hp, r.rop, wt, true, true);
                 Ok((r, weight, sgn, res))
             }).collect();
             made.into_iter().zip(sites.iter()).map(|(m, &k)| match m {

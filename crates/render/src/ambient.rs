@@ -172,6 +172,13 @@ pub(crate) struct Hemi {
     ar: Option<Box<Ray>>,
 }
 
+/// Give a finished hemisphere's sample buffer and sample ray back to the thread's pool.
+pub(crate) fn hemi_recycle(hp: Hemi, t: &mut Tls) {
+    if let Some(ar) = hp.ar {
+        if t.hemi_pool.len() < 64 { t.hemi_pool.push((hp.sa, ar)); }
+    }
+}
+
 /// The jittered direction of cell (i, j) (two random numbers).
 pub(crate) fn hemi_dir(hp: &Hemi, i: usize, j: usize, t: &mut Tls) -> DVec3 {
     let ns = hp.ns as f64;
@@ -447,13 +454,15 @@ impl Renderer {
     /// sample values times `rcol/n²`; with `want_grad`, also the direction
     /// gradient, and with `want_radii` the Hessian radii, position gradient and corral flags.
     fn doambient(&self, rcol: Color, r: &mut Ray, wt: f64, want_grad: bool, want_radii: bool, t: &mut Tls) -> Option<AmbResult> {
-        let hp = self.samp_hemi(rcol, r, wt, t)?;
-        Some(self.amb_result(hp, r.rop, wt, want_grad, want_radii))
+        let mut hp = self.samp_hemi(rcol, r, wt, t)?;
+        let res = self.amb_result(&mut hp, r.rop, wt, want_grad, want_radii);
+        hemi_recycle(hp, t);
+        Some(res)
     }
 
     /// The sampled hemisphere's value, with gradients and radii when wanted
     /// (the part of `doambient` after sampling; no rays are traced).
-    pub(crate) fn amb_result(&self, mut hp: Hemi, rop: DVec3, wt: f64, want_grad: bool, want_radii: bool) -> AmbResult {
+    pub(crate) fn amb_result(&self, hp: &mut Hemi, rop: DVec3, wt: f64, want_grad: bool, want_radii: bool) -> AmbResult {
         let mut res = AmbResult { col: hp.acol, full: false, uv: [hp.ux, hp.uy], ra: [0.0; 2], pg: [0.0; 2], dg: [0.0; 2], corral: 0 };
         if (!want_grad && !want_radii) || hp.samp_ok < 0 || hp.ns < MINADIV { return res; }
         let m = mean(res.col);
@@ -470,9 +479,9 @@ impl Renderer {
         let _ = &mut want_dg;
         for s in hp.sa.iter_mut() { s.v.x = mean(s.v) * d + k; }
         let mut uv = [hp.ux, hp.uy];
-        let (mut ra, pg) = amb_hessian(&hp, rop, &mut uv, want_radii, want_pg);
+        let (mut ra, pg) = amb_hessian(hp, rop, &mut uv, want_radii, want_pg);
         res.uv = uv;
-        if want_dg { res.dg = ambdirgrad(&hp, rop, &uv); }
+        if want_dg { res.dg = ambdirgrad(hp, rop, &uv); }
         if want_radii {
             let mut pg = pg;
             if want_pg {
@@ -494,7 +503,7 @@ impl Renderer {
                 ra[1] = self.maxarad;
                 if ra[0] > self.maxarad { ra[0] = self.maxarad; }
             }
-            if want_cr { res.corral = self.ambcorral(&hp, rop, &uv, ra[0] * self.params.aa, ra[1] * self.params.aa); }
+            if want_cr { res.corral = self.ambcorral(hp, rop, &uv, ra[0] * self.params.aa, ra[1] * self.params.aa); }
             if want_pg {
                 let dd = pg[0] * pg[0] * ra[0] * ra[0] + pg[1] * pg[1] * ra[1] * ra[1];
                 if dd > 1.0 { let s = 1.0 / dd.sqrt(); pg[0] *= s; pg[1] *= s; }
@@ -525,7 +534,11 @@ impl Renderer {
         let (atyp, onrm) = if backside { (TAMBIENT, -r.ron) } else { (RAMBIENT, r.ron) };
         let ux = crate::m_normal::perpendicular(onrm, t);
         let uy = onrm.cross(ux);
-        Some((Hemi { ns: n, sa: vec![Samp::default(); n * n], acoef: rcol / (n * n) as f64, acol: BLACK, onrm, ux, uy, atyp, samp_ok: 0, ar: Some(Box::new(Ray::blank())) }, wt))
+        // buffers from the thread's pool (see `hemi_recycle`): no allocation per hemisphere
+        let (mut sa, ar) = t.hemi_pool.pop().unwrap_or_else(|| (Vec::new(), Box::new(Ray::blank())));
+        sa.clear();
+        sa.resize(n * n, Samp::default());
+        Some((Hemi { ns: n, sa, acoef: rcol / (n * n) as f64, acol: BLACK, onrm, ux, uy, atyp, samp_ok: 0, ar: Some(ar) }, wt))
     }
 
     fn samp_hemi(&self, rcol: Color, r: &mut Ray, wt: f64, t: &mut Tls) -> Option<Hemi> {
@@ -537,7 +550,7 @@ impl Renderer {
                 if self.ambsample(&mut hp, r, i, j, 0, t) { hp.samp_ok += 1; }
             }
         }
-        if hp.samp_ok == 0 { return None; }
+        if hp.samp_ok == 0 { hemi_recycle(hp, t); return None; }
         if (hp.samp_ok as usize) < n * n { hp.samp_ok = -hp.samp_ok; return Some(hp); }
         if hp.samp_ok as usize <= MINADIV * MINADIV { return Some(hp); }
         let cnt = (p.as_ as f64 * wt + 0.5) as i64;

@@ -34,12 +34,14 @@ pub struct Tls {
     /// Reusable buffers of `direct` (one per nesting level: shadow rays through
     /// transparent surfaces call it again), so it allocates nothing per call.
     pub(crate) direct_pool: Vec<crate::source::DirectBufs>,
+    /// Sample buffers and sample rays of finished hemispheres (ambient.rs), reused.
+    pub(crate) hemi_pool: Vec<(Vec<crate::ambient::Samp>, Box<Ray>)>,
 }
 
 impl Tls {
     /// Fresh state for one worker.
     pub fn new(nsources: usize) -> Tls {
-        Tls { rng: crate::rng::Rng::for_ray(0, 0), amb_depth: 0, src_stats: vec![(1, 2); nsources], errors: 0, depth: 0, nrays: 0, trace_out: None, defer: None, defer_level: 0, direct_pool: Vec::new() }
+        Tls { rng: crate::rng::Rng::for_ray(0, 0), amb_depth: 0, src_stats: vec![(1, 2); nsources], errors: 0, depth: 0, nrays: 0, trace_out: None, defer: None, defer_level: 0, direct_pool: Vec::new(), hemi_pool: Vec::new() }
     }
     /// Uniform random number.
     #[inline]
