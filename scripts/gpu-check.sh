@@ -32,9 +32,10 @@ echo "== kernel build (scripts/gpu-compile.sh)"
 CT="$OUTD/compile.txt"; : > "$CT"
 on compile && CANDELA=$ROOT/.gpu/bin/candela CAP=${COMPILE_CAP:-90} timeout ${COMPILE_TIMEOUT:-400} bash scripts/gpu-compile.sh $CASES > "$CT" 2>&1
 echo "== tests"
-# TESTS="render passes" runs only those test binaries (default: all)
+# TESTS="render passes" runs only those test binaries (default: all); TEST_ARGS go to each
+# (e.g. TEST_ARGS="--skip house_pool")
 on tests && for t in $(if [ -n "${TESTS:-}" ]; then for n in $TESTS; do echo .gpu/bin/test_$n; done; else echo .gpu/bin/test_*; fi); do
-  echo "-- $t"; timeout "${TEST_TIMEOUT:-900}" "$t" --test-threads "${TEST_THREADS:-1}" --nocapture 2>&1 | grep -vE "XDG_RUNTIME_DIR" | tee -a "$OUTD/tests.log" | grep -E "agree|within|mc:|test result|panicked|skipped" || true
+  echo "-- $t"; timeout "${TEST_TIMEOUT:-900}" "$t" --test-threads "${TEST_THREADS:-1}" --nocapture ${TEST_ARGS:-} 2>&1 | grep -vE "XDG_RUNTIME_DIR" | tee -a "$OUTD/tests.log" | grep -E "agree|within|mc:|test result|panicked|skipped" || true
 done
 echo "== benchmark ($OPTS, sensors x $REPS)"
 on bench && .gpu/bin/gpubench --corpus "$CANDELA_CORPUS" --reps "$REPS" --threads 16 --opts "$OPTS" $CASES 2>"$OUTD/bench.err" | tee "$OUTD/bench.txt"
