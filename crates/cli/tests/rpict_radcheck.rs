@@ -4,9 +4,13 @@
 //! Default set: `tutorial_room` (a few CPU seconds). `cornell_box` (about a
 //! minute of CPU at the accurate set) and the other cases that render on the
 //! CPU path run with `CANDELA_FULL_CORPUS=1` (or `cargo test -- --ignored`).
-//! `room_jugs`, `house_pool` and `rt_trans` are left out: their references are too
-//! noisy for radcheck's limits (Radiance itself with another seed, `-u+`, fails them
-//! at rel RMS 0.34, 0.21 and 0.184; candela's CPU gives 0.18 on rt_trans).
+//! `room_jugs`, `house_pool` and `rt_trans` are left out of the pass/fail check: their
+//! references are too noisy for radcheck's limits (Radiance itself with another seed,
+//! `-u+`, fails them at rel RMS 0.34, 0.21 and 0.184; candela's CPU gives 0.18 on
+//! rt_trans). So are `rt_inst` and `rt_mirror` (measured 2026-12-14: Radiance `-u+`
+//! fails them at rel RMS 0.142 and at max rel 1.785 over the 1.5 limit; candela's CPU
+//! 0.127 and 1.823, its GPU on the H100 0.139 and 1.825); for those two the full run
+//! compares candela's noise with Radiance's own (`seed_noise`) instead.
 //!
 //! Environment as for `corpus_rtrace.rs`: `CANDELA_SHARED`, `CANDELA_RADIANCE_BIN`.
 
@@ -98,10 +102,10 @@ fn radcheck_cornell_box() {
 #[test]
 fn radcheck_full_corpus_when_asked() {
     if !full() {
-        eprintln!("radcheck rpict cornell_box, rt_mesh, manhattan: SKIPPED (set CANDELA_FULL_CORPUS=1)");
+        eprintln!("radcheck rpict cornell_box, rt_mesh, manhattan, office_classic: SKIPPED (set CANDELA_FULL_CORPUS=1)");
         return;
     }
-    for case in ["cornell_box", "rt_mesh", "manhattan"] {
+    for case in ["cornell_box", "rt_mesh", "manhattan", "office_classic"] {
         check(case);
     }
 }
@@ -134,10 +138,10 @@ fn seed_noise_tutorial_room() {
 #[test]
 fn seed_noise_full_corpus_when_asked() {
     if !full() {
-        eprintln!("rpict seed noise cornell_box, rt_mesh, manhattan: SKIPPED (set CANDELA_FULL_CORPUS=1)");
+        eprintln!("rpict seed noise cornell_box, rt_mesh, manhattan, rt_inst, rt_mirror: SKIPPED (set CANDELA_FULL_CORPUS=1)");
         return;
     }
-    for case in ["cornell_box", "rt_mesh", "manhattan"] {
+    for case in ["cornell_box", "rt_mesh", "manhattan", "rt_inst", "rt_mirror"] {
         seed_noise(case);
     }
 }
