@@ -149,6 +149,7 @@ const FAIL_ITEMS: u32 = 5u;      // more than MAXITEMS items
 const FAIL_NONFINITE: u32 = 6u;  // non-finite value
 const FAIL_LIMIT: u32 = 7u;      // the driver's loop limiter stopped the dispatch
 const FAIL_RECURSION: u32 = 8u;  // a pattern function recursed deeper than pack::PAT_RECURSION
+const FAIL_PATCTX: u32 = 9u;     // a pattern set the srcvalue / shadow_trans copy of pat_value was not built for
 // loop iterations of this thread in this dispatch (every loop counts, see P.budget)
 var<private> work: u32;
 fn set_fail(why: u32) { if (fail == 0u) { fail = why; } }

@@ -333,6 +333,10 @@ struct PatFuncs {
     fonts: HashMap<usize, u32>,
 }
 
+/// The pattern sets (`pat_value` cases) and texture sets (`tex_value` cases) one
+/// raytexture call site can reach.
+type SiteSets = (std::collections::BTreeSet<u32>, std::collections::BTreeSet<u32>);
+
 /// `pat_value` case of the first data pattern set (pattern and data sets share the switch).
 const DSET_BASE: u32 = 1000;
 
@@ -418,6 +422,39 @@ fn cal_opts(max_args: u32) -> candela_cal::wgsl::WgslOptions {
 }
 
 impl PatFuncs {
+    /// The data sets grouped by everything but their arrays (coordinate functions, filters,
+    /// arities, picture order), in first-appearance order: each group is one `pat_value` case.
+    fn dset_groups(&self) -> Vec<Vec<usize>> {
+        let shape = |d: &DataSet| (d.coords.clone(), d.chans.iter().map(|&(_, f, a)| (f, a)).collect::<Vec<_>>(), d.pict);
+        let mut groups: Vec<Vec<usize>> = Vec::new();
+        for (k, d) in self.dsets.iter().enumerate() {
+            match groups.iter_mut().find(|g| shape(&self.dsets[g[0]]) == shape(d)) {
+                Some(g) => g.push(k),
+                None => groups.push(vec![k]),
+            }
+        }
+        groups
+    }
+
+    /// The call that interpolates channel `c`'s array of the data set in `ps` (group `g`):
+    /// the array itself when the group has one member, else `dat_pick{g}_{c}(ps, ..)`, whose
+    /// switch (appended to `picks` on first use) calls the member's array.
+    fn dat_call(&self, g: usize, members: &[usize], c: usize, xs: &[String], picks: &mut String) -> String {
+        if members.len() == 1 {
+            return format!("dat_interp{}({})", self.dsets[members[0]].chans[c].0, xs.join(", "));
+        }
+        let name = format!("dat_pick{g}_{c}");
+        if !picks.contains(&format!("fn {name}(")) {
+            let params: Vec<String> = xs.iter().map(|x| format!("{x}: f32")).collect();
+            picks.push_str(&format!("/// Channel {c}'s array of data set group {g}, by `pat_value` case.\nfn {name}(ps: u32, {}) -> f32 {{\n    switch ps {{\n", params.join(", ")));
+            for &k in members {
+                picks.push_str(&format!("        case {}u: {{ return dat_interp{}({}); }}\n", DSET_BASE + k as u32, self.dsets[k].chans[c].0, xs.join(", ")));
+            }
+            picks.push_str("        default: { return 0.0; }\n    }\n}\n");
+        }
+        format!("{name}(ps, {})", xs.join(", "))
+    }
+
     /// The module of every function plus `pat_args` (copies a pattern's real
     /// arguments into the env) and `pat_value(set, env)`, one case per function set.
     ///
@@ -425,7 +462,12 @@ impl PatFuncs {
     /// least once even where no lane takes its branch, and counts those iterations
     /// against its 65535-iteration limit (docs/gpu.md), so the pattern code,
     /// reached from the shadow chain and the materials, has no loops.
-    fn module(&self, rd: &Renderer) -> Result<String, GpuError> {
+    ///
+    /// `src_sets` / `shadow_sets`: the pattern and texture sets `srcvalue` / `shadow_trans`
+    /// can reach, for their own `pat_value_src`, `tex_value_src` / `..._shadow` (each
+    /// raytexture call site inlines the switch it calls, so a site that reaches few sets
+    /// compiles only those).
+    fn module(&self, rd: &Renderer, src_sets: Option<&SiteSets>, shadow_sets: Option<&SiteSets>) -> Result<String, GpuError> {
         if self.items.is_empty() { return Ok(String::new()); }
         let items: Vec<(&str, &candela_cal::Expr)> = self.items.iter().map(|(n, e)| (n.as_str(), e)).collect();
         let code = candela_cal::wgsl::generate_with(&rd.cal, &items, &cal_opts(self.max_args))
@@ -436,10 +478,33 @@ impl PatFuncs {
         for k in 0..self.most_args {
             s.push_str(&format!("    if (na > {k}u) {{ (*env).arg[{k}] = bitcast<f32>(D[OFF_PARG + base + {k}u]); }}\n"));
         }
-        s.push_str("}\n\n/// The value of function set `ps` for `env`: a brightfunc's grey or a colorfunc's\n");
+        s.push_str("}\n");
+        let mut picks = String::new();
+        s.push_str(&self.pat_value_fn("pat_value", None, &mut picks));
+        for (suffix, sets) in [("_src", src_sets), ("_shadow", shadow_sets)] {
+            let Some((pk, tk)) = sets else { continue };
+            s.push_str(&self.pat_value_fn(&format!("pat_value{suffix}"), Some(pk), &mut picks));
+            if !self.tsets.is_empty() { s.push_str(&self.tex_value_fn(&format!("tex_value{suffix}"), Some(tk))); }
+        }
+        s.push_str(&picks);
+        for (k, (d, base)) in self.arrays.iter().enumerate() { s.push_str(&data_wgsl(k, d, *base)); }
+        self.brdf_module(&mut s);
+        self.rest_module(&mut s);
+        Ok(s)
+    }
+
+    /// `pat_value` (named `name`): the value of function or data set `ps` for `env`, a
+    /// switch with one case per set, or with `keep` only the sets a call site can reach
+    /// (`srcvalue`'s source patterns, `shadow_trans`'s transmitting materials'); there any
+    /// other set fails the ray (FAIL_PATCTX) rather than give a value the CPU would not.
+    fn pat_value_fn(&self, name: &str, keep: Option<&std::collections::BTreeSet<u32>>, picks: &mut String) -> String {
+        let kept = |ps: u32| keep.is_none_or(|k| k.contains(&ps));
+        let mut s = String::new();
+        s.push_str("\n/// The value of function set `ps` for `env`: a brightfunc's grey or a colorfunc's\n");
         s.push_str("/// colour; 1 if an evaluation fails (the CPU keeps pcol, `shade_one`).\n");
-        s.push_str("fn pat_value(ps: u32, env: ptr<function, CalEnv>) -> vec3f {\n    switch ps {\n");
+        s.push_str(&format!("fn {name}(ps: u32, env: ptr<function, CalEnv>) -> vec3f {{\n    switch ps {{\n"));
         for (i, st) in self.sets.iter().enumerate() {
+            if !kept(i as u32) { continue; }
             let f = |k: usize| &self.items[st[1 + k] as usize].0;
             if st[0] == 1 {
                 s.push_str(&format!("        case {i}u: {{\n            let v = {}(env);\n            if ((*env).err != 0u || cal_bad(v)) {{ return vec3f(1.0); }}\n            return vec3f(v);\n        }}\n", f(0)));
@@ -447,9 +512,17 @@ impl PatFuncs {
                 s.push_str(&format!("        case {i}u: {{\n            let c = vec3f({}(env), {}(env), {}(env));\n            if ((*env).err != 0u || cal_bad(c.x) || cal_bad(c.y) || cal_bad(c.z)) {{ return vec3f(1.0); }}\n            return c;\n        }}\n", f(0), f(1), f(2)));
             }
         }
-        for (k, ds) in self.dsets.iter().enumerate() {
+        // data sets that differ only in their arrays (a luminaire's candela tables: house_pool
+        // has 30 brightdata patterns with one pair of functions) share one case, which picks
+        // the array with `dat_pick{g}_{c}`: each case inlines its functions, and NVIDIA's
+        // compiler took minutes over 30 copies
+        let groups = self.dset_groups();
+        for (g, members) in groups.iter().enumerate() {
+            let ds = &self.dsets[members[0]];
+            let sel: Vec<String> = members.iter().filter(|&&k| kept(DSET_BASE + k as u32)).map(|&k| format!("{}u", DSET_BASE + k as u32)).collect();
+            if sel.is_empty() { continue; }
             // coordinates, then per channel the array and its filter; 1 (pcol kept) on any failure
-            s.push_str(&format!("        case {}u: {{\n", DSET_BASE + k as u32));
+            s.push_str(&format!("        case {}: {{\n", sel.join(", ")));
             let mut xs = Vec::new();
             for (i, &f) in ds.coords.iter().enumerate() {
                 s.push_str(&format!("            let x{i} = {}(env);\n", self.items[f as usize].0));
@@ -461,12 +534,12 @@ impl PatFuncs {
             if ds.pict {
                 // PictData::value(x, y): the arrays at (y, x), every channel before the filters
                 xs.reverse();
-                for (c, &(arr, _, _)) in ds.chans.iter().enumerate() {
-                    s.push_str(&format!("            let d{c} = dat_interp{arr}({});\n", xs.join(", ")));
+                for c in 0..ds.chans.len() {
+                    s.push_str(&format!("            let d{c} = {};\n", self.dat_call(g, members, c, &xs, picks)));
                 }
             }
-            for (c, &(arr, filt, arity)) in ds.chans.iter().enumerate() {
-                if !ds.pict { s.push_str(&format!("            let d{c} = dat_interp{arr}({});\n", xs.join(", "))); }
+            for (c, &(_, filt, arity)) in ds.chans.iter().enumerate() {
+                if !ds.pict { s.push_str(&format!("            let d{c} = {};\n", self.dat_call(g, members, c, &xs, picks))); }
                 // the generated function takes the inputs up to the last it uses
                 let np = self.params[filt as usize];
                 let ins: Vec<String> = if arity == 3 { (0..np.min(3)).map(|k| format!(", d{k}")).collect() } else { (0..np.min(1)).map(|_| format!(", d{c}")).collect() };
@@ -476,9 +549,36 @@ impl PatFuncs {
             }
             if cs.len() == 1 { s.push_str("            return vec3f(v0);\n        }\n"); } else { s.push_str(&format!("            return vec3f({});\n        }}\n", cs.join(", "))); }
         }
-        s.push_str("        default: { return vec3f(1.0); }\n    }\n}\n");
-        for (k, (d, base)) in self.arrays.iter().enumerate() { s.push_str(&data_wgsl(k, d, *base)); }
-        self.brdf_module(&mut s);
+        if keep.is_some() {
+            s.push_str("        default: { set_fail(FAIL_PATCTX); return vec3f(1.0); }\n    }\n}\n");
+        } else {
+            s.push_str("        default: { return vec3f(1.0); }\n    }\n}\n");
+        }
+        s
+    }
+
+    /// `tex_value` (named `name`): the perturbation (x, y, z) of texture set `ts` for `env`
+    /// (texfunc), w = 0 if an evaluation fails, else 1; with `keep` only those sets (as
+    /// [`PatFuncs::pat_value_fn`], another set fails the ray).
+    fn tex_value_fn(&self, name: &str, keep: Option<&std::collections::BTreeSet<u32>>) -> String {
+        let mut s = String::new();
+        s.push_str("\n/// The perturbation (x, y, z) of texture set `ts` for `env` (texfunc); w = 0 if an\n/// evaluation fails, else 1.\n");
+        s.push_str(&format!("fn {name}(ts: u32, env: ptr<function, CalEnv>) -> vec4f {{\n    switch ts {{\n"));
+        for (i, st) in self.tsets.iter().enumerate() {
+            if keep.is_some_and(|k| !k.contains(&(i as u32))) { continue; }
+            let f = |k: usize| &self.items[st[1 + k] as usize].0;
+            s.push_str(&format!("        case {i}u: {{\n            let c = vec3f({}(env), {}(env), {}(env));\n            if ((*env).err != 0u || cal_bad(c.x) || cal_bad(c.y) || cal_bad(c.z)) {{ return vec4f(0.0); }}\n            return vec4f(c, 1.0);\n        }}\n", f(0), f(1), f(2)));
+        }
+        if keep.is_some() {
+            s.push_str("        default: { set_fail(FAIL_PATCTX); return vec4f(0.0); }\n    }\n}\n");
+        } else {
+            s.push_str("        default: { return vec4f(0.0); }\n    }\n}\n");
+        }
+        s
+    }
+
+    /// `mix_value` and `orient_value` (mixfunc and orientation sets), `tex_value` (texfunc).
+    fn rest_module(&self, s: &mut String) {
         if !self.msets.is_empty() {
             s.push_str("\n/// The mixing coefficient of set `ms` for `env` (mixfunc, trace.rs `Mixfunc`);\n");
             s.push_str("/// y = 0 if the evaluation fails, else 1.\n");
@@ -488,15 +588,7 @@ impl PatFuncs {
             }
             s.push_str("        default: { return vec2f(0.0); }\n    }\n}\n");
         }
-        if !self.tsets.is_empty() {
-            s.push_str("\n/// The perturbation (x, y, z) of texture set `ts` for `env` (texfunc); w = 0 if an\n/// evaluation fails, else 1.\n");
-            s.push_str("fn tex_value(ts: u32, env: ptr<function, CalEnv>) -> vec4f {\n    switch ts {\n");
-            for (i, st) in self.tsets.iter().enumerate() {
-                let f = |k: usize| &self.items[st[1 + k] as usize].0;
-                s.push_str(&format!("        case {i}u: {{\n            let c = vec3f({}(env), {}(env), {}(env));\n            if ((*env).err != 0u || cal_bad(c.x) || cal_bad(c.y) || cal_bad(c.z)) {{ return vec4f(0.0); }}\n            return vec4f(c, 1.0);\n        }}\n", f(0), f(1), f(2)));
-            }
-            s.push_str("        default: { return vec4f(0.0); }\n    }\n}\n");
-        }
+        if !self.tsets.is_empty() { s.push_str(&self.tex_value_fn("tex_value", None)); }
         if !self.osets.is_empty() {
             s.push_str("\n/// The orientation vector (ux, uy, uz) of set `os` for `env` (m_aniso.rs `orient_frame`);\n");
             s.push_str("/// w = 0 if an evaluation fails (`eval_all` false), else 1.\n");
@@ -507,7 +599,6 @@ impl PatFuncs {
             }
             s.push_str("        default: { return vec4f(0.0); }\n    }\n}\n");
         }
-        Ok(s)
     }
 }
 
@@ -1154,10 +1245,24 @@ pub fn pack_render(rd: &Renderer) -> Result<Packed, GpuError> {
         d.extend_from_slice(&tab);
     }
     d.push(0);
-    pk.calpat = mb.funcs.module(rd)?;
+    mb.feat.calpat_shadow = mb.mats.iter().any(|m| m[1] != NONE && match m[0] { 1 => m[2] & 2 != 0, 2 | 3 => true, _ => false });
+    // the pattern sets each raytexture call site reaches (pattern record word 0, kind PK_FUNC)
+    let sets_of = |mats: &mut dyn Iterator<Item = &[u32; 16]>| -> SiteSets {
+        let mut k = SiteSets::default();
+        for m in mats {
+            if m[1] == NONE { continue; }
+            for pi in m[1]..m[1] + m[3].max(1) {
+                let p = &mb.pats[pi as usize];
+                if p[7] == PK_FUNC { k.0.insert(p[0]); } else if p[7] == PK_TEX { k.1.insert(p[0]); }
+            }
+        }
+        k
+    };
+    let src_sets = sets_of(&mut src.iter().filter(|r| r[3] != NONE && r[0] & SSKIP == 0).map(|r| &mb.mats[r[3] as usize]));
+    let shadow_sets = sets_of(&mut mb.mats.iter().filter(|m| match m[0] { 1 => m[2] & 2 != 0, 2 | 3 => true, _ => false }));
+    pk.calpat = mb.funcs.module(rd, mb.feat.calpat_src.then_some(&src_sets), mb.feat.calpat_shadow.then_some(&shadow_sets))?;
     pk.data = d;
     pk.nsrc = src.len() as u32;
-    mb.feat.calpat_shadow = mb.mats.iter().any(|m| m[1] != NONE && match m[0] { 1 => m[2] & 2 != 0, 2 | 3 => true, _ => false });
     pk.feat = mb.feat;
     Ok(pk)
 }

@@ -100,7 +100,107 @@ pub fn generate(pk: &Packed, o: &KernelOpts) -> String {
     // the scene's pattern functions (candela_cal::wgsl), only with the render kernel
     let calpat = if f.calpat && o.render { pk.calpat.as_str() } else { "" };
     let mut src = preprocess(&template(), &on).replace("//{{CONSTS}}", &consts).replace("//{{CALPAT}}", calpat);
+    if f.calpat && o.render {
+        // the raytexture call sites of srcvalue and shadow_trans get their own copies of
+        // raytexture, pat_chain, pattern and texture, calling the pat_value_src /
+        // tex_value_src (_shadow) the pack generated with only the sets those sites reach
+        for (suffix, feature, site) in [("_src", "CALPAT_SRC", "srcvalue"), ("_shadow", "CALPAT_SHADOW", "shadow_trans")] {
+            if on(feature) { src = pattern_variant(&src, suffix, site); }
+        }
+    }
     if o.amblook { src.push_str(AMBLOOK); }
     src
 }
 
+/// The byte range of module-scope function `name` in `src` (from `fn` to its closing brace).
+fn fn_span(src: &str, name: &str) -> Option<std::ops::Range<usize>> {
+    let start = src.find(&format!("\nfn {name}("))? + 1;
+    let open = start + src[start..].find('{')?;
+    let mut depth = 0usize;
+    for (i, c) in src[open..].char_indices() {
+        match c {
+            '{' => depth += 1,
+            '}' => { depth -= 1; if depth == 0 { return Some(start..open + i + 1); } }
+            _ => {}
+        }
+    }
+    None
+}
+
+/// `text` with every call `old(` (not part of a longer name) renamed per `map`.
+fn rename_calls(text: &str, map: &[(&str, String)]) -> String {
+    let mut out = text.to_string();
+    for (old, new) in map {
+        let pat = format!("{old}(");
+        let mut res = String::with_capacity(out.len());
+        let mut rest = out.as_str();
+        while let Some(i) = rest.find(&pat) {
+            let ident_before = rest[..i].chars().next_back().is_some_and(|c| c.is_ascii_alphanumeric() || c == '_');
+            res.push_str(&rest[..i]);
+            res.push_str(if ident_before { old } else { new });
+            res.push('(');
+            rest = &rest[i + pat.len()..];
+        }
+        res.push_str(rest);
+        out = res;
+    }
+    out
+}
+
+/// Copies of `raytexture`, `pat_chain`, `pattern` and `texture` with `suffix` (calling
+/// `pat_value{suffix}` and `tex_value{suffix}`), and `site`'s call of `raytexture`
+/// pointed at the copy.
+fn pattern_variant(src: &str, suffix: &str, site: &str) -> String {
+    let names = ["raytexture", "pat_chain", "pattern", "texture", "pat_value", "tex_value"];
+    let map: Vec<(&str, String)> = names.iter().map(|n| (*n, format!("{n}{suffix}"))).collect();
+    let mut copies = String::new();
+    for n in &names[..4] {
+        if let Some(r) = fn_span(src, n) { copies.push_str(&rename_calls(&src[r], &map)); copies.push_str("\n\n"); }
+    }
+    let Some(r) = fn_span(src, site) else { return src.to_string() };
+    let body = rename_calls(&src[r.clone()], &map[..1]);
+    let mut out = String::with_capacity(src.len() + copies.len());
+    out.push_str(&src[..r.start]);
+    out.push_str(&body);
+    out.push_str(&src[r.end..]);
+    out.push_str(&copies);
+    out
+}
+
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SRC: &str = "\nfn pattern(pi: u32) -> f32 { return pat_value(pi) + text_pattern(pi); }\n\
+        \nfn raytexture(mi: u32) -> f32 { if (mi > 0u) { return pattern(mi); } return 1.0; }\n\
+        \nfn srcvalue(sn: u32) -> f32 { return raytexture(sn) * 2.0; }\n\
+        \nfn shade(mi: u32) -> f32 { return raytexture(mi); }\n";
+
+    #[test]
+    fn fn_span_matches_braces() {
+        let r = fn_span(SRC, "raytexture").expect("found");
+        assert!(SRC[r.clone()].starts_with("fn raytexture("));
+        assert!(SRC[r].ends_with("return 1.0; }"));
+        assert!(fn_span(SRC, "missing").is_none());
+        // a name that is only a suffix of another function's is not found
+        assert!(fn_span(SRC, "value").is_none());
+    }
+
+    #[test]
+    fn rename_calls_keeps_longer_names() {
+        let map = [("pattern", "pattern_src".to_string())];
+        assert_eq!(rename_calls("pattern(a) + text_pattern(b) + pattern (c)", &map), "pattern_src(a) + text_pattern(b) + pattern (c)");
+    }
+
+    #[test]
+    fn pattern_variant_points_only_its_site_at_the_copies() {
+        let out = pattern_variant(SRC, "_src", "srcvalue");
+        assert!(out.contains("fn srcvalue(sn: u32) -> f32 { return raytexture_src(sn) * 2.0; }"));
+        // other callers keep the full versions
+        assert!(out.contains("fn shade(mi: u32) -> f32 { return raytexture(mi); }"));
+        assert!(out.contains("fn raytexture_src(mi: u32) -> f32 { if (mi > 0u) { return pattern_src(mi); } return 1.0; }"));
+        assert!(out.contains("fn pattern_src(pi: u32) -> f32 { return pat_value_src(pi) + text_pattern(pi); }"));
+        assert!(out.contains("fn pattern(pi: u32) -> f32 { return pat_value(pi) + text_pattern(pi); }"));
+    }
+}
