@@ -144,6 +144,8 @@ pub(crate) struct Vm {
     pub consts: Vec<(u32, f64)>,
     /// Identifies the register file contents (constants) of this code; never 0.
     pub id: u64,
+    /// Registers the code uses (`0..nregs`): what a switch between programs resets.
+    pub nregs: u32,
 }
 
 /// Where a root's code starts and which loads it needs.
@@ -775,7 +777,7 @@ pub(crate) fn build(code: &[E], pool: &[NodeId], roots: &[NodeId], depth: &[u32]
         entries.push(Entry { root: r, pc: start as u32, loads: (l0, l0 + nchan, l0 + nchan + narg0, loads.len() as u32), maxarg });
     }
     let consts = g.consts.iter().map(|(&b, &r)| (r, f64::from_bits(b))).collect();
-    Vm { code: g.out, entries, loads, consts, id: NEXT_ID.fetch_add(1, Ordering::Relaxed) }
+    Vm { code: g.out, entries, loads, consts, id: NEXT_ID.fetch_add(1, Ordering::Relaxed), nregs: g.nregs.min(NREG as u32) }
 }
 
 /// Whether a root's code `seg` stays inside itself and its register file:
@@ -1372,8 +1374,14 @@ impl Ctx<'_> {
     pub(super) fn run_vm(&mut self, e: Entry) -> f64 {
         let vm = &self.prog.vm;
         if self.st.regs_id != vm.id {
-            self.st.regs.clear();
-            self.st.regs.resize(NREG, 0.0);
+            // another program's registers: reset only those this one uses (a scene's
+            // function files alternate per ray; clearing all NREG was a memset per call)
+            if self.st.regs.len() != NREG {
+                self.st.regs.clear();
+                self.st.regs.resize(NREG, 0.0);
+            } else {
+                self.st.regs[..vm.nregs as usize].fill(0.0);
+            }
             for &(r, v) in &vm.consts {
                 self.st.regs[r as usize] = v;
             }
