@@ -7,36 +7,20 @@
 
 mod common;
 
-use common::{candela, say};
-use std::path::{Path, PathBuf};
+use common::{candela, radiance_dir, say, shared_dir};
+use std::path::Path;
 use std::process::Command;
 
-fn shared_dir() -> Option<PathBuf> {
-    if let Ok(d) = std::env::var("CANDELA_SHARED") {
-        return Some(PathBuf::from(d));
-    }
-    let m = Path::new(env!("CARGO_MANIFEST_DIR"));
-    [m.join("../../../shared"), m.join("../../shared"), PathBuf::from("/work/shared")].into_iter().find(|c| c.join("corpus").is_dir())
-}
 
-/// Radiance's `bin/` (rtrace, oconv): `$CANDELA_RADIANCE_BIN/bin`, else the pyradiance package's.
-fn radiance_bin() -> Option<PathBuf> {
-    if let Ok(d) = std::env::var("CANDELA_RADIANCE_BIN") {
-        return Some(PathBuf::from(d).join("bin"));
-    }
-    let out = Command::new("python3").args(["-c", "import pyradiance,os;print(os.path.dirname(pyradiance.__file__))"]).output().ok()?;
-    let d = PathBuf::from(String::from_utf8_lossy(&out.stdout).trim()).join("bin");
-    (out.status.success() && d.join("rtrace").exists()).then_some(d)
-}
 
 #[test]
 fn cache_in_passes_honeybee_medium_tutorial_room() {
-    let (Some(shared), Some(bin)) = (shared_dir(), radiance_bin()) else {
+    let (Some(shared), Some(rad)) = (shared_dir(), radiance_dir(&["rtrace", "oconv"])) else {
         say("presets in passes: SKIPPED (shared/corpus or Radiance not found)\n");
         return;
     };
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/presets-check.py");
-    let path = format!("{}:{}", bin.display(), std::env::var("PATH").unwrap_or_default());
+    let path = format!("{}:{}", rad.join("bin").display(), std::env::var("PATH").unwrap_or_default());
     let mut last = String::new();
     for attempt in 1..=2 {
         let out = Command::new("python3")

@@ -50,7 +50,7 @@
 //! stderr even without `--nocapture`, and to `$CARGO_TARGET_TMPDIR/presets_vs_radiance.txt`).
 
 mod common;
-use common::{candela, case_field, flag, say};
+use common::{candela, case_field, flag, radiance_dir, say, shared_dir};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -92,30 +92,7 @@ fn env_num(name: &str, default: u64) -> u64 {
     std::env::var(name).ok().and_then(|s| s.parse().ok()).unwrap_or(default)
 }
 
-fn shared_dir() -> Option<PathBuf> {
-    if let Ok(d) = std::env::var("CANDELA_SHARED") {
-        return Some(PathBuf::from(d));
-    }
-    let m = Path::new(env!("CARGO_MANIFEST_DIR"));
-    [m.join("../../../shared"), m.join("../../shared"), PathBuf::from("/work/shared")]
-        .into_iter()
-        .find(|c| c.join("corpus").is_dir())
-        .map(|c| c.canonicalize().unwrap_or(c))
-}
 
-/// Radiance 6 (bin/ and lib/): `$CANDELA_RADIANCE_BIN`, else the pyradiance package.
-fn radiance_dir() -> Option<PathBuf> {
-    if let Ok(d) = std::env::var("CANDELA_RADIANCE_BIN") {
-        let d = PathBuf::from(d);
-        return d.join("bin/rtrace").exists().then_some(d);
-    }
-    let out = Command::new("python3")
-        .args(["-c", "import pyradiance,os;print(os.path.dirname(pyradiance.__file__))"])
-        .output()
-        .ok()?;
-    let d = PathBuf::from(String::from_utf8_lossy(&out.stdout).trim());
-    if out.status.success() && d.join("bin/rtrace").exists() && d.join("bin/oconv").exists() { Some(d) } else { None }
-}
 
 // ------------------------------------------------------------ case.toml (subset)
 
@@ -593,7 +570,7 @@ fn presets_vs_radiance() {
         say("presets_vs_radiance: skipped (shared/corpus not found; set CANDELA_SHARED)\n");
         return;
     };
-    let Some(rad) = radiance_dir() else {
+    let Some(rad) = radiance_dir(&["rtrace", "oconv"]) else {
         say("presets_vs_radiance: skipped (Radiance not found; set CANDELA_RADIANCE_BIN or pip install pyradiance)\n");
         return;
     };

@@ -14,32 +14,15 @@
 //!
 //! Environment as for `corpus_rtrace.rs`: `CANDELA_SHARED`, `CANDELA_RADIANCE_BIN`.
 
-use std::path::{Path, PathBuf};
+mod common;
+use common::{radiance_dir, shared_dir};
 use std::process::Command;
 use std::sync::Mutex;
 
 /// Each run uses every core: one at a time.
 static SERIAL: Mutex<()> = Mutex::new(());
 
-fn shared_dir() -> Option<PathBuf> {
-    if let Ok(d) = std::env::var("CANDELA_SHARED") {
-        return Some(PathBuf::from(d));
-    }
-    let m = Path::new(env!("CARGO_MANIFEST_DIR"));
-    [m.join("../../../shared"), m.join("../../shared"), PathBuf::from("/work/shared")].into_iter().find(|c| c.join("corpus").is_dir())
-}
 
-fn radiance_dir() -> Option<PathBuf> {
-    if let Ok(d) = std::env::var("CANDELA_RADIANCE_BIN") {
-        return Some(d.into());
-    }
-    let out = Command::new("python3")
-        .args(["-c", "import pyradiance,os;print(os.path.dirname(pyradiance.__file__))"])
-        .output()
-        .ok()?;
-    let d = PathBuf::from(String::from_utf8_lossy(&out.stdout).trim());
-    if out.status.success() && d.join("bin/rpict").exists() { Some(d) } else { None }
-}
 
 /// Run radcheck on `case` with candela; `None` when it cannot run here (skipped).
 fn radcheck(case: &str) -> Option<(bool, String)> { radcheck_with(case, None) }
@@ -52,7 +35,7 @@ fn radcheck_with(case: &str, radiance: Option<()>) -> Option<(bool, String)> {
         eprintln!("radcheck rpict {case}: SKIPPED (shared/corpus not found; set CANDELA_SHARED)");
         return None;
     };
-    let rad = radiance_dir();
+    let rad = radiance_dir(&["rpict"]);
     if rad.is_none() {
         eprintln!("radcheck rpict {case}: SKIPPED (Radiance not found; set CANDELA_RADIANCE_BIN or install pyradiance)");
         return None;

@@ -9,41 +9,21 @@
 //! `../shared` beside the checkout). Without Radiance the comparisons are
 //! skipped with a message; the self-contained checks still run.
 
+mod common;
+use common::{candela, radiance_dir, shared_dir};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
-fn candela() -> &'static str {
-    env!("CARGO_BIN_EXE_candela")
-}
 
-/// Radiance 6 (bin/ and lib/): `$CANDELA_RADIANCE_BIN`, else the pyradiance package.
-fn radiance_dir() -> Option<PathBuf> {
-    if let Ok(d) = std::env::var("CANDELA_RADIANCE_BIN") {
-        return Some(d.into());
-    }
-    let out = Command::new("python3")
-        .args(["-c", "import pyradiance,os;print(os.path.dirname(pyradiance.__file__))"])
-        .output()
-        .ok()?;
-    let d = PathBuf::from(String::from_utf8_lossy(&out.stdout).trim());
-    if out.status.success() && d.join("bin/rpict").exists() { Some(d) } else { None }
-}
 
 fn radiance_or_skip(test: &str) -> Option<PathBuf> {
-    let r = radiance_dir();
+    let r = radiance_dir(&["rpict"]);
     if r.is_none() {
         eprintln!("{test}: SKIPPED (Radiance not found; set CANDELA_RADIANCE_BIN or install pyradiance)");
     }
     r
 }
 
-fn shared_dir() -> Option<PathBuf> {
-    if let Ok(d) = std::env::var("CANDELA_SHARED") {
-        return Some(PathBuf::from(d));
-    }
-    let m = Path::new(env!("CARGO_MANIFEST_DIR"));
-    [m.join("../../../shared"), m.join("../../shared"), PathBuf::from("/work/shared")].into_iter().find(|c| c.join("corpus").is_dir())
-}
 
 /// A fresh scratch folder for one test.
 fn scratch(name: &str) -> PathBuf {
@@ -235,7 +215,7 @@ fn headers_match_radiance() {
 
 #[test]
 fn bad_views_are_rejected() {
-    let rad = radiance_dir();
+    let rad = radiance_dir(&["rpict"]);
     let d = scratch("badview");
     glow_scene(&d, false);
     let scene = if let Some(r) = &rad {
@@ -284,7 +264,7 @@ fn bad_views_are_rejected() {
 
 #[test]
 fn sequences_write_frames() {
-    let rad = radiance_dir();
+    let rad = radiance_dir(&["rpict"]);
     let d = scratch("seq");
     glow_scene(&d, false);
     let scene = if let Some(r) = &rad {
@@ -331,7 +311,7 @@ fn sequences_write_frames() {
 
 #[test]
 fn recovery_completes_a_picture() {
-    let rad = radiance_dir();
+    let rad = radiance_dir(&["rpict"]);
     let d = scratch("recover");
     glow_scene(&d, false);
     let scene = if let Some(r) = &rad {

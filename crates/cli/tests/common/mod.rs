@@ -74,3 +74,30 @@ pub fn case_field(text: &str, section: &str, key: &str) -> Option<String> {
     }
     None
 }
+
+/// The `shared/` folder (corpus, tools): `$CANDELA_SHARED`, else beside the checkout.
+pub fn shared_dir() -> Option<std::path::PathBuf> {
+    use std::path::{Path, PathBuf};
+    if let Ok(d) = std::env::var("CANDELA_SHARED") {
+        return Some(PathBuf::from(d));
+    }
+    let m = Path::new(env!("CARGO_MANIFEST_DIR"));
+    [m.join("../../../shared"), m.join("../../shared"), PathBuf::from("/work/shared")]
+        .into_iter()
+        .find(|c| c.join("corpus").is_dir())
+        .map(|c| c.canonicalize().unwrap_or(c))
+}
+
+/// Radiance 6's folder (its `bin/` holding every program in `needs`): `$CANDELA_RADIANCE_BIN`,
+/// else the pyradiance package's.
+pub fn radiance_dir(needs: &[&str]) -> Option<std::path::PathBuf> {
+    use std::path::PathBuf;
+    let has = |d: &PathBuf| needs.iter().all(|p| d.join("bin").join(p).exists());
+    if let Ok(d) = std::env::var("CANDELA_RADIANCE_BIN") {
+        let d = PathBuf::from(d);
+        return has(&d).then_some(d);
+    }
+    let out = Command::new("python3").args(["-c", "import pyradiance,os;print(os.path.dirname(pyradiance.__file__))"]).output().ok()?;
+    let d = PathBuf::from(String::from_utf8_lossy(&out.stdout).trim());
+    (out.status.success() && has(&d)).then_some(d)
+}
