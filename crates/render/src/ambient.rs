@@ -38,6 +38,12 @@ struct Key {
     weight: f32,
     lvl: i32,
     idx: u32,
+    /// The record's position (f32) and the square of a distance beyond which no query can
+    /// accept it (`aa` times its larger radius, with room for the f32 rounding): most
+    /// records a lookup meets fail on position, and this rejects them without reading the
+    /// record itself.
+    pos: [f32; 3],
+    reach2: f32,
 }
 
 #[derive(Default)]
@@ -46,6 +52,8 @@ struct Node {
     list: Vec<Key>,
     /// Records in this node and below (empty subtrees are skipped by lookups).
     nrec: u32,
+    /// Bit i: child i holds records (so a lookup skips empty children without reading them).
+    kid_mask: u8,
 }
 
 /// Per-lookup constants of `sumambient`.
@@ -324,6 +332,7 @@ impl Renderer {
             for i in 0..3 {
                 if rec.pos[i] > ck0[i] + s { ck0[i] += s; branch |= 1 << i; }
             }
+            tr.nodes[at].kid_mask |= 1 << branch;
             at = tr.nodes[at].kids.unwrap() + branch;
         }
         // keep list sorted by increasing level, then decreasing weight
@@ -334,7 +343,10 @@ impl Renderer {
         };
         let b = bright(rec.val);
         if b > FTINY { tr.avsum += b.ln(); tr.navsum += 1; }
-        let key = Key { ndir: rec.ndir.as_vec3().to_array(), weight: rec.weight as f32, lvl: rec.lvl, idx: ri as u32 };
+        let slack = 2e-6 * (rec.pos.abs().max_element() + 1.0);
+        let reach = aa * rec.rad[0].max(rec.rad[1]) * 1.001 + slack;
+        let key = Key { ndir: rec.ndir.as_vec3().to_array(), weight: rec.weight as f32, lvl: rec.lvl, idx: ri as u32,
+            pos: rec.pos.as_vec3().to_array(), reach2: (reach * reach) as f32 };
         tr.recs.push(rec);
         tr.nodes[at].list.insert(pos, key);
         tr.nodes[at].nrec += 1;
@@ -366,7 +378,7 @@ impl Renderer {
         if let Some(k) = nd.kids {
             let s2 = s * 0.5;
             for i in 0..8 {
-                if tr.nodes[k + i].nrec == 0 { continue; }
+                if nd.kid_mask & (1 << i) == 0 { continue; }
                 let mut ck0 = c0;
                 let mut ok = true;
                 for j in 0..3 {
@@ -383,6 +395,7 @@ impl Renderer {
             maxangle = (maxangle - PI / 2.0) * wpow(r.weight) + PI / 2.0;
         }
         let ron = lk.ron;
+        let rop32 = r.rop.as_vec3().to_array();
         let sgn = lk.sgn;
         let maxa2 = maxangle * maxangle;
         let pre = (maxa2 * 1.0001) as f32;
@@ -390,6 +403,9 @@ impl Renderer {
             if k.lvl > lk.al || (k.lvl == lk.al && k.weight < lk.wlim) { break; }
             let dk = k.ndir[0] * ron.x + k.ndir[1] * ron.y + k.ndir[2] * ron.z;
             if dk <= 0.0 || (2.0 - 2.0 * dk) >= pre { continue; }
+            // delta_t2 >= |rop - pos|^2 / max(rad)^2 (the frame is orthonormal): too far, rejected
+            let (dx, dy, dz) = (rop32[0] - k.pos[0], rop32[1] - k.pos[1], rop32[2] - k.pos[2]);
+            if dx * dx + dy * dy + dz * dz > k.reach2 { continue; }
             let av = &tr.recs[k.idx as usize];
             let d = sgn * av.ndir.dot(r.ron);
             if d <= 0.0 { continue; }
