@@ -128,7 +128,7 @@ impl World {
     /// Nearest hit along a ray (unit `dir`) closer than `tmax`.
     pub fn intersect(&self, org: DVec3, dir: DVec3, tmax: f64) -> Option<Hit> {
         let mut hit = None;
-        let mut best = Best { t: tmax, hit: &mut hit };
+        let mut best = Best { t: tmax, hit: &mut hit, found: false };
         self.intersect_geom(0, org, dir, None, NONE, &mut best);
         hit
     }
@@ -136,10 +136,12 @@ impl World {
     /// Like [`World::intersect`], writing the hit into `out` (avoids copying a
     /// large `Hit` around); returns true on a hit.
     pub fn intersect_into(&self, org: DVec3, dir: DVec3, tmax: f64, out: &mut Option<Hit>) -> bool {
-        *out = None;
-        let mut best = Best { t: tmax, hit: out };
+        // the slot keeps its old hit until a new one overwrites it in place (no new
+        // Hit built and moved in: rays are reused, so the slot is usually full)
+        let mut best = Best { t: tmax, hit: out, found: false };
         self.intersect_geom(0, org, dir, None, NONE, &mut best);
-        best.hit.is_some()
+        if !best.found { *best.hit = None; }
+        best.found
     }
 
     fn rank(&self, modifier: u32) -> u8 {
@@ -152,7 +154,7 @@ impl World {
     /// Should a new hit at `t` replace the current best (Radiance's `rayreject`, inverted)?
     fn better(&self, best: &Best, t: f64, rod: f64, modifier: u32) -> bool {
         if t <= FTINY || t > best.t + FTINY { return false; }
-        let Some(h) = &*best.hit else { return true };
+        let Some(h) = best.hit.as_ref().filter(|_| best.found) else { return true };
         if t < best.t - FTINY { return true; }
         let (rn, ro) = (self.rank(modifier), self.rank(h.modifier));
         if rn != ro { return rn > ro; }
@@ -201,7 +203,7 @@ impl World {
                     let ld = ld / len;
                     // local distance = world distance * len
                     let mut sub_hit = None;
-                    let mut sub = Best { t: best.t * len, hit: &mut sub_hit };
+                    let mut sub = Best { t: best.t * len, hit: &mut sub_hit, found: false };
                     let fwd = match xf { Some((outer, _)) => inst.fwd.then(outer), None => inst.fwd };
                     let om = if override_mod != NONE { override_mod } else { inst.modifier };
                     self.intersect_geom(inst.geom, DVec3::from_array(lo), ld, Some((&fwd, len)), om, &mut sub);
@@ -220,6 +222,7 @@ impl World {
                         if self.better(best, tw, h.rod, h.modifier) {
                             best.t = tw;
                             *best.hit = Some(h);
+                            best.found = true;
                         }
                     }
                     continue;
@@ -250,6 +253,7 @@ impl World {
                     for k in 0..2 { uv[k] = mv(0).uv[k] * b0 + mv(1).uv[k] * b1 + mv(2).uv[k] * b2; }
                 }
                 best.t = lh.t;
+                best.found = true;
                 let point = org + dir * lh.t;
                 match best.hit {
                     // update in place: a Hit is large, and candidates are frequent
@@ -328,8 +332,11 @@ impl NodeStack {
 
 struct Best<'a> {
     t: f64,
-    /// The caller's slot, updated in place (a `Hit` is large: no copies per candidate).
+    /// The caller's slot, updated in place (a `Hit` is large: no copies per candidate);
+    /// it may hold an earlier ray's hit until `found`.
     hit: &'a mut Option<Hit>,
+    /// A hit of this search is in `hit`.
+    found: bool,
 }
 
 impl Builder {
