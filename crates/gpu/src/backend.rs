@@ -736,7 +736,7 @@ pub struct GpuBackend {
     /// Rays marked failed so far.
     pub failures: std::sync::atomic::AtomicU64,
     /// Failed rays by reason (index = the kernel's `FAIL_*` code, see [`FAIL_REASONS`]).
-    pub fail_reasons: [std::sync::atomic::AtomicU64; 9],
+    pub fail_reasons: [std::sync::atomic::AtomicU64; NFAIL],
     /// Irradiance cache lookups on the device (`CANDELA_GPU_LOOKUP=0`: on the host).
     pub gpu_lookup: bool,
     lookup_failed: std::sync::atomic::AtomicBool,
@@ -745,8 +745,12 @@ pub struct GpuBackend {
 }
 
 /// Names of the kernel's failure codes (`RayOut.failed`), index = code.
-pub const FAIL_REASONS: [&str; 9] = ["ok", "instance BVH stack overflow", "BVH stack overflow", "ray-tree stack overflow",
-    "shadow chain > 32 surfaces", "item limit", "non-finite value", "loop limiter or other", "pattern recursion deeper than pack::PAT_RECURSION"];
+pub const FAIL_REASONS: [&str; NFAIL] = ["ok", "instance BVH stack overflow", "BVH stack overflow", "ray-tree stack overflow",
+    "shadow chain > 32 surfaces", "item limit", "non-finite value", "loop limiter or other", "pattern recursion deeper than pack::PAT_RECURSION",
+    "a pattern outside the sets its call site was built for (pack.rs pat_value_fn)"];
+
+/// Failure codes the kernel reports (`FAIL_*` in kernel.wgsl, 0 = ok); a larger code counts as the last.
+pub const NFAIL: usize = 10;
 
 impl GpuBackend {
     /// Set up for `rd`'s scene and settings; `Err` says why the GPU cannot do it.
@@ -888,7 +892,7 @@ impl GpuBackend {
                 t.failed = g.failed != 0;
                 if t.failed {
                     self.failures.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    self.fail_reasons[(g.failed as usize).min(8)].fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    self.fail_reasons[(g.failed as usize).min(NFAIL - 1)].fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 } else { t.value = v; }
                 t.dist_first = g.dist as f64;
                 t.dist_eff = g.dist as f64;
@@ -942,7 +946,7 @@ impl GpuBackend {
     pub fn context(&self) -> &GpuContext { &self.eng.ctx }
 
     /// Failed rays by reason so far (index = the kernel's code, see [`FAIL_REASONS`]).
-    pub fn fail_counts(&self) -> [u64; 9] {
+    pub fn fail_counts(&self) -> [u64; NFAIL] {
         std::array::from_fn(|i| self.fail_reasons[i].load(std::sync::atomic::Ordering::Relaxed))
     }
 

@@ -309,7 +309,7 @@ impl MultiBackend<GpuBackend> {
 
     /// "n reason, ..." over all devices (empty if none failed).
     pub fn fail_summary(&self) -> String {
-        let mut sum = [0u64; 9];
+        let mut sum = [0u64; crate::backend::NFAIL];
         for g in &self.shards { for (s, c) in sum.iter_mut().zip(g.fail_counts()) { *s += c; } }
         let mut v: Vec<String> = sum.iter().enumerate().filter(|&(_, &c)| c > 0).map(|(i, c)| format!("{c} {}", FAIL_REASONS[i])).collect();
         let lost = self.lost.load(Ordering::Relaxed);
