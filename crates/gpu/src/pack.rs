@@ -337,6 +337,10 @@ struct PatFuncs {
 /// raytexture call site can reach.
 type SiteSets = (std::collections::BTreeSet<u32>, std::collections::BTreeSet<u32>);
 
+/// What the default case of a call site's own switch (`keep`: only the sets it reaches) does
+/// before returning its neutral value: fail the ray, since the CPU would have evaluated the set.
+fn patctx_fail(site_only: bool) -> &'static str { if site_only { "set_fail(FAIL_PATCTX); " } else { "" } }
+
 /// `pat_value` case of the first data pattern set (pattern and data sets share the switch).
 const DSET_BASE: u32 = 1000;
 
@@ -549,11 +553,7 @@ impl PatFuncs {
             }
             if cs.len() == 1 { s.push_str("            return vec3f(v0);\n        }\n"); } else { s.push_str(&format!("            return vec3f({});\n        }}\n", cs.join(", "))); }
         }
-        if keep.is_some() {
-            s.push_str("        default: { set_fail(FAIL_PATCTX); return vec3f(1.0); }\n    }\n}\n");
-        } else {
-            s.push_str("        default: { return vec3f(1.0); }\n    }\n}\n");
-        }
+        s.push_str(&format!("        default: {{ {}return vec3f(1.0); }}\n    }}\n}}\n", patctx_fail(keep.is_some())));
         s
     }
 
@@ -569,11 +569,7 @@ impl PatFuncs {
             let f = |k: usize| &self.items[st[1 + k] as usize].0;
             s.push_str(&format!("        case {i}u: {{\n            let c = vec3f({}(env), {}(env), {}(env));\n            if ((*env).err != 0u || cal_bad(c.x) || cal_bad(c.y) || cal_bad(c.z)) {{ return vec4f(0.0); }}\n            return vec4f(c, 1.0);\n        }}\n", f(0), f(1), f(2)));
         }
-        if keep.is_some() {
-            s.push_str("        default: { set_fail(FAIL_PATCTX); return vec4f(0.0); }\n    }\n}\n");
-        } else {
-            s.push_str("        default: { return vec4f(0.0); }\n    }\n}\n");
-        }
+        s.push_str(&format!("        default: {{ {}return vec4f(0.0); }}\n    }}\n}}\n", patctx_fail(keep.is_some())));
         s
     }
 
@@ -1245,13 +1241,16 @@ pub fn pack_render(rd: &Renderer) -> Result<Packed, GpuError> {
         d.extend_from_slice(&tab);
     }
     d.push(0);
-    mb.feat.calpat_shadow = mb.mats.iter().any(|m| m[1] != NONE && match m[0] { 1 => m[2] & 2 != 0, 2 | 3 => true, _ => false });
-    // the pattern sets each raytexture call site reaches (pattern record word 0, kind PK_FUNC)
+    // materials that may transmit shadow rays (plastic/metal with trans, glass, dielectric)
+    let transmits = |m: &[u32; 16]| match m[0] { 1 => m[2] & 2 != 0, 2 | 3 => true, _ => false };
+    mb.feat.calpat_shadow = mb.mats.iter().any(|m| m[1] != NONE && transmits(m));
+    // the pattern and texture sets each raytexture call site reaches (pattern record word 0;
+    // word 7 says which switch: PK_FUNC pat_value, PK_TEX tex_value)
     let sets_of = |mats: &mut dyn Iterator<Item = &[u32; 16]>| -> SiteSets {
         let mut k = SiteSets::default();
         for m in mats {
             if m[1] == NONE { continue; }
-            for pi in m[1]..m[1] + m[3].max(1) {
+            for pi in m[1]..m[1] + m[3] {
                 let p = &mb.pats[pi as usize];
                 if p[7] == PK_FUNC { k.0.insert(p[0]); } else if p[7] == PK_TEX { k.1.insert(p[0]); }
             }
@@ -1259,7 +1258,7 @@ pub fn pack_render(rd: &Renderer) -> Result<Packed, GpuError> {
         k
     };
     let src_sets = sets_of(&mut src.iter().filter(|r| r[3] != NONE && r[0] & SSKIP == 0).map(|r| &mb.mats[r[3] as usize]));
-    let shadow_sets = sets_of(&mut mb.mats.iter().filter(|m| match m[0] { 1 => m[2] & 2 != 0, 2 | 3 => true, _ => false }));
+    let shadow_sets = sets_of(&mut mb.mats.iter().filter(|m| transmits(m)));
     pk.calpat = mb.funcs.module(rd, mb.feat.calpat_src.then_some(&src_sets), mb.feat.calpat_shadow.then_some(&shadow_sets))?;
     pk.data = d;
     pk.nsrc = src.len() as u32;

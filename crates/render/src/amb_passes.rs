@@ -185,9 +185,6 @@ pub enum GroupRule {
     Fixed(usize),
     /// A group as large as all queries resolved before it (1, 1, 2, 4, 8, ...).
     Doubling,
-    /// A group of this share of the queries resolved before it, at least 1
-    /// (`Growth(1.0)` is `Doubling`; smaller shares keep Radiance's serial order longer).
-    Growth(f64),
 }
 
 /// Adds the time `f` takes to `acc` (diagnostics).
@@ -225,7 +222,6 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
             tail_sites: std::env::var("CANDELA_AMB_TAIL").ok().and_then(|v| v.parse().ok()).unwrap_or(TAIL_SITES),
             group: match std::env::var("CANDELA_AMB_GROUP").as_deref() {
                 Ok("all") => GroupRule::All,
-                Ok(v) if v.starts_with("grow:") => v[5..].parse::<f64>().ok().filter(|f| *f > 0.0).map(GroupRule::Growth).unwrap_or(GroupRule::Doubling),
                 Ok(v) => v.parse::<usize>().map(|n| GroupRule::Fixed(n.max(1))).unwrap_or(GroupRule::Doubling),
                 Err(_) => GroupRule::Doubling,
             } }
@@ -268,7 +264,6 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
             GroupRule::All => usize::MAX,
             GroupRule::Fixed(n) => n,
             GroupRule::Doubling => (done as usize).max(1),
-            GroupRule::Growth(f) => ((done as f64 * f) as usize).max(1),
         }
     }
 
@@ -297,7 +292,7 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
             // (not at level 0: there the tail is a few sensors or pixels, often close enough
             // to reuse each other's records as Radiance's serial cache does, and making each
             // its own record moved coarse presets' answers off Radiance's: tutorial_room
-            // honeybee-medium scatter 11-13% against Radiance's mean, 3-5% without)
+            // honeybee-medium scatter 11-13% against Radiance's mean, 4-6% without)
             let last = pass >= 24 || (level > 0 && left.len() <= self.tail_sites);
             let sites: Vec<usize> = if last { left.clone() } else { spaced_sites(qs, &left, cell) };
             let vals = self.build(qs, &sites, level);
