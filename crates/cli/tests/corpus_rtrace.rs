@@ -5,7 +5,7 @@
 //! Expectations are in `corpus_expect.toml` next to this file: every (case, set, kind) is
 //! `expect = "pass"` or `expect = "fail"` with `reason = "feature missing: ..."`, and
 //! `ci = false` for the expensive ones (run only with `CANDELA_FULL_CORPUS=1`).
-//! A listed failure is reported, an expected pass must pass (two retries: the mc sets are
+//! A listed failure is reported, an expected pass must pass (three retries: the mc sets are
 //! stochastic), and an unexpected pass is reported as good news.
 //!
 //! Environment: `CANDELA_SHARED` (default `../shared` beside the checkout),
@@ -28,6 +28,9 @@ use std::time::{Duration, Instant};
 
 /// The two tests each use every core: run them one after the other.
 static SERIAL: Mutex<()> = Mutex::new(());
+
+/// Retries of a failed expected pass (see the measurement in `corpus_rtrace`).
+const RETRIES: usize = 3;
 
 const EXPECT_FILE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/corpus_expect.toml");
 
@@ -329,14 +332,21 @@ fn corpus_rtrace() {
             let mut retried = false;
             // the sets are Monte Carlo (and with the irradiance cache, thread order changes
             // the records): a test judged on 2-5 reference runs fails now and then by chance;
-            // up to two retries, each reported
+            // up to three retries, each reported. Measured at 5c09524 (session 9): rt_trans mc rad
+            // fails radcheck's scatter limit in 4 of 30 candela runs and in 1 of 6 distinct
+            // Radiance seeds (both 8-15% against a limit of 13.6%), so two retries failed CI
+            // now and then by chance
             let mut tries = 0;
-            while want_pass && !c.pass && !c.could_not_run && tries < 2 {
+            let mut figures = vec![format!("{} {}", c.bias, c.scatter)];
+            while want_pass && !c.pass && !c.could_not_run && tries < RETRIES {
                 let again = radcheck(&shared, rad.as_deref(), &case, set, kind, limit);
                 retried = true;
                 tries += 1;
+                figures.push(format!("{} {}", again.bias, again.scatter));
                 if again.pass {
                     c = again;
+                } else {
+                    say(&format!("{key}: try {} failed too (bias {} scatter {})\n", tries + 1, again.bias, again.scatter));
                 }
             }
             let result = if c.pass { "PASS" } else { "FAIL" };
@@ -344,7 +354,7 @@ fn corpus_rtrace() {
                 (true, true) if retried => "expected pass (passed on retry: flaky?)".to_string(),
                 (true, true) => "expected pass".to_string(),
                 (true, false) => {
-                    problems.push(format!("{key}: expected to pass, failed{}: {}", if retried { " on every retry" } else { "" }, if c.note.is_empty() { format!("bias {} scatter {} limits {}", c.bias, c.scatter, c.limit) } else { c.note.clone() }));
+                    problems.push(format!("{key}: expected to pass, failed{}: {}", if retried { " on every retry" } else { "" }, if c.note.is_empty() { format!("bias/scatter per try {} limits {}", figures.join(", "), c.limit) } else { c.note.clone() }));
                     format!("EXPECTED PASS: {}", c.note)
                 }
                 (false, false) => {
@@ -497,7 +507,7 @@ fn corpus_hit_distances() {
 /// its cached answers +0.5% above the converged one) and tutorial_room; `CANDELA_FULL_PASSES=1`
 /// every case but rt_mesh, whose accurate set is a known failure of the serial cache too
 /// (`corpus_expect.toml`: one sensor inside a closed mesh; the twin failed it 3 times in a
-/// row in CI). Two retries, as for the serial cache.
+/// row in CI). Three retries, as for the serial cache.
 #[test]
 fn corpus_rtrace_cache_in_passes() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
@@ -514,7 +524,7 @@ fn corpus_rtrace_cache_in_passes() {
         let run = || radcheck_env(&shared, rad.as_deref(), case, "accurate", "irr", limit, "-g-", &[("CANDELA_AMB", "passes")]);
         let mut c = run();
         let mut tries = 0;
-        while !c.pass && !c.could_not_run && tries < 2 {
+        while !c.pass && !c.could_not_run && tries < RETRIES {
             say(&format!("{case} accurate irr (passes): failed (bias {} scatter {}), retrying\n", c.bias, c.scatter));
             c = run();
             tries += 1;
@@ -529,7 +539,7 @@ fn corpus_rtrace_cache_in_passes() {
 /// verdict against Radiance's references. CI runs rt_mirror's radiance rays (antimatter,
 /// mirrors with virtual sources, glass: one kernel compile of a few minutes on lavapipe);
 /// `CANDELA_FULL_GPU_CORPUS=1` runs the mc sets of every case the GPU renders (hours on
-/// lavapipe; CI's `CANDELA_FULL_GPU=1` is for the GPU crate's own tests of every case). Two retries, as
+/// lavapipe; CI's `CANDELA_FULL_GPU=1` is for the GPU crate's own tests of every case). Three retries, as
 /// for the CPU. Without any Vulkan adapter the test says so and checks nothing.
 #[test]
 fn corpus_rtrace_gpu() {
@@ -554,7 +564,7 @@ fn corpus_rtrace_gpu() {
             say(&format!("corpus_rtrace_gpu: no GPU adapter, nothing checked ({})\n", c.note));
             return;
         }
-        while !c.pass && !c.could_not_run && tries < 2 {
+        while !c.pass && !c.could_not_run && tries < RETRIES {
             say(&format!("{case} {set} {kind}: failed (bias {} scatter {}), retrying\n", c.bias, c.scatter));
             c = radcheck_with(&shared, rad.as_deref(), case, set, kind, limit, "-g+");
             tries += 1;
