@@ -55,7 +55,19 @@ fn run(mut a: RtraceArgs, argv: &[String]) -> Result<(), String> {
     let mut rd = load::renderer("rtrace", &a.scene, a.params.clone())?;
     rd.follow_sources = tracing && a.output.trace_sources;
     let rd = rd;
-    let backend = load::backend("rtrace", &rd, a.params.gpu)?;
+    // outputs the GPU kernel does not compute: -g+ refuses them, the default takes the CPU
+    let gpu_lacks = if tracing { Some("t") } else {
+        a.output.fields.iter().find_map(|f| match f {
+            Field::LocalUv => Some("c"), Field::Normal => Some("n"), Field::Mirrored => Some("r"), Field::Unmirrored => Some("x"),
+            Field::MirroredLen => Some("R"), Field::UnmirroredLen => Some("X"), _ => None,
+        })
+    };
+    let gpu = match (a.params.gpu, gpu_lacks) {
+        (Some(true), Some(l)) => return Err(format!("rtrace: fatal - output '{l}' (-o{l}) is not computed by the GPU backend; use -g- (or leave -g+ out)")),
+        (None, Some(_)) => Some(false),
+        (g, _) => g,
+    };
+    let backend = load::backend("rtrace", &rd, gpu)?;
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
     if a.header {

@@ -153,3 +153,19 @@ fn function_file_without_rayinit_cal() {
     let (code, err, _) = rtrace_scene("withrayinit", scene.as_bytes(), b"0 0 1 0 0 -1\n", &["-h", "-ab", "0"]);
     assert_eq!(code, 0, "{err}");
 }
+
+/// Outputs the GPU kernel does not compute (mirrored parts and lengths, local
+/// coordinates, perturbed normals, ray-tree traces): `-g+` refuses them before
+/// tracing anything (whether or not this machine has a GPU), and without `-g` the
+/// CPU answers them (here as the default would anyway on a machine without one).
+#[test]
+fn gpu_refuses_outputs_it_does_not_compute() {
+    for o in ["-ovr", "-ox", "-oR", "-oX", "-oc", "-on", "-ovtv"] {
+        let (code, err, out) = rtrace_scene("gpuout", GOOD.as_bytes(), b"0 0 1 0 0 -1\n", &["-h", "-g+", o]);
+        assert_clean_error(code, &err, "not computed by the GPU backend");
+        assert!(out.is_empty(), "{o}: output written: {out:?}");
+    }
+    let (code, err, out) = rtrace_scene("gpuout-cpu", GOOD.as_bytes(), b"0 0 1 0 0 -1\n", &["-h", "-ovr"]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(String::from_utf8(out).unwrap().split_whitespace().count(), 6);
+}

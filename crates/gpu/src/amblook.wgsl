@@ -26,7 +26,7 @@ struct LookIn {
     pos: vec3f, weight: f32,
     ron: vec3f, level: i32,
     nrm: vec3f, skip: u32,      // skip: the surface the query is on if planar (NONE_U: none)
-    skip_inst: u32, q0: u32, q1: u32, q2: u32,
+    skip_inst: u32, seqlim: u32, q1: u32, q2: u32,   // seqlim: only records whose seq (word 21) is at most this
 }
 
 struct LookOut {
@@ -122,6 +122,7 @@ fn node_list(node: u32, q: LookIn, sgn: f32, aa: f32) -> f32 {
         let lvl = bitcast<i32>(aru(ri, 18u));
         let wt = arf(ri, 19u);
         if (lvl > al || (lvl == al && wt < wlim)) { break; }
+        if (aru(ri, 21u) > q.seqlim) { continue; }
         let ndir = arv3(ri, 3u);
         let d0 = sgn * dot(ndir, ron);
         if (d0 <= 0.0) { continue; }

@@ -94,8 +94,13 @@ pub struct RayOut {
     pub modifier: u32,
     pub surf: u32,
     pub inst: u32,
-    pub pad: u32,
+    /// Effective distance (Radiance's `raydistance`) of render rays; the first hit's otherwise.
+    pub deff: f32,
 }
+
+/// Size of the kernel's `ThreadState` (storage layout): 48 bytes, then the distance nodes
+/// (`DMAX` of 16 bytes, kernel.wgsl `dn_open`).
+const THREAD_STATE_BYTES: u64 = 48 + 16 * 8;
 
 /// Loop iterations per thread and dispatch on software adapters. llvmpipe
 /// (lavapipe) ends *every* loop of a shader invocation once 65535 loop
@@ -117,7 +122,9 @@ struct LookParams { n: u32, nnodes: u32, aa: f32, minarad: f32, cube_org: [f32; 
 pub struct LookIn {
     pub pos: [f32; 3], pub weight: f32, pub ron: [f32; 3], pub level: i32, pub nrm: [f32; 3],
     /// The surface the query lies on if planar, and its instance (the leak test's first ray skips it).
-    pub skip: u32, pub skip_inst: u32, pub pad: [u32; 3],
+    pub skip: u32, pub skip_inst: u32,
+    /// Only records whose `seq` is at most this (`AmbRecord::seq`; u32::MAX: all).
+    pub seqlim: u32, pub pad: [u32; 2],
 }
 
 /// A lookup's result: weighted sum of record values, sum of weights, and 1 if the host must look it up (an octree too deep).
@@ -241,7 +248,7 @@ impl Engine {
         batch = batch.min(maxb as usize).max(1);
         let ssize = if opts.render { item * opts.stack as u64 * batch as u64 } else { 16 };
         let stack = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("stack"), size: ssize, usage: wgpu::BufferUsages::STORAGE, mapped_at_creation: false });
-        let tsize = if opts.render { 32 * batch as u64 } else { 32 };
+        let tsize = if opts.render { THREAD_STATE_BYTES * batch as u64 } else { THREAD_STATE_BYTES };
         let tstate = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("tstate"), size: tsize, usage: wgpu::BufferUsages::STORAGE, mapped_at_creation: false });
         let pending = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pending"), size: 16, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
         let pending_rb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pending_rb"), size: 16, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
@@ -831,7 +838,6 @@ impl GpuBackend {
             for s in &sh[1..] {
                 for c in 0..3 { o.value[c] += s.value[c]; }
                 if o.failed == 0 { o.failed = s.failed; }
-                o.pad = o.pad.max(s.pad);
             }
             if o.failed != 0 { o.value = [0.0; 3]; }
             o
@@ -895,7 +901,7 @@ impl GpuBackend {
                     self.fail_reasons[(g.failed as usize).min(NFAIL - 1)].fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 } else { t.value = v; }
                 t.dist_first = g.dist as f64;
-                t.dist_eff = g.dist as f64;
+                t.dist_eff = if g.deff >= 1e9 { 1e10 } else { g.deff as f64 };
                 t.dist_unmirrored = g.dist as f64;
                 t.dist_mirrored = 1e10;
                 if g.dist < 1e9 || mode == TraceMode::IrradianceAtOrigin {
@@ -1037,7 +1043,7 @@ impl candela_render::amb_passes::PassTracer for GpuBackend {
                 qs.par_sort_by_key(|q| q.ray);
                 let so: Vec<SampleOut> = outs.par_iter().map(|o| SampleOut {
                     value: glam::Vec3::from_array(o.value).as_dvec3(),
-                    dist: if o.dist >= 1e9 { 1e10 } else { o.dist as f64 },
+                    dist: if o.deff >= 1e9 { 1e10 } else { o.deff as f64 },
                     ok: o.failed == 0,
                 }).collect();
                 let q = qs.par_iter().filter(|q| so[q.ray as usize].ok).map(|q| self.amb_query(q)).collect();
@@ -1060,7 +1066,7 @@ impl candela_render::amb_passes::PassTracer for GpuBackend {
     fn describe(&self) -> String { format!("GPU, {}", self.eng.ctx.describe()) }
     fn batch_hint(&self) -> usize { GPU_BATCH_HINT }
 
-    fn lookup(&self, rd: &Renderer, qs: &[candela_render::amb_passes::AmbQuery], idx: &[usize], level: i32) -> Option<Vec<Option<(candela_render::Color, f64)>>> {
+    fn lookup(&self, rd: &Renderer, qs: &[candela_render::amb_passes::AmbQuery], idx: &[usize], level: i32, order: Option<u64>) -> Option<Vec<Option<(candela_render::Color, f64)>>> {
         if !self.gpu_lookup { return None; }
         let c = self.eng.pk.centre;
         let cube = &rd.world.cube;
@@ -1070,7 +1076,8 @@ impl candela_render::amb_passes::PassTracer for GpuBackend {
         let f = |v: DVec3| v.as_vec3().to_array();
         let ins: Vec<LookIn> = idx.iter().map(|&k| {
             let q = &qs[k];
-            LookIn { pos: f(q.pos - c), weight: q.weight as f32, ron: f(q.ron), level, nrm: f(q.nrm), skip: q.skip, skip_inst: q.skip_inst, pad: [0; 3] }
+            LookIn { pos: f(q.pos - c), weight: q.weight as f32, ron: f(q.ron), level, nrm: f(q.nrm), skip: q.skip, skip_inst: q.skip_inst,
+                seqlim: order.map_or(u32::MAX, |b| (b + k as u64).min(u32::MAX as u64 - 1) as u32), pad: [0; 2] }
         }).collect();
         let res = self.eng.amb_lookup(&self.params, &flat, rd.params.aa, rd.minarad, &ins);
         if self.eng.timing {

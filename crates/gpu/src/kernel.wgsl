@@ -126,7 +126,7 @@ struct RayOut {
     modifier: u32,
     surf: u32,
     inst: u32,
-    pad: u32,
+    deff: f32,      // render: the effective distance (`raydistance`, see `dn_distance`); else dist
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -618,6 +618,7 @@ fn cast_main(@builtin(global_invocation_id) gid: vec3u) {
         }
     }
     o.failed = fail;
+    o.deff = o.dist;
     OUT[i] = o;
 }
 
@@ -842,7 +843,7 @@ fn pat_node(org: vec3f, dir: vec3f, rop: vec3f, ron: vec3f, rod: f32, rot: f32, 
     var r: Node;
     r.org = org; r.dir = dir; r.rop = rop; r.ron = ron; r.rod = rod; r.rot = rot; r.dist_before = dist_before;
     r.sdb = sdb; r.pert = vec3f(0.0); r.smoothed = false; r.inst = inst; r.surf = NONE; r.kind = 0u; r.flat = false; r.weight = 1.0; r.rlvl = 0; r.crtype = SHADOW;
-    r.rmax = 0.0; r.cext = vec3f(0.0); r.amb_depth = 0; r.cp = vec3f(1.0);
+    r.rmax = 0.0; r.cext = vec3f(0.0); r.amb_depth = 0; r.cp = vec3f(1.0); r.dn = DN_NONE;
     return r;
 }
 
@@ -918,6 +919,7 @@ struct Item {
     alpha2: f32,        // GAUSST
     clip: u32,          // antimatter clip set (antimatter.wgsl)
     cnt: u32,           // antimatter penetration counters
+    dn: u32,            // distance node of the light (bits 0-7) and the node to open when traced (bits 8..; see `dn_open`)
 }
 
 const NSTACK: u32 = MAXSTACK;
@@ -962,8 +964,86 @@ fn push(it: Item) {
     sp++;
 }
 
-/// Light reaching the primary ray through `cp` (counted unless muted).
-fn gather(v: vec3f) { if (!mute) { acc += v; } }
+/// Light reaching the primary ray through `cp` (counted unless muted), shaded at a
+/// node whose light counts for distance node `dn`.
+fn gather(v: vec3f, dn: u32) {
+    if (mute) { return; }
+    acc += v;
+    if (dtrack && dn < DMAX) { TS[cur_ray].dn[dn].y += bright(v); }
+}
+
+// ---------------------------------------------------------------- effective distance (`raydistance`)
+// Radiance's effective length of a ray (ray.h `raydistance`: the mirrored length `rmt`
+// where the mirrored light is more than half the ray's value, else the unmirrored `rxt`)
+// extends the first hit through the specular children of glass, dielectric, mirror,
+// pure-specular plastic/metal/trans and pass-through surfaces (m_glass.rs, m_normal.rs,
+// ...). Record sample rays need it for the records' gradients and radii (amb_passes.rs,
+// `hemi_add`), rtrace -ol and rpict -z for their output. The GPU keeps no ray tree, so
+// the thread notes the nodes of that specular chain (at most DMAX, ThreadState.dn: x
+// first-hit distance, y light gathered at the node, z the parent node | relation << 8)
+// and `dn_distance` folds them when the ray is done. Light of a deeper node than the
+// table holds counts for its parent; the light of deferred ambient queries (added on
+// the host) does not count, and a mixture's two parts share their node.
+const DMAX: u32 = 8u;
+const DN_NONE: u32 = 0xFFu;
+const REL_ROOT: u32 = 1u;         // the batch's ray
+const REL_MIRROR_EXT: u32 = 2u;   // the mirrored child; rmt = rot + its distance
+const REL_MIRROR: u32 = 3u;       // the mirrored child; rmt = rot
+const REL_TRANS_EXT: u32 = 4u;    // a transmitted child; rxt = rot + its distance
+const REL_PASS: u32 = 5u;         // the ray continued (raytrans, transparent trans): rmt, rxt extended, mcol passed
+var<private> dtrack: bool;
+
+/// The `dn` of a child of node `r` that opens a distance node of relation `rel`.
+fn dn_child(r: Node, rel: u32) -> u32 { return (r.dn & 0xFFu) | (rel << 8u); }
+
+/// When item `c` is traced (first hit at `t`, FHUGE for none): the distance node its
+/// light counts for, opened if `c` asks for one (and the table has room).
+fn dn_open(c: Item, t: f32) -> u32 {
+    let parent = c.dn & 0xFFu;
+    if (!dtrack || (c.dn >> 8u) == 0u) { return parent; }
+    let k = TS[cur_ray].ndn;
+    if (k >= DMAX) { return parent; }
+    TS[cur_ray].ndn = k + 1u;
+    TS[cur_ray].dn[k] = vec4f(t, 0.0, bitcast<f32>(c.dn), 0.0);
+    return k;
+}
+
+/// The batch ray's effective distance from the noted nodes (children are noted after
+/// their parents, so one backward sweep folds each subtree before its parent).
+fn dn_distance(first: f32) -> f32 {
+    let n = min(TS[cur_ray].ndn, DMAX);
+    if (n == 0u) { return first; }
+    var tot: array<f32, DMAX>;
+    var mir: array<f32, DMAX>;
+    var rmt: array<f32, DMAX>;
+    var rxt: array<f32, DMAX>;
+    var hasm: array<bool, DMAX>;
+    for (var k = 0u; k < n; k++) {
+        let d = TS[cur_ray].dn[k];
+        tot[k] = d.y; mir[k] = 0.0; rmt[k] = FHUGE; rxt[k] = d.x; hasm[k] = false;
+    }
+    for (var k = n - 1u; k >= 1u; k--) {
+        let code = bitcast<u32>(TS[cur_ray].dn[k].z);
+        let p = code & 0xFFu;
+        let rel = code >> 8u;
+        let dist = select(rxt[k], rmt[k], mir[k] > 0.5 * tot[k]);
+        if (p < k) {
+            let rotp = TS[cur_ray].dn[p].x;
+            tot[p] += tot[k];
+            switch rel {
+                case 2u: { mir[p] = tot[k]; rmt[p] = rotp + dist; hasm[p] = true; }
+                case 3u: { mir[p] = tot[k]; rmt[p] = rotp; hasm[p] = true; }
+                case 4u: { rxt[p] = rotp + dist; }
+                case 5u: {
+                    rxt[p] = rotp + rxt[k];
+                    if (!hasm[p]) { mir[p] = mir[k]; rmt[p] = rotp + rmt[k]; }
+                }
+                default: {}
+            }
+        }
+    }
+    return select(rxt[0], rmt[0], mir[0] > 0.5 * tot[0]);
+}
 
 /// The node being shaded (Radiance's RAY after intersection).
 struct Node {
@@ -992,6 +1072,7 @@ struct Node {
     newc: u32,       // the set for transmitted children (Ray::newcset)
     cnt: u32,        // penetration counters of the ray's transmitted ancestry
     amk: u32,        // counter mask of the hit's modifier
+    dn: u32,         // the distance node this node's light counts for (`dn_open`; DN_NONE: none)
 }
 
 fn ext1(x: f32) -> f32 { if (x <= FTINY) { return 1.0; } if (x > 92.0) { return 0.0; } return exp(-x); }
@@ -1008,6 +1089,7 @@ fn rayorigin(r: Node, rt: u32, rc: vec3f, has_rc: bool) -> Item {
     c.cext = r.cext;
     c.amb_depth = r.amb_depth;
     c.dist_before = r.dist_before + r.rot;
+    c.dn = r.dn & 0xFFu;
     c.skip = select(NONE, r.surf, r.flat || r.kind == K_MESHTRI);
     c.skip_inst = r.inst;
     var rw = 1.0;
@@ -1052,6 +1134,7 @@ fn raytrans(r: Node) {
     var c = rayorigin(r, TRANS, vec3f(1.0), false);
     if (c.weight <= 0.0) { return; }
     c.dir = r.dir;
+    c.dn = dn_child(r, REL_PASS);
     push(c);
 }
 
@@ -1480,7 +1563,7 @@ fn direct_sample(r: Node, np: NormDat, sn: u32, ct: vec3i, sz: vec3i, nparts: u3
 //#endif
     let tr = shadow_trans(sn, r.rop, dir, skip, r.inst, db, r.crtype, sclip, scnt, r.cext);
     if (cmean(srccol * tr) <= FTINY) { return; }
-    gather(r.cp * val * tr);
+    gather(r.cp * val * tr, r.dn);
 }
 
 /// Direct contribution of every source (`direct`; all samples are shadow-tested,
@@ -1567,7 +1650,7 @@ fn square2disk(sx: f32, sy: f32) -> vec2f {
 /// Indirect irradiance (`multambient` with -aa 0): queue a hemisphere whose
 /// samples are drawn lazily, in the CPU's order.
 fn multambient(aval: vec3f, r: Node, nrm: vec3f) {
-    if (P.ad <= 0 || r.amb_depth >= P.ab) { gather(r.cp * aval * P.av); return; }
+    if (P.ad <= 0 || r.amb_depth >= P.ab) { gather(r.cp * aval * P.av, r.dn); return; }
     if (P.defer >= 0 && r.amb_depth == P.defer) {
         // noted for the host's cache passes instead of sampled here
         if (intens(aval) <= FTINY) { return; }
@@ -1601,6 +1684,7 @@ fn multambient(aval: vec3f, r: Node, nrm: vec3f) {
     h.rmax = r.rmax;
     h.cp = r.cp;
     h.dist_before = r.dist_before;
+    h.dn = r.dn;
     h.cext = r.cext;
     h.amb_depth = r.amb_depth;
     h.va = r.ron * sgn;
@@ -1654,7 +1738,7 @@ fn hemi_step(hin: Item) {
     // the parent ray, as rayorigin sees it
     var r: Node;
     r.rop = h.org; r.rot = h.prot; r.weight = h.weight; r.rlvl = h.rlvl; r.crtype = h.crtype; r.rmax = h.rmax;
-    r.cext = h.cext; r.amb_depth = h.amb_depth + 1; r.dist_before = h.dist_before; r.cp = h.cp;
+    r.cext = h.cext; r.amb_depth = h.amb_depth + 1; r.dist_before = h.dist_before; r.cp = h.cp; r.dn = h.dn;
     r.surf = h.skip; r.inst = h.skip_inst; r.flat = true; r.kind = 0u;
     am_node(&r, h);
     var c = rayorigin(r, h.rtype, h.vd, true);
@@ -1673,7 +1757,7 @@ fn hemi_step(hin: Item) {
 fn gausst_step(g: Item) {
     var r: Node;
     r.rop = g.org; r.rot = g.prot; r.weight = g.weight; r.rlvl = g.rlvl; r.crtype = g.crtype; r.rmax = g.rmax;
-    r.cext = g.cext; r.amb_depth = g.amb_depth; r.dist_before = g.dist_before; r.cp = g.cp;
+    r.cext = g.cext; r.amb_depth = g.amb_depth; r.dist_before = g.dist_before; r.cp = g.cp; r.dn = g.dn;
     r.surf = g.skip; r.inst = g.skip_inst; r.flat = true; r.kind = 0u;
     am_node(&r, g);
     var c = rayorigin(r, TSPECULAR, g.vd, true);
@@ -1771,6 +1855,7 @@ fn shade_normal(r: Node, color: vec3f, spec: f32, rough: f32, metal: bool, has_t
             var d = r.dir + nd.pnorm * (2.0 * nd.pdot);
             if (hastexture && dot(d, r.ron) <= FTINY) { d = r.dir + r.ron * (2.0 * r.rod); }
             c.dir = normalize(d);
+            c.dn = dn_child(r, select(REL_MIRROR, REL_MIRROR_EXT, (nd.specfl & SP_FLAT) != 0u && (r.crtype & AMBIENT) != 0u));
             push(c);
         }
     }
@@ -1779,6 +1864,8 @@ fn shade_normal(r: Node, color: vec3f, spec: f32, rough: f32, metal: bool, has_t
         var c = rayorigin(r, TRANS, nd.mcolor * nd.tspec, true);
         if (c.weight > 0.0) {
             c.dir = nd.prdir;
+            if (nd.tspec >= 1.0 - FTINY) { c.dn = dn_child(r, REL_PASS); }
+            else if (nd.tspec > nd.tdiff + nd.rdiff) { c.dn = dn_child(r, REL_TRANS_EXT); }
             push(c);
         }
     }
@@ -1805,7 +1892,7 @@ fn gaussamp(r: Node, np: NormDat) {
         var g: Item;
         g.kind = IT_GAUSST;
         g.crtype = r.crtype; g.rlvl = r.rlvl; g.org = r.rop; g.weight = r.weight; g.dir = r.ron; g.rmax = r.rmax;
-        g.cp = r.cp; g.dist_before = r.dist_before; g.cext = r.cext; g.amb_depth = r.amb_depth;
+        g.cp = r.cp; g.dist_before = r.dist_before; g.cext = r.cext; g.amb_depth = r.amb_depth; g.dn = r.dn;
         g.va = u; g.vb = v; g.vc = np.prdir; g.vd = np.mcolor * np.tspec;
         g.skip = select(NONE, r.surf, r.flat || r.kind == K_MESHTRI); g.skip_inst = r.inst;
         g.prot = r.rot; g.alpha2 = np.alpha2; g.roul = 0u;
@@ -1854,7 +1941,11 @@ fn m_glass(rin: Node, mi: u32, pc: vec3f) {
     let dd = mc * mc;
     let rc = 0.5 * r1e * (1.0 + (1.0 - 2.0 * r1e) * dd) / (1.0 - r1e * r1e * dd) + 0.5 * r1m * (1.0 + (1.0 - 2.0 * r1m) * dd) / (1.0 - r1m * r1m * dd);
     var c = rayorigin(r, REFLECTED, rc, true);
-    if (c.weight > 0.0) { c.dir = normalize(r.dir + pnorm * (2.0 * pdot)); push(c); }
+    if (c.weight > 0.0) {
+        c.dir = normalize(r.dir + pnorm * (2.0 * pdot));
+        c.dn = dn_child(r, select(REL_MIRROR, REL_MIRROR_EXT, r.flat && (!hastexture || (r.crtype & AMBIENT) != 0u)));
+        push(c);
+    }
     if (hastrans) {
         let tc = (0.5 * (1.0 - r1e) * (1.0 - r1e) * mc / (1.0 - r1e * r1e * mc * mc)
             + 0.5 * (1.0 - r1m) * (1.0 - r1m) * mc / (1.0 - r1m * r1m * mc * mc)) * pc;
@@ -1865,6 +1956,7 @@ fn m_glass(rin: Node, mi: u32, pc: vec3f) {
                 let d = r.dir + r.pert * (2.0 * (1.0 - rindex));
                 if (length(d) > 0.0) { t.dir = normalize(d); }
             }
+            if (!hastexture || (r.crtype & (SHADOW | AMBIENT)) != 0u) { t.dn = dn_child(r, REL_TRANS_EXT); }
             push(t);
         }
     }
@@ -1900,6 +1992,8 @@ fn m_dielectric(rin: Node, mi: u32, pc: vec3f) {
     let e = r.cext * r.rot;
     r.cp *= vec3f(ext1(e.x), ext1(e.y), ext1(e.z));
     let d2 = 1.0 - nratio * nratio * (1.0 - cos1 * cos1);
+    // (distance: flat and untextured or an ambient ray, as m_dielectric.rs)
+    let dflat = r.flat && (dot(r.pert, r.pert) <= FTINY * FTINY || (r.crtype & AMBIENT) != 0u);
     var refl = 1.0;
     var tchild: Item; var have_t = false;
     if (d2 >= FTINY) {
@@ -1912,11 +2006,16 @@ fn m_dielectric(rin: Node, mi: u32, pc: vec3f) {
         if (tchild.weight > 0.0) {
             tchild.dir = normalize(r.dir * nratio + dnorm * (nratio * cos1 - cos2));
             tchild.cext = ctrans;
+            if (dflat || abs(nratio - 1.0) <= FTINY) { tchild.dn = dn_child(r, REL_TRANS_EXT); }
             have_t = true;
         }
     }
     var c = rayorigin(r, REFLECTED, vec3f(refl), true);
-    if (c.weight > 0.0) { c.dir = normalize(r.dir + dnorm * (2.0 * cos1)); push(c); }
+    if (c.weight > 0.0) {
+        c.dir = normalize(r.dir + dnorm * (2.0 * cos1));
+        c.dn = dn_child(r, select(REL_MIRROR, REL_MIRROR_EXT, dflat));
+        push(c);
+    }
     if (have_t) { push(tchild); }
 }
 
@@ -1932,7 +2031,7 @@ fn m_light(r: Node, mi: u32, pc: vec3f) {
     if (!((P.flags & 1u) != 0u || distglow(mi, r.dist_before + r.rot))) { return; }
     if (r.rod < 0.0) { if ((P.flags & 2u) == 0u) { raytrans(r); } return; }
     if (mt == M_LIGHT && D[OFF_MAT + 16u * mi + 2u] == 1u && spot_out(mp(mi, 0u), dv3(OFF_MAT + 16u * mi + 8u), r.dir)) { return; }
-    gather(r.cp * mcol(mi) * pc);
+    gather(r.cp * mcol(mi) * pc, r.dn);
 }
 
 /// Shade one node with the material of its modifier (`rayshade` / `raycont`).
@@ -2032,6 +2131,7 @@ fn node_from(c: Item) -> Node {
     r.cext = c.cext; r.amb_depth = c.amb_depth; r.dist_before = c.dist_before; r.cp = c.cp;
     r.rop = c.org; r.ron = -c.dir; r.rod = 1.0; r.rot = FHUGE; r.sdb = 0.0; r.pert = vec3f(0.0); r.smoothed = false; r.surf = NONE; r.inst = NONE; r.kind = 0u; r.flat = false;
     r.clip = c.clip; r.newc = c.clip; r.cnt = c.cnt; r.amk = 0u;
+    r.dn = c.dn & 0xFFu;
     return r;
 }
 
@@ -2060,6 +2160,7 @@ fn raytrace(c: Item, primary: bool, o: ptr<function, RayOut>) -> Shade {
     var r = node_from(c);
     let tmax = select(FHUGE, r.rmax, r.rmax > FTINY);
     let h = world_intersect(r.org, r.dir, tmax, c.skip, c.skip_inst);
+    r.dn = dn_open(c, select(FHUGE, h.t, h.surf != NONE));
     if (h.surf != NONE) {
         r.rot = h.t; r.rop = r.org + r.dir * h.t; r.ron = h.normal; r.rod = h.rod;
         r.surf = h.surf; r.inst = h.inst; r.kind = h.kind;
@@ -2109,6 +2210,8 @@ struct ThreadState {
     guard: u32,
     acc: vec3f,
     flags: u32,     // bit0 first (next ray is the primary), bit1 done, bits 8.. fail code
+    ndn: u32,       // distance nodes noted (`dn_open`)
+    dn: array<vec4f, DMAX>,
 }
 @group(0) @binding(6) var<storage, read_write> TS: array<ThreadState>;
 @group(0) @binding(7) var<storage, read_write> PENDING: array<atomic<u32>>;
@@ -2126,7 +2229,11 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
     var o: RayOut;
     var first: bool;
     var guard: u32;
+    // effective distances for record samples and for rays whose -ol / -z is wanted
+    // (share 0 of a split ray: its light, without the other shares' cells)
+    dtrack = (P.mode == 0u || P.mode == 3u) && tk == 0u;
     if (P.npass == 0u) {
+        TS[i].ndn = 0u;
         fail = 0u;
         rs = ri.rng;
         acc = vec3f(0.0);
@@ -2141,6 +2248,7 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
         c.kind = IT_RAY; c.rtype = PRIMARY; c.crtype = PRIMARY; c.rlvl = 0; c.org = ri.org; c.weight = 1.0; c.dir = ri.dir;
         c.rmax = ri.rmax; c.cp = vec3f(1.0); c.dist_before = 0.0; c.cext = vec3f(0.0); c.amb_depth = 0; c.roul = 0u;
         c.skip = NONE; c.skip_inst = NONE;
+        c.dn = DN_NONE | (REL_ROOT << 8u);
         if (P.mode == 3u) {
             // a record's sample ray, from its level
             let s = SAMP[i];
@@ -2207,13 +2315,13 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
             set_fail(FAIL_LIMIT);
         } else {
             // budget spent: save the state, continue in the next dispatch
-            TS[i] = ThreadState(rs.xy, sp, guard, acc, select(0u, 1u, first));
+            TS[i].rng = rs.xy; TS[i].sp = sp; TS[i].guard = guard; TS[i].acc = acc; TS[i].flags = select(0u, 1u, first);
             OUT[i] = o;
             atomicAdd(&PENDING[0], 1u);
             return;
         }
     }
-    o.pad = min(guard, 0xffffffu) | (min(sp, 255u) << 24u);   // diagnostics: items processed, stack left
+    o.deff = select(o.dist, dn_distance(o.dist), dtrack);
     let v = acc;
     if (!(abs(v.x) < 1e30 && abs(v.y) < 1e30 && abs(v.z) < 1e30)) { set_fail(FAIL_NONFINITE); }
     if (fail != 0u) {

@@ -96,7 +96,19 @@ fn lookups_match_host(case: &'static str, centre: glam::DVec3, min_leak_tests: u
     lookups_match_host_with(case, centre, min_leak_tests, params(0.15, 32, 2, 64), &[0, 1]);
 }
 
+/// The same with a cache built in passes (its level-0 records carry their serial
+/// position, `AmbRecord::seq`) and each query limited to the records made before it in
+/// serial order (`PassTracer::lookup`'s `order`), as the passes look level 0 up.
+#[test]
+fn gpu_lookups_match_host_in_serial_order() {
+    lookups_match_host_ordered("cornell_box", glam::DVec3::ZERO, 0, params(0.15, 32, 2, 64), &[0], true);
+}
+
 fn lookups_match_host_with(case: &'static str, centre: glam::DVec3, min_leak_tests: u64, p: RenderParams, levels: &[i32]) {
+    lookups_match_host_ordered(case, centre, min_leak_tests, p, levels, false);
+}
+
+fn lookups_match_host_ordered(case: &'static str, centre: glam::DVec3, min_leak_tests: u64, p: RenderParams, levels: &[i32], ordered: bool) {
     use candela_render::amb_passes::PassTracer;
     if !gpu_ok() { eprintln!("skipped: no GPU adapter"); return; }
     let Some(rd) = load(case, p) else { return };
@@ -111,9 +123,19 @@ fn lookups_match_host_with(case: &'static str, centre: glam::DVec3, min_leak_tes
         }}
         v
     };
-    let first = fan(centre, 24);
+    let mut first = fan(centre, 24);
+    if ordered {
+        // the first fan in reverse, so that records near a query of the second come late in
+        // serial order and the limit hides them from the early queries
+        first.reverse();
+        for (i, r) in first.iter_mut().enumerate() { r.index = i as u64; }
+    }
     let mut o1 = vec![Traced::default(); first.len()];
-    CpuBackend::new(&rd).trace_batch(&first, TraceMode::Value, &mut o1);
+    if ordered {
+        PassBackend::new(&rd, CpuPassTracer::new(&rd)).trace_batch(&first, TraceMode::Value, &mut o1);
+    } else {
+        CpuBackend::new(&rd).trace_batch(&first, TraceMode::Value, &mut o1);
+    }
     assert!(rd.ambcache.len() > 50, "cache has {} records", rd.ambcache.len());
     let prim = fan(centre + glam::DVec3::new(0.01, 0.02, 0.03), 40);
     let twin = CpuPassTracer::new(&rd);
@@ -123,12 +145,16 @@ fn lookups_match_host_with(case: &'static str, centre: glam::DVec3, min_leak_tes
     let mut g = GpuBackend::new(&rd, AdapterPolicy::AllowSoftware).unwrap_or_else(|e| panic!("GPU backend refused: {e}"));
     g.gpu_lookup = true;
     let idx: Vec<usize> = (0..qs.len()).collect();
+    // ordered: query k sees the records of the first k level-0 queries of the first fan
+    let order = ordered.then_some(0u64);
+    let mut limited = 0;
     for &level in levels {
-        let dev = g.lookup(&rd, &qs, &idx, level).expect("device lookups");
+        let dev = g.lookup(&rd, &qs, &idx, level, order).expect("device lookups");
         let mut t = candela_render::trace::Tls::new(rd.sources.list.len());
         let (mut n, mut host, mut cover_diff, mut val_diff, mut covered) = (0, 0, 0, 0, 0);
-        for (q, d) in qs.iter().zip(&dev) {
-            let (hc, hw) = rd.sumambient(&q.ray(), q.nrm, level, &mut t);
+        for (k, (q, d)) in qs.iter().zip(&dev).enumerate() {
+            let (hc, hw) = rd.sumambient_upto(&q.ray(), q.nrm, level, order.map_or(u64::MAX, |b| b + k as u64), &mut t);
+            if ordered && (rd.sumambient(&q.ray(), q.nrm, level, &mut t).1 - hw).abs() > 1e-6 { limited += 1; }
             let Some((dc, dw)) = *d else { host += 1; continue };
             n += 1;
             let (hcov, dcov) = (hw > 1e-6, dw > 1e-6);
@@ -147,4 +173,56 @@ fn lookups_match_host_with(case: &'static str, centre: glam::DVec3, min_leak_tes
         assert!(val_diff * 100 <= covered, "{case} level {level}: values differ for {val_diff} of {covered}");
     }
     assert!(g.leak_tests() >= min_leak_tests, "{case}: only {} leak tests: the test checks little of plugaleak", g.leak_tests());
+    if ordered {
+        eprintln!("{case}: the serial-order limit changed {limited} of {} host lookups", qs.len());
+        assert!(limited * 20 >= qs.len(), "{case}: the serial-order limit changed only {limited} lookups: the test checks little");
+    }
+}
+
+/// The record sample rays the passes hand to a backend (`PassTracer::samples`,
+/// no deeper ambient): the GPU's values and first-hit distances against the CPU
+/// twin's for the same rays and random streams, on corpus tutorial_room
+/// (direct light through a window, sky): the distances feed the records'
+/// gradients and radii, so they must agree ray by ray.
+#[test]
+fn gpu_samples_match_cpu() {
+    use candela_render::amb_passes::{PassTracer, SampleRay};
+    if !gpu_ok() { eprintln!("skipped: no GPU adapter"); return; }
+    let mut p = params(0.2, 64, 1, 256);
+    p.dj = 0.0;
+    let Some(rd) = load("tutorial_room", p) else { return };
+    let sens = read_rays("tutorial_room", "sensors_irr.pts");
+    let mut rng = candela_render::rng::Rng::for_ray(9, 1);
+    let mut rays = Vec::new();
+    for (k, &(o, n)) in sens.iter().enumerate().take(40) {
+        for j in 0..64 {
+            let mut d = rand_dir(&mut rng);
+            if d.dot(n) < 0.0 { d = -d; }
+            rays.push(SampleRay { org: o, dir: d, weight: 0.5, rlvl: 1, rtype: candela_render::ray::RAMBIENT, crtype: candela_render::ray::RAMBIENT | candela_render::ray::PRIMARY, cext: glam::DVec3::ZERO,
+                skip: u32::MAX, skip_inst: u32::MAX, index: (k * 64 + j) as u64, level: 1 });
+        }
+    }
+    let cpu = CpuPassTracer::new(&rd);
+    let g = GpuBackend::new(&rd, AdapterPolicy::AllowSoftware).unwrap_or_else(|e| panic!("GPU backend refused: {e}"));
+    let (c, _) = cpu.samples(&rays, false);
+    let (o, _) = g.samples(&rays, false);
+    let (mut bad_d, mut bad_v, mut n) = (0, 0, 0);
+    for (i, (a, b)) in c.iter().zip(&o).enumerate() {
+        assert_eq!(a.ok, b.ok, "ray {i}: ok {} on the CPU, {} on the GPU", a.ok, b.ok);
+        if !a.ok { continue; }
+        n += 1;
+        let dd = (a.dist - b.dist).abs() / a.dist.abs().max(1e-3);
+        if dd > 1e-3 && (a.dist < 1e9 || b.dist < 1e9) {
+            if bad_d < 8 { eprintln!("ray {i}: dist CPU {} GPU {} (dir {:?})", a.dist, b.dist, rays[i].dir); }
+            bad_d += 1;
+        }
+        let (la, lb) = (lum(a.value), lum(b.value));
+        if (la - lb).abs() > 1e-3 * la.abs().max(1e-2) {
+            if bad_v < 8 { eprintln!("ray {i}: value CPU {la} GPU {lb}"); }
+            bad_v += 1;
+        }
+    }
+    eprintln!("{n} sample rays: {bad_d} distances and {bad_v} values differ");
+    assert!(bad_d * 200 <= n, "{bad_d} of {n} sample distances differ");
+    assert!(bad_v * 50 <= n, "{bad_v} of {n} sample values differ");
 }

@@ -33,8 +33,13 @@
 //! constant `-av` applies, as in Radiance. The difference from Radiance is
 //! the order in which records are made (per pass instead of per ray).
 //!
+//! At level 0 the passes follow Radiance's serial order more closely: the
+//! queries are resolved in groups in ray order, each query sees only the records
+//! made at queries before it (`AmbRecord::seq`), and one that took its value
+//! before a nearby earlier record existed looks it up again (`relook`).
+//!
 //! No user-visible knob: the cell sizes come from `-ar`/`-aa` through
-//! `minarad`/`maxarad`, the samples from `-ad`/`-as`.
+//! `minarad`/`maxarad` and the records made, the samples from `-ad`/`-as`.
 
 use crate::ambient::{getambdiffs, Hemi, AVGREFL, MINADIV};
 use crate::color::{Color, BLACK};
@@ -142,8 +147,9 @@ pub trait PassTracer: Sync {
     /// Cache lookups of queries `idx` at `level` done by the device, if it
     /// does them (`None`: the host looks all of them up): per query the
     /// weighted value sum and weight sum of `sumambient`, or `None` where the
-    /// host must look that one up (a record needing a leak test).
-    fn lookup(&self, _rd: &Renderer, _qs: &[AmbQuery], _idx: &[usize], _level: i32) -> Option<Vec<Option<(Color, f64)>>> { None }
+    /// host must look that one up (a record needing a leak test). With `order`, query
+    /// `idx[n]` sees only records whose `seq` is at most `order + idx[n]` (`AmbRecord::seq`).
+    fn lookup(&self, _rd: &Renderer, _qs: &[AmbQuery], _idx: &[usize], _level: i32, _order: Option<u64>) -> Option<Vec<Option<(Color, f64)>>> { None }
 }
 
 /// A [`Backend`] that runs a [`PassTracer`] with the cache built in passes
@@ -230,14 +236,14 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
     /// Cache values of queries `idx` at `level` (None: not covered): on the
     /// device where the tracer looks records up, else (and for the queries it
     /// leaves to the host) with `sumambient`.
-    fn lookup(&self, qs: &[AmbQuery], idx: &[usize], level: i32) -> Vec<Option<Color>> {
+    fn lookup(&self, qs: &[AmbQuery], idx: &[usize], level: i32, order: Option<u64>) -> Vec<Option<Color>> {
         let rd = self.rd;
         let ns = rd.sources.list.len();
         self.lookups.fetch_add(idx.len() as u64, Ordering::Relaxed);
         let t0 = std::time::Instant::now();
         let host0 = self.host_lookups.load(Ordering::Relaxed);
         timed(&self.nanos[0], || {
-            let dev = if rd.ambcache.is_empty() { None } else { timed(&self.nanos[5], || self.tracer.lookup(rd, qs, idx, level)) };
+            let dev = if rd.ambcache.is_empty() { None } else { timed(&self.nanos[5], || self.tracer.lookup(rd, qs, idx, level, order)) };
             let t_dev = t0.elapsed().as_secs_f64();
             let found: Vec<Option<Color>> = idx.par_iter().enumerate().map_init(|| Tls::new(ns), |t, (n, &k)| {
                 let (acol, w) = match dev.as_ref().and_then(|d| d[n]) {
@@ -245,7 +251,7 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
                     None => {
                         if dev.is_some() { self.host_lookups.fetch_add(1, Ordering::Relaxed); }
                         let q = &qs[k];
-                        rd.sumambient(&q.ray(), q.nrm, level, t)
+                        rd.sumambient_upto(&q.ray(), q.nrm, level, order.map_or(u64::MAX, |b| b + k as u64), t)
                     }
                 };
                 (w > FTINY).then(|| acol / w)
@@ -268,20 +274,34 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
     }
 
     /// Values of level-`level` queries, building records where the cache has none.
-    pub fn resolve(&self, qs: &[AmbQuery], level: i32) -> Vec<Color> {
+    /// `order`: for level-0 queries, the serial position of `qs[0]` (see `AmbRecord::seq`).
+    pub fn resolve(&self, qs: &[AmbQuery], level: i32, order: Option<u64>) -> Vec<Color> {
         let rd = self.rd;
         let aa = rd.params.aa;
         self.queries.fetch_add(qs.len() as u64, Ordering::Relaxed);
         let mut amb = vec![BLACK; qs.len()];
+        // 1: value from a lookup, 2: a site (its own record's value)
+        let mut state = vec![0u8; qs.len()];
         let mut pending: Vec<usize> = (0..qs.len()).collect();
-        let mut cell = rd.maxarad * aa;
+        // level 0 follows Radiance's serial order (see `order`): its first pass spaces the
+        // sites as far apart as the level's records reach (`aa` times their typical radius,
+        // Radiance's acceptance distance; a site closer to another would be covered by that
+        // one's record in serial order, a wider spacing leaves out queries that the serial
+        // order makes records at: tutorial_room honeybee-medium, cells of maxarad·aa = 16,
+        // 8, 4, 2 m chose other sites than Radiance's records 1.36 m apart), and each query
+        // sees only the records of queries before it (`AmbRecord::seq`, `relook`). Deeper
+        // levels have no serial order to follow (their queries come from many records'
+        // hemispheres at once) and keep maxarad·aa, halved per pass: the typical radius
+        // there too measured worse (the twin's scatter on that case 10.5% against 6.8%).
         let finest = rd.minarad * aa;
+        let mut cell = rd.maxarad * aa;
+        if level == 0 { if let Some(r) = rd.ambcache.typical_radius(level) { cell = (r * aa).clamp(finest, cell); } }
         for pass in 0.. {
             if pending.is_empty() { break; }
-            let found = self.lookup(qs, &pending, level);
+            let found = self.lookup(qs, &pending, level, order);
             let mut left = Vec::new();
             for (&k, v) in pending.iter().zip(found) {
-                match v { Some(c) => amb[k] = c, None => left.push(k) }
+                match v { Some(c) => { amb[k] = c; state[k] = 1; } None => left.push(k) }
             }
             if left.is_empty() { break; }
             // at the finest cell, passes go on until every query is covered
@@ -295,18 +315,28 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
             // honeybee-medium scatter 11-13% against Radiance's mean, 4-6% without)
             let last = pass >= 24 || (level > 0 && left.len() <= self.tail_sites);
             let sites: Vec<usize> = if last { left.clone() } else { spaced_sites(qs, &left, cell) };
-            let vals = self.build(qs, &sites, level);
-            for (&k, v) in sites.iter().zip(vals) { amb[k] = v; }
-            if last { break; }
+            let vals = self.build(qs, &sites, level, order);
+            for (&k, &(v, _)) in sites.iter().zip(&vals) { amb[k] = v; state[k] = 2; }
+            // level 0, Radiance's serial visibility: a query after a new site in serial order
+            // that took its value from the cache before the site's record existed takes it
+            // again with that record (as Radiance's lookup there would have), if in its reach
+            let again = if order.is_some() { relook(qs, &state, &sites, &vals, aa) } else { Vec::new() };
+            if last {
+                if !again.is_empty() {
+                    for (&k, v) in again.iter().zip(self.lookup(qs, &again, level, order)) { if let Some(c) = v { amb[k] = c; } }
+                }
+                break;
+            }
             let done: HashSet<usize> = sites.into_iter().collect();
-            pending = left.into_iter().filter(|k| !done.contains(k)).collect();
+            pending = left.into_iter().filter(|k| !done.contains(k)).chain(again).collect();
             cell = (cell * 0.5).max(finest);
         }
         amb
     }
 
-    /// Build level-`level` records at `sites` (query indices); returns each site's value.
-    fn build(&self, qs: &[AmbQuery], sites: &[usize], level: i32) -> Vec<Color> {
+    /// Build level-`level` records at `sites` (query indices); returns each site's value and
+    /// its record's larger radius (0 without a record).
+    fn build(&self, qs: &[AmbQuery], sites: &[usize], level: i32, order: Option<u64>) -> Vec<(Color, f64)> {
         let rd = self.rd;
         let p = &rd.params;
         let ns = rd.sources.list.len();
@@ -360,7 +390,7 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
         if any { self.trace_plans(&mut st, level); }
         // records (`doambient`'s end, `makeambient`)
         // (radii and gradients in parallel, then stored in site order so that the cache does not depend on threads)
-        let vals: Vec<Color> = timed(&self.nanos[4], || {
+        let vals: Vec<(Color, f64)> = timed(&self.nanos[4], || {
             let made: Vec<Result<(Ray, f64, f64, crate::ambient::AmbResult), Color>> = st.into_par_iter().map(|s| {
                 let Some(Site { mut hp, r, wt, weight, sgn, .. }) = s else { return Err(rd.dumbamb(Color::ONE)) };
                 if hp.samp_ok == 0 { return Err(rd.dumbamb(Color::ONE)); }
@@ -370,8 +400,11 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
                 Ok((r, weight, sgn, res))
             }).collect();
             made.into_iter().zip(sites.iter()).map(|(m, &k)| match m {
-                Ok((r, weight, sgn, res)) => rd.amb_store(&r, qs[k].nrm, level, weight, sgn, res),
-                Err(c) => c,
+                Ok((r, weight, sgn, res)) => {
+                    let reach = res.reach();
+                    (rd.amb_store(&r, qs[k].nrm, level, weight, sgn, res, order.map_or(0, |b| b + k as u64 + 1)), reach)
+                }
+                Err(c) => (c, 0.0),
             }).collect()
         });
         self.records.fetch_add(sites.len() as u64, Ordering::Relaxed);
@@ -407,7 +440,7 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
             eprintln!("amb batch: level {level}, {} rays, {:.4} s, {} queries", rays.len(), t0.elapsed().as_secs_f64(), sub.len());
         }
         if !sub.is_empty() {
-            let v = self.resolve(&sub, level + 1);
+            let v = self.resolve(&sub, level + 1, None);
             timed(&self.nanos[2], || self.tracer.complete_samples(&rays, &mut outs, &sub, &v));
         }
         self.sample_rays.fetch_add(rays.len() as u64, Ordering::Relaxed);
@@ -427,6 +460,27 @@ impl<'a, T: PassTracer> PassBackend<'a, T> {
             }
         }));
     }
+}
+
+/// Queries to look up again after records were made at `sites` (with radii `vals.1`):
+/// those that took a value from the cache (`state` 1) and come after a site in `qs`'s
+/// (serial) order, within `aa` times that site's radius of it.
+fn relook(qs: &[AmbQuery], state: &[u8], sites: &[usize], vals: &[(Color, f64)], aa: f64) -> Vec<usize> {
+    let made: Vec<(usize, f64)> = sites.iter().zip(vals).filter(|(_, v)| v.1 > 0.0).map(|(&k, v)| (k, v.1 * aa)).collect();
+    let Some(&(first, _)) = made.iter().min_by_key(|m| m.0) else { return Vec::new() };
+    let reach = made.iter().map(|m| m.1).fold(0.0, f64::max);
+    let mut grid: HashMap<(i64, i64, i64), Vec<(usize, f64)>> = HashMap::new();
+    let key = |p: DVec3| { let g = (p / reach).floor(); (g.x as i64, g.y as i64, g.z as i64) };
+    for &(k, r) in &made { grid.entry(key(qs[k].pos)).or_default().push((k, r)); }
+    (first + 1..qs.len()).filter(|&k| state[k] == 1).filter(|&k| {
+        let (gx, gy, gz) = key(qs[k].pos);
+        for dx in -1..=1 { for dy in -1..=1 { for dz in -1..=1 {
+            if let Some(v) = grid.get(&(gx + dx, gy + dy, gz + dz)) {
+                if v.iter().any(|&(s, r)| s < k && qs[s].pos.distance_squared(qs[k].pos) < r * r) { return true; }
+            }
+        }}}
+        false
+    }).collect()
 }
 
 /// Record sites for one pass: queries of `left` (in order) kept only if no
@@ -476,7 +530,7 @@ impl<'a, T: PassTracer> Backend for PassBackend<'a, T> {
             let done = self.primary_done.load(Ordering::Relaxed);
             let g = self.group_size(done).min(qs.len() - amb.len());
             let a = amb.len();
-            amb.extend(self.resolve(&qs[a..a + g], 0));
+            amb.extend(self.resolve(&qs[a..a + g], 0, Some(done)));
             self.primary_done.fetch_add(g as u64, Ordering::Relaxed);
         }
         self.tracer.complete(rays, mode, out, &qs, &amb);
@@ -605,4 +659,40 @@ impl<'a> PassTracer for CpuPassTracer<'a> {
     }
 
     fn describe(&self) -> String { format!("CPU, {} threads", self.rd.threads) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn q(x: f64) -> AmbQuery {
+        AmbQuery { pos: DVec3::new(x, 0.0, 0.0), ron: DVec3::Z, nrm: DVec3::Z, weight: 1.0, ..Default::default() }
+    }
+
+    /// Serial visibility at level 0: after records at sites 2 and 6 (reach `aa` x radius =
+    /// 0.5 x 2 = 1), the queries looked up before them that come later in serial order and
+    /// lie within their reach are looked up again; earlier queries, sites, unresolved ones
+    /// and those out of reach are not.
+    #[test]
+    fn relook_takes_later_queries_in_reach() {
+        let qs: Vec<AmbQuery> = [0.0, 0.5, 1.0, 1.5, 2.5, 5.0, 6.0, 6.5, 9.0].iter().map(|&x| q(x)).collect();
+        // 0: unresolved, 1: looked up, 2: site
+        let state = [1u8, 1, 2, 1, 0, 1, 2, 1, 1];
+        let sites = [2usize, 6];
+        let vals = [(Color::ONE, 2.0), (Color::ONE, 2.0)];
+        let again = relook(&qs, &state, &sites, &vals, 0.5);
+        // query 3 (x 1.5, after site 2, 0.5 away): yes; 4 unresolved; 5 (x 5.0): 4.0 from site 2
+        // and before site 6; 7 (x 6.5): after site 6, 0.5 away; 8 (x 9.0): out of reach
+        assert_eq!(again, vec![3, 7]);
+        // a site without a record (radius 0) makes no query look again
+        assert!(relook(&qs, &state, &sites, &[(Color::ONE, 0.0), (Color::ONE, 0.0)], 0.5).is_empty());
+    }
+
+    /// Sites of one pass are at least `cell` apart (with similar normals), in query order.
+    #[test]
+    fn spaced_sites_keep_their_distance() {
+        let qs: Vec<AmbQuery> = [0.0, 0.6, 1.2, 1.3, 2.6].iter().map(|&x| q(x)).collect();
+        assert_eq!(spaced_sites(&qs, &[0, 1, 2, 3, 4], 1.25), vec![0, 3, 4]);
+        assert_eq!(spaced_sites(&qs, &[1, 2, 3, 4], 1.25), vec![1, 4]);
+    }
 }

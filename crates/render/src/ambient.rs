@@ -29,6 +29,10 @@ pub struct AmbRecord {
     pub lvl: i32,
     pub weight: f64,
     pub corral: u32,
+    /// For the cache built in passes (amb_passes.rs): 1 + the serial position of the level-0
+    /// query the record was made at, so that a query sees only the records Radiance's serial
+    /// order would have made before it; 0 (every other record): seen by every lookup.
+    pub seq: u64,
 }
 
 /// The part of a record the lookup tests first, kept contiguous in its node.
@@ -66,6 +70,7 @@ struct Look<'a> {
     wlim: f32,
     aa: f64,
     minarad: f64,
+    seq_lim: u64,
 }
 
 /// The irradiance cache: records in an octree over the scene cube.
@@ -85,11 +90,13 @@ struct Tree {
     /// Sum of log brightness of stored values, and their count (for `-aw`).
     avsum: f64,
     navsum: u32,
+    /// Per level (0..7, deeper ones with 7): sum of ln sqrt(rad0 rad1) of the records, and their count.
+    lograd: [(f64, u32); 8],
 }
 
 impl Default for AmbCache {
     fn default() -> Self {
-        AmbCache { inner: RwLock::new(Tree { nodes: vec![Node::default()], recs: Vec::new(), avsum: 0.0, navsum: 0 }),
+        AmbCache { inner: RwLock::new(Tree { nodes: vec![Node::default()], recs: Vec::new(), avsum: 0.0, navsum: 0, lograd: [(0.0, 0); 8] }),
             sink: parking_lot::Mutex::new(None), saving: Default::default(), loaded: Default::default() }
     }
 }
@@ -97,6 +104,12 @@ impl Default for AmbCache {
 impl AmbCache {
     /// Number of stored records.
     pub fn len(&self) -> usize { self.inner.read().recs.len() }
+    /// Geometric mean of the records' radii (sqrt(rad0 rad1)) at ambient level `lvl`, if it has
+    /// any: how far apart the records of that level typically are (`aa` times it).
+    pub fn typical_radius(&self, lvl: i32) -> Option<f64> {
+        let (s, n) = self.inner.read().lograd[lvl.clamp(0, 7) as usize];
+        (n > 0).then(|| (s / n as f64).exp())
+    }
     /// Records as text lines (pos normal udir lvl weight rad0 rad1 val gpos gdir corral), like `lookamb -d`.
     pub fn dump(&self) -> String {
         let tr = self.inner.read();
@@ -122,7 +135,8 @@ pub struct AmbFlat {
     /// Node lists (record indices), sorted by level, then decreasing weight, as the lookup reads them.
     pub keys: Vec<u32>,
     /// Per record ([`AmbFlat::REC_WORDS`] words): pos xyz, ndir xyz, udir xyz, val rgb, rad0 rad1,
-    /// gpos0 gpos1, gdir0 gdir1, lvl (i32 bits), weight, corral (u32 bits), 3 unused.
+    /// gpos0 gpos1, gdir0 gdir1, lvl (i32 bits), weight, corral (u32 bits), seq (u32 bits,
+    /// saturated: [`AmbRecord::seq`]), 2 unused.
     pub recs: Vec<f32>,
     /// The octree cube's corner (relative to `centre`) and size.
     pub cube_org: [f32; 3],
@@ -153,7 +167,7 @@ impl AmbCache {
             f.recs.extend_from_slice(&v(a.udir));
             f.recs.extend_from_slice(&[a.val.x as f32, a.val.y as f32, a.val.z as f32]);
             f.recs.extend_from_slice(&[a.rad[0] as f32, a.rad[1] as f32, a.gpos[0] as f32, a.gpos[1] as f32, a.gdir[0] as f32, a.gdir[1] as f32]);
-            f.recs.extend_from_slice(&[f32::from_bits(a.lvl as u32), a.weight as f32, f32::from_bits(a.corral), 0.0, 0.0, 0.0]);
+            f.recs.extend_from_slice(&[f32::from_bits(a.lvl as u32), a.weight as f32, f32::from_bits(a.corral), f32::from_bits(a.seq.min(u32::MAX as u64 - 1) as u32), 0.0, 0.0]);
         }
         f
     }
@@ -289,18 +303,18 @@ impl Renderer {
         let mut weight = AVGREFL.powi(al);
         if r.weight < 0.1 * weight { weight = 1.25 * r.weight; }
         let res = self.doambient(DVec3::splat(AVGREFL), r, weight * sgn, true, true, t)?;
-        Some(self.amb_store(r, rn, al, weight, sgn, res))
+        Some(self.amb_store(r, rn, al, weight, sgn, res, 0))
     }
 
     /// A new record from a hemisphere sampled for `r` (the end of
     /// `makeambient`): stored in the cache if complete; returns the value at
     /// `r` for shading normal `rn`.
-    pub(crate) fn amb_store(&self, r: &Ray, rn: DVec3, al: i32, weight: f64, sgn: f64, res: AmbResult) -> Color {
+    pub(crate) fn amb_store(&self, r: &Ray, rn: DVec3, al: i32, weight: f64, sgn: f64, res: AmbResult, seq: u64) -> Color {
         let acol = res.col / AVGREFL;
         if !res.full || res.ra[0] <= FTINY { return acol; }
         let n = r.ron * sgn;
         let rec = AmbRecord { pos: r.rop, ndir: n, udir: res.uv[0], val: acol, rad: res.ra, gpos: res.pg, gdir: res.dg,
-            lvl: al, weight, corral: res.corral };
+            lvl: al, weight, corral: res.corral, seq };
         let mut out = acol;
         if n.dot(rn) < 0.9999 {
             if let Some(c) = extambient(&rec, r.rop, rn) { out = c; }
@@ -343,6 +357,8 @@ impl Renderer {
         };
         let b = bright(rec.val);
         if b > FTINY { tr.avsum += b.ln(); tr.navsum += 1; }
+        let g = (rec.rad[0] * rec.rad[1]).sqrt();
+        if g > 0.0 && g.is_finite() { let e = &mut tr.lograd[rec.lvl.clamp(0, 7) as usize]; e.0 += g.ln(); e.1 += 1; }
         let slack = 2e-6 * (rec.pos.abs().max_element() + 1.0);
         let reach = aa * rec.rad[0].max(rec.rad[1]) * 1.001 + slack;
         let key = Key { ndir: rec.ndir.as_vec3().to_array(), weight: rec.weight as f32, lvl: rec.lvl, idx: ri as u32,
@@ -360,12 +376,17 @@ impl Renderer {
 
     /// The cache's weighted sum of record values and the sum of weights at `r` with shading normal `rn`, level `al` (`sumambient`).
     pub fn sumambient(&self, r: &Ray, rn: DVec3, al: i32, t: &mut Tls) -> (Color, f64) {
+        self.sumambient_upto(r, rn, al, u64::MAX, t)
+    }
+
+    /// [`Renderer::sumambient`] with only the records whose `seq` is at most `seq_lim`.
+    pub fn sumambient_upto(&self, r: &Ray, rn: DVec3, al: i32, seq_lim: u64, t: &mut Tls) -> (Color, f64) {
         let tr = self.ambcache.inner.read();
         if tr.recs.is_empty() { return (BLACK, 0.0); }
         let mut acol = BLACK;
         let sgn = if r.ron.dot(rn) < 0.0 { -1.0 } else { 1.0 };
         let lk = Look { r, rn, al, sgn, ron: r.ron.as_vec3() * sgn as f32, wlim: (0.9 * r.weight) as f32,
-            aa: self.params.aa, minarad: self.minarad };
+            aa: self.params.aa, minarad: self.minarad, seq_lim };
         let w = self.sumamb_node(&tr, 0, &lk, DVec3::from_array(self.world.cube.org), self.world.cube.size, &mut acol, t);
         (acol, w)
     }
@@ -407,6 +428,7 @@ impl Renderer {
             let (dx, dy, dz) = (rop32[0] - k.pos[0], rop32[1] - k.pos[1], rop32[2] - k.pos[2]);
             if dx * dx + dy * dy + dz * dz > k.reach2 { continue; }
             let av = &tr.recs[k.idx as usize];
+            if av.seq > lk.seq_lim { continue; }
             let d = sgn * av.ndir.dot(r.ron);
             if d <= 0.0 { continue; }
             let delta_r2 = (2.0 - 2.0 * d).max(0.0);
@@ -686,6 +708,11 @@ pub(crate) struct AmbResult {
     pg: [f64; 2],
     dg: [f64; 2],
     corral: u32,
+}
+
+impl AmbResult {
+    /// The larger radius of the record this result makes (`amb_store`), 0 if it makes none.
+    pub(crate) fn reach(&self) -> f64 { if self.full && self.ra[0] > FTINY { self.ra[0].max(self.ra[1]) } else { 0.0 } }
 }
 
 /// `w^0.13`, memoised for the last weight (lookups repeat the same ray weight).

@@ -73,6 +73,7 @@ pub fn from_file(v: &AmbVal) -> AmbRecord {
         lvl: v.lvl as i32,
         weight: v.weight as f64,
         corral: v.corral,
+        seq: 0,
     }
 }
 
@@ -293,7 +294,7 @@ mod tests {
         let n = DVec3::new(0.3, -0.5, 0.8).normalize();
         let u = n.cross(DVec3::X).normalize();
         AmbRecord { pos: DVec3::new(1.25, -3.5, 0.0625), ndir: n, udir: u, val: Color::new(0.41, 0.42, 0.47),
-            rad: [0.05, 0.08], gpos: [0.6, -1.2], gdir: [-0.07, 0.25], lvl: 2, weight: 0.25, corral: 0xf00f }
+            rad: [0.05, 0.08], gpos: [0.6, -1.2], gdir: [-0.07, 0.25], lvl: 2, weight: 0.25, corral: 0xf00f, seq: 0 }
     }
 
     /// candela's record -> file bytes -> candela's record keeps everything

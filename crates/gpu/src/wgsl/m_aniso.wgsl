@@ -123,7 +123,7 @@ fn agaussamp(r: Node, np: NormDat) {
         var g: Item;
         g.kind = IT_AGAUSST;
         g.crtype = r.crtype; g.rlvl = r.rlvl; g.org = r.rop; g.weight = r.weight; g.dir = r.ron; g.rmax = r.rmax;
-        g.cp = r.cp; g.dist_before = r.dist_before; g.cext = r.cext; g.amb_depth = r.amb_depth;
+        g.cp = r.cp; g.dist_before = r.dist_before; g.cext = r.cext; g.amb_depth = r.amb_depth; g.dn = r.dn;
         g.va = np.u; g.vb = np.v; g.vc = np.prdir; g.vd = np.mcolor * np.tspec;
         g.skip = select(NONE, r.surf, r.flat || r.kind == K_MESHTRI); g.skip_inst = r.inst;
         g.prot = r.rot; g.alpha2 = np.ua; g.pw = np.va; g.roul = 0u;
@@ -153,7 +153,7 @@ fn agaussamp(r: Node, np: NormDat) {
 fn agausst_step(g: Item) {
     var r: Node;
     r.rop = g.org; r.rot = g.prot; r.weight = g.weight; r.rlvl = g.rlvl; r.crtype = g.crtype; r.rmax = g.rmax;
-    r.cext = g.cext; r.amb_depth = g.amb_depth; r.dist_before = g.dist_before; r.cp = g.cp;
+    r.cext = g.cext; r.amb_depth = g.amb_depth; r.dist_before = g.dist_before; r.cp = g.cp; r.dn = g.dn;
     r.surf = g.skip; r.inst = g.skip_inst; r.flat = true; r.kind = 0u;
     am_node(&r, g);
     var c = rayorigin(r, TSPECULAR, g.vd, true);

@@ -30,12 +30,15 @@ fn m_mirror(r: Node, mi: u32, pc: vec3f) {
     var c = rayorigin(r, REFLECTED, mcol(mi) * pc, true);
     if (c.weight <= 0.0) { return; }
     var d = r.dir + r.ron * (2.0 * r.rod);
+    var rpure = true;
     if ((r.crtype & AMBIENT) == 0u && dot(r.pert, r.pert) > FTINY * FTINY) {
         let pn = raynormal(r);
         let dp = r.dir + pn.xyz * (2.0 * pn.w);
         if (dot(dp, r.ron) > FTINY) { d = dp; }
+        rpure = false;
     }
     c.dir = normalize(d);
+    c.dn = dn_child(r, select(REL_MIRROR, REL_MIRROR_EXT, rpure && r.flat));
     push(c);
 }
 //#endif

@@ -16,6 +16,7 @@ fn push_shade(r: Node, mi: u32, f: f32) {
     it.org = r.rop; it.dir = r.dir; it.va = r.ron; it.alpha2 = r.rod; it.prot = r.rot;
     it.weight = r.weight * f; it.cp = r.cp * f;
     it.rlvl = r.rlvl; it.crtype = r.crtype; it.rmax = r.rmax; it.cext = r.cext; it.amb_depth = r.amb_depth;
+    it.dn = r.dn;
     it.dist_before = r.dist_before; it.vb = vec3f(r.sdb, 0.0, 0.0); it.vd = r.pert;
     it.skip = r.surf; it.skip_inst = r.inst; it.n = r.kind | select(0u, 256u, r.flat) | select(0u, 512u, r.smoothed); it.k = mi;
     it.vc = r.org; it.roul = 0u;
@@ -32,6 +33,7 @@ fn shade_step(it: Item) -> Shade {
     r.amb_depth = it.amb_depth; r.dist_before = it.dist_before; r.sdb = it.vb.x; r.pert = it.vd; r.cp = it.cp;
     r.surf = it.skip; r.inst = it.skip_inst; r.kind = it.n & 255u; r.flat = (it.n & 256u) != 0u; r.smoothed = (it.n & 512u) != 0u;
     r.clip = it.clip; r.newc = it.clip; r.cnt = it.cnt; r.amk = it.n >> 16u;
+    r.dn = it.dn;
     var sh: Shade;
     sh.r = r; sh.mi = it.k; sh.go = true;
     return sh;
