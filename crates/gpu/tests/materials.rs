@@ -225,6 +225,26 @@ mbumps sphere mixball
 0
 0
 4 0 2.5 .5 .5
+
+void glass clearglass
+0
+0
+3 .9 .9 .9
+
+clearglass polygon sidepane
+0
+0
+12 -6 -3 0  -6 3 0  -6 3 4  -6 -3 4
+
+void glow farglow
+0
+0
+4 5 5 5 0
+
+farglow polygon farlamp
+0
+0
+12 -9 -1 1  -9 1 1  -9 1 3  -9 -1 3
 ";
 
 fn scene_dir(tag: &str) -> PathBuf { common::scene_dir("materials", tag, &[("mat.cal", CAL), ("lum.dat", DAT)]) }
@@ -278,6 +298,11 @@ fn view_rays() -> Vec<(DVec3, DVec3)> {
         v.push((DVec3::new(2.5, 1.0, 0.8) - d.normalize() * 2.5, d));
         v.push((DVec3::new(0.2, 2.45, 0.55) - d.normalize() * 2.0, d));
     }
+    // an untextured glass pane at x = -6, a glow behind it at x = -9 (y -1..1, z 1..3):
+    // through the pane onto the glow the effective length runs on to the glow, elsewhere
+    // the reflection (of the room) decides it (rtrace -ol, Radiance's raydistance)
+    let eye2 = DVec3::new(-2.0, 0.0, 2.0);
+    for k in 0..10 { v.push((eye2, DVec3::new(-6.0, -2.5 + 0.5 * k as f64, 1.0 + 0.25 * k as f64) - eye2)); }
     v
 }
 
@@ -312,6 +337,17 @@ fn materials_gpu_vs_cpu_direct() {
     let vr = prim(&view_rays());
     let (gv, cv) = (run(g, &vr, TraceMode::Value), run(&cpu, &vr, TraceMode::Value));
     compare("radiance rays", &gv, &cv);
+    // effective lengths (rtrace -ol, Radiance's raydistance) through the glass pane and
+    // the pure-specular patch, ray by ray (f32 on the GPU)
+    let (mut beyond, mut bad) = (0, Vec::new());
+    for (i, (a, b)) in gv.iter().zip(&cv).enumerate() {
+        if (b.dist_eff - b.dist_first).abs() > 1e-6 * b.dist_first.abs().max(1.0) { beyond += 1; }
+        let (x, y) = (a.dist_eff.min(1e10), b.dist_eff.min(1e10));
+        if (x - y).abs() > 1e-4 * y.abs().max(1e-2) { bad.push(format!("ray {i}: GPU {x} CPU {y} (first hit {})", b.dist_first)); }
+    }
+    eprintln!("effective lengths: {} rays, {beyond} beyond the first hit on the CPU, {} differ", gv.len(), bad.len());
+    assert!(bad.is_empty(), "effective lengths differ:\n{}", bad.join("\n"));
+    assert!(beyond >= 3, "only {beyond} rays with an effective length beyond the first hit: the check checks little");
     // the ring spotlight seen from inside its cone (15° half angle about the aim, which
     // is 16.7° off the vertical toward +x: views at 10..30°) is bright, from outside black
     // (views from below the trans2 pane see its lit underside: dim, not black)
