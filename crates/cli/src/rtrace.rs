@@ -50,6 +50,7 @@ fn run(mut a: RtraceArgs, argv: &[String]) -> Result<(), String> {
         return Err("rtrace: fatal - trace output of V and W (-o...tV, tW) is not supported by candela yet".into());
     }
     a.params.seed = load::seed(a.params.uncorrelated);
+    a.params.eff_dist = a.output.fields.contains(&Field::LengthEff);
     a.params.nproc = load::threads(argv, a.params.nproc);
     if tracing { a.params.nproc = 1; }
     let mut rd = load::renderer("rtrace", &a.scene, a.params.clone())?;

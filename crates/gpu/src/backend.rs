@@ -788,7 +788,7 @@ impl GpuBackend {
         let p = &rd.params;
         let params = Params {
             nrays: 0, mode: 0, ab: p.ab, ad: p.ad, lr: p.lr, lw: p.lw as f32, dt: p.dt as f32, ds: p.ds as f32,
-            dj: p.dj as f32, st: p.st as f32, ss: p.ss as f32, flags: (p.dv as u32) | ((p.backvis as u32) << 1) | ((p.irradiance as u32) << 2),
+            dj: p.dj as f32, st: p.st as f32, ss: p.ss as f32, flags: (p.dv as u32) | ((p.backvis as u32) << 1) | ((p.irradiance as u32) << 2) | ((p.eff_dist as u32) << 3),
             av: [p.av[0] as f32, p.av[1] as f32, p.av[2] as f32], eps: eng.eps(), cube_size: eng.pk.size as f32,
             nsrc: eng.pk.nsrc, pass: 0, budget: 0, split: 1, pad: [u32::MAX, 0, 0], bench_n: 0, bench_mode: 0, bench_jitter: 0.0, pad3: 0,
         };

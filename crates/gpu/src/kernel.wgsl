@@ -91,7 +91,7 @@ struct Params {
     dj: f32,
     st: f32,
     ss: f32,
-    flags: u32,     // bit0 dv, bit1 backvis, bit2 -i (irradiance at the first surface)
+    flags: u32,     // bit0 dv, bit1 backvis, bit2 -i (irradiance at the first surface), bit3 effective lengths wanted
     av: vec3f,
     eps: f32,       // intersection epsilon (scene-scale dependent)
     cube_size: f32,
@@ -2229,9 +2229,10 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
     var o: RayOut;
     var first: bool;
     var guard: u32;
-    // effective distances for record samples and for rays whose -ol / -z is wanted
-    // (share 0 of a split ray: its light, without the other shares' cells)
-    dtrack = (P.mode == 0u || P.mode == 3u) && tk == 0u;
+    // effective distances for record samples, and for radiance rays where -ol / -z is
+    // wanted (flag 8, RenderParams::eff_dist; share 0 of a split ray: its light, without
+    // the other shares' cells)
+    dtrack = (P.mode == 3u || (P.mode == 0u && (P.flags & 8u) != 0u)) && tk == 0u;
     if (P.npass == 0u) {
         TS[i].ndn = 0u;
         fail = 0u;

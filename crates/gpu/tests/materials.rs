@@ -315,7 +315,7 @@ fn fixture() -> Option<&'static Fixture> {
     static F: std::sync::OnceLock<Option<Fixture>> = std::sync::OnceLock::new();
     F.get_or_init(|| {
         if !common::gpu_ok() { return None; }
-        let direct = renderer_in(&scene_dir("direct"), SCENE, 0, 5);
+        let direct = renderer_with(&scene_dir("direct"), SCENE, 0, 5, |p| p.eff_dist = true);
         let mc = renderer_in(&scene_dir("mc"), SCENE, 2, 11);
         let gpu_direct = GpuBackend::new(&direct, AdapterPolicy::AllowSoftware).unwrap_or_else(|e| panic!("GPU backend refused the scene: {e}"));
         let gpu_mc = gpu_direct.with_params(&mc);

@@ -78,6 +78,9 @@ pub struct RenderParams {
     pub gpu: Option<bool>,
     /// Random seed (derived from the clock with `-u+`, 0 with `-u-`).
     pub seed: u64,
+    /// The primary rays' effective lengths are wanted (rtrace `-ol`, rpict `-z`): the GPU
+    /// computes them only then (the CPU always does).
+    pub eff_dist: bool,
 }
 
 impl RenderParams {
@@ -89,7 +92,7 @@ impl RenderParams {
             amb_list: Vec::new(), amb_include: false, me: [0.0; 3], ma: [0.0; 3], mg: 0.0,
             ms: 0.0, lr: -10, lw: 1e-4, irradiance: false, uncorrelated: true, backvis: true,
             color_space: ColorSpace::Rgb, cal_defs: Vec::new(), warnings: true, nproc: 1,
-            gpu: None, seed: 0,
+            gpu: None, seed: 0, eff_dist: false,
         }
     }
     /// Radiance 6.0a rpict defaults.

@@ -235,6 +235,7 @@ impl Run {
         self.conv = Some(conv);
         a.params.seed = load::seed(a.params.uncorrelated);
         a.params.nproc = load::threads(argv, a.params.nproc);
+        a.params.eff_dist = a.depth_out.is_some();
         let rd = load::renderer("rpict", &a.scene, a.params.clone()).map_err(|e| Fail { code: load::exit_code(&e), msg: e })?;
         let backend_box = load::backend("rpict", &rd, a.params.gpu).map_err(|e| Fail { msg: e, code: 1 })?;
         let backend: &dyn Backend = backend_box.as_ref();
