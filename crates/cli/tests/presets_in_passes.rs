@@ -1,9 +1,10 @@
 //! The irradiance cache in passes (the GPU's algorithm, here through its CPU twin
 //! `CANDELA_AMB=passes`) at a coarse preset, honeybee-medium on tutorial_room, against Radiance's
 //! own cached results: `scripts/presets-check.py` (Radiance `-n 1` four times with new seeds,
-//! radcheck's criterion), judged strictly: candela must pass outright on one of two tries.
+//! radcheck's criterion), judged strictly: candela must pass outright on one of five tries.
 //! Before level 0 kept Radiance's reuse between nearby sensors (amb_passes.rs, the tail rule)
-//! candela passed 0 of 6 tries (scatter 11-13% against Radiance's 4-6%); after, 4 of 4. Skipped (with a message) without Radiance (pyradiance) or the corpus.
+//! candela passed 0 of 6 tries (scatter 11-13% against Radiance's 4-6%); after, 4 of 4. The
+//! same runs on the GPU (lavapipe in CI). Skipped (with a message) without Radiance (pyradiance) or the corpus.
 
 mod common;
 
@@ -13,32 +14,69 @@ use std::process::Command;
 
 
 
+/// Tries, passing on the first outright PASS. The criterion, judged on 4 Radiance runs, is
+/// noisy: measured at session 9 (8 tries each) the twin passes outright 5 of 8 (the commit
+/// before that session's cache changes 3 of 8), the GPU on lavapipe 6 of 8; five tries fail
+/// by chance ~1 time in 130, while the old tail rule (0 of 6) still fails.
+const TRIES: usize = 5;
+
+/// One try of `presets-check.py` on tutorial_room honeybee-medium with candela `opts`:
+/// (candela passed outright, the script's output).
+fn medium_try(shared: &Path, rad: &Path, opts: &str) -> (bool, String) {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/presets-check.py");
+    let path = format!("{}:{}", rad.join("bin").display(), std::env::var("PATH").unwrap_or_default());
+    let out = Command::new("python3")
+        .arg(&script)
+        .arg(shared.join("corpus/tutorial_room"))
+        .args(["medium", "--runs", "4", "--bin", &format!("{} rtrace", candela()), &format!("--opts={opts}")])
+        .env("CANDELA_AMB", "passes")
+        .env("RADCHECK", shared.join("tools/radcheck.py"))
+        .env("PATH", &path)
+        .output()
+        .expect("python3");
+    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    // strict: candela's own verdict (not "FAIL as Radiance"), which the old tail rule
+    // never reached (0 of 6 tries)
+    let pass = out.status.success() && text.lines().any(|l| l.contains(&format!("{opts}: PASS")));
+    (pass, text)
+}
+
 #[test]
 fn cache_in_passes_honeybee_medium_tutorial_room() {
     let (Some(shared), Some(rad)) = (shared_dir(), radiance_dir(&["rtrace", "oconv"])) else {
         say("presets in passes: SKIPPED (shared/corpus or Radiance not found)\n");
         return;
     };
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/presets-check.py");
-    let path = format!("{}:{}", rad.join("bin").display(), std::env::var("PATH").unwrap_or_default());
     let mut last = String::new();
-    for attempt in 1..=2 {
-        let out = Command::new("python3")
-            .arg(&script)
-            .arg(shared.join("corpus/tutorial_room"))
-            .args(["medium", "--runs", "4", "--bin", &format!("{} rtrace", candela()), "--opts=-g-"])
-            .env("CANDELA_AMB", "passes")
-            .env("RADCHECK", shared.join("tools/radcheck.py"))
-            .env("PATH", &path)
-            .output()
-            .expect("python3");
-        last = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-        say(&format!("presets in passes, try {attempt}:\n{last}"));
-        // strict: candela's own verdict (not "FAIL as Radiance"), which the old tail rule
-        // never reached (0 of 6 tries)
-        if out.status.success() && last.lines().any(|l| l.contains("-g-: PASS")) {
+    for attempt in 1..=TRIES {
+        let (pass, text) = medium_try(&shared, &rad, "-g-");
+        say(&format!("presets in passes, try {attempt}:\n{text}"));
+        if pass { return; }
+        last = text;
+    }
+    panic!("cache in passes, honeybee-medium tutorial_room, failed {TRIES} times:\n{last}");
+}
+
+/// The same on the GPU (lavapipe in CI): its record samples and lookups, the twin's
+/// algorithm. Before the samples' effective distances (session 9) the GPU's scatter was 7-10%
+/// where the twin's was 4-6%; after, 20 runs each: GPU 4.7%, twin 4.5%, Radiance's own 4.2%.
+/// No Vulkan adapter: says so and passes.
+#[test]
+fn gpu_cache_in_passes_honeybee_medium_tutorial_room() {
+    let (Some(shared), Some(rad)) = (shared_dir(), radiance_dir(&["rtrace", "oconv"])) else {
+        say("presets in passes on the GPU: SKIPPED (shared/corpus or Radiance not found)\n");
+        return;
+    };
+    let mut last = String::new();
+    for attempt in 1..=TRIES {
+        let (pass, text) = medium_try(&shared, &rad, "-g+");
+        say(&format!("presets in passes on the GPU, try {attempt}:\n{text}"));
+        if pass { return; }
+        if text.contains("no usable GPU") {
+            say("presets in passes on the GPU: no GPU adapter, nothing checked\n");
             return;
         }
+        last = text;
     }
-    panic!("cache in passes, honeybee-medium tutorial_room, failed twice:\n{last}");
+    panic!("GPU cache in passes, honeybee-medium tutorial_room, failed {TRIES} times:\n{last}");
 }
