@@ -27,7 +27,7 @@ echo "compile done $(date -u +%T)" >> "$OUTD/env.txt"
 on render && timeout "${RENDER_TIMEOUT:-300}" "$B/test_render" --test-threads "${TEST_THREADS:-8}" > "$OUTD/render.log" 2>&1; echo "render exit $? $(date -u +%T)" >> "$OUTD/env.txt"
 if on passes; then
   : > "$OUTD/passes.log"
-  for t in passes_cornell_box gpu_lookups_match_host; do
+  for t in gpu_samples_match_cpu passes_cornell_box gpu_lookups_match_host gpu_lookups_match_host_in_serial_order; do
     timeout "${PASSES_TIMEOUT:-150}" "$B/test_passes" --exact "$t" --nocapture >> "$OUTD/passes.log" 2>&1
     echo "== $t: exit $?" >> "$OUTD/passes.log"
   done
