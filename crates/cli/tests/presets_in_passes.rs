@@ -22,13 +22,16 @@ const TRIES: usize = 5;
 
 /// One try of `presets-check.py` on tutorial_room honeybee-medium with candela `opts`:
 /// (candela passed outright, the script's output).
-fn medium_try(shared: &Path, rad: &Path, opts: &str) -> (bool, String) {
+fn medium_try(shared: &Path, rad: &Path, opts: &str) -> (bool, String) { preset_try(shared, rad, "tutorial_room", "medium", opts) }
+
+/// One try of `presets-check.py` on `case` at `preset` with candela `opts`.
+fn preset_try(shared: &Path, rad: &Path, case: &str, preset: &str, opts: &str) -> (bool, String) {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/presets-check.py");
     let path = format!("{}:{}", rad.join("bin").display(), std::env::var("PATH").unwrap_or_default());
     let out = Command::new("python3")
         .arg(&script)
-        .arg(shared.join("corpus/tutorial_room"))
-        .args(["medium", "--runs", "4", "--bin", &format!("{} rtrace", candela()), &format!("--opts={opts}")])
+        .arg(shared.join("corpus").join(case))
+        .args([preset, "--runs", "4", "--bin", &format!("{} rtrace", candela()), &format!("--opts={opts}")])
         .env("CANDELA_AMB", "passes")
         .env("RADCHECK", shared.join("tools/radcheck.py"))
         .env("PATH", &path)
@@ -79,4 +82,26 @@ fn gpu_cache_in_passes_honeybee_medium_tutorial_room() {
         last = text;
     }
     panic!("GPU cache in passes, honeybee-medium tutorial_room, failed {TRIES} times:\n{last}");
+}
+
+/// honeybee-low (`-dt .5`) on office_classic through the twin: Radiance's `-dt` skipping weighs
+/// the sources it does not test by hit statistics learned over the run, and a point's direct
+/// light comes after its own hemisphere's shadow tests. The twin's replay takes the statistics
+/// learned by then (amb_passes.rs, `CpuPassTracer::stats`): scatter 1.2% against Radiance's
+/// 1.5%, where the defer pass's statistics gave 3.6% (sensor 35 +9%). Measured 3 outright
+/// passes of 4 (one "FAIL as Radiance").
+#[test]
+fn cache_in_passes_honeybee_low_office_classic() {
+    let (Some(shared), Some(rad)) = (shared_dir(), radiance_dir(&["rtrace", "oconv"])) else {
+        say("presets in passes (office_classic low): SKIPPED (shared/corpus or Radiance not found)\n");
+        return;
+    };
+    let mut last = String::new();
+    for attempt in 1..=TRIES {
+        let (pass, text) = preset_try(&shared, &rad, "office_classic", "low", "-g-");
+        say(&format!("presets in passes, office_classic low, try {attempt}:\n{text}"));
+        if pass { return; }
+        last = text;
+    }
+    panic!("cache in passes, honeybee-low office_classic, failed {TRIES} times:\n{last}");
 }

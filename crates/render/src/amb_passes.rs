@@ -545,6 +545,18 @@ impl<'a, T: PassTracer> Backend for PassBackend<'a, T> {
 pub struct CpuPassTracer<'a> {
     pub rd: &'a Renderer,
     pool: rayon::ThreadPool,
+    /// Per source (hits, tests) over the run, as Radiance keeps them per process: `-dt`
+    /// skipping weighs the sources it does not test by them. Each trace call starts its
+    /// rays from a snapshot and adds what they learn; a replay (`complete`,
+    /// `complete_samples`) takes a fresh snapshot, which by then holds what the ray's own
+    /// ambient subtree taught, as Radiance's direct() at a point runs after that point's
+    /// hemisphere (office_classic honeybee-low, -dt .5: the twin's scatter against 6
+    /// Radiance runs 3.6-3.8% with the defer pass's statistics or Radiance's initial (1, 2)
+    /// per ray, 1.17% with the replay's; Radiance's own 1.51%; sensor 35 +9% before). The
+    /// replay's shadow-test choices may then differ from the defer pass's; they draw no
+    /// random numbers and note no queries, and a replay that used its values otherwise
+    /// fails the ray (`replayed`), never silently.
+    stats: Vec<(AtomicU64, AtomicU64)>,
 }
 
 const SAMPLE_SALT: u64 = 0x5EED_0F5A_3B1E_0001;
@@ -552,13 +564,31 @@ const SAMPLE_SALT: u64 = 0x5EED_0F5A_3B1E_0001;
 impl<'a> CpuPassTracer<'a> {
     pub fn new(rd: &'a Renderer) -> Self {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(rd.threads.max(1)).build().expect("thread pool");
-        CpuPassTracer { rd, pool }
+        let ns = rd.sources.list.len();
+        CpuPassTracer { rd, pool, stats: (0..ns).map(|_| (AtomicU64::new(1), AtomicU64::new(2))).collect() }
     }
 
-    /// Trace a primary ray with `defer` at level 0 (per-ray shadow statistics,
-    /// so that a replay takes the same decisions).
-    fn primary_one(&self, r: &PrimaryRay, mode: TraceMode, defer: Defer, t: &mut Tls) -> (Traced, Option<Defer>) {
-        t.src_stats.iter_mut().for_each(|s| *s = (1, 2));
+    /// The run's source statistics now.
+    fn snapshot(&self) -> Vec<(u32, u32)> {
+        self.stats.iter().map(|(h, n)| {
+            let (mut h, mut n) = (h.load(Ordering::Relaxed), n.load(Ordering::Relaxed));
+            while n > 0xffff_fff0 { h >>= 1; n >>= 1; }
+            (h as u32, n as u32)
+        }).collect()
+    }
+
+    /// Add what a ray's tests changed from `snap` to the run's statistics.
+    fn learn(&self, snap: &[(u32, u32)], t: &Tls) {
+        for ((a, b), (h, n)) in t.src_stats.iter().zip(snap).zip(&self.stats) {
+            if a.1 > b.1 { n.fetch_add((a.1 - b.1) as u64, Ordering::Relaxed); }
+            if a.0 > b.0 { h.fetch_add((a.0 - b.0) as u64, Ordering::Relaxed); }
+        }
+    }
+
+    /// Trace a primary ray with `defer` at level 0, its shadow statistics from `snap`
+    /// (so that a replay takes the same decisions).
+    fn primary_one(&self, r: &PrimaryRay, mode: TraceMode, defer: Defer, snap: &[(u32, u32)], t: &mut Tls) -> (Traced, Option<Defer>) {
+        t.src_stats.copy_from_slice(snap);
         t.defer_level = 0;
         t.defer = Some(defer);
         let o = self.rd.trace_primary(r, mode, t);
@@ -566,7 +596,7 @@ impl<'a> CpuPassTracer<'a> {
     }
 
     /// Trace one record sample ray from its level, with `defer` at that level.
-    fn sample_one(&self, sr: &SampleRay, defer: Option<Defer>, t: &mut Tls) -> (SampleOut, Option<Defer>) {
+    fn sample_one(&self, sr: &SampleRay, defer: Option<Defer>, snap: &[(u32, u32)], t: &mut Tls) -> (SampleOut, Option<Defer>) {
         let rd = self.rd;
         let mut r = Ray::blank();
         r.org = sr.org;
@@ -578,7 +608,7 @@ impl<'a> CpuPassTracer<'a> {
         r.cext = sr.cext;
         r.clear();
         t.rng = crate::rng::Rng::for_ray(rd.params.seed ^ SAMPLE_SALT, sr.index);
-        t.src_stats.iter_mut().for_each(|s| *s = (1, 2));
+        t.src_stats.copy_from_slice(snap);
         t.amb_depth = sr.level;
         t.defer_level = sr.level;
         t.defer = defer;
@@ -607,10 +637,12 @@ fn replayed(d: &Option<Defer>, n: usize) -> bool {
 impl<'a> PassTracer for CpuPassTracer<'a> {
     fn defer(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced]) -> Vec<AmbQuery> {
         let ns = self.rd.sources.list.len();
+        let snap = self.snapshot();
         let per: Vec<Vec<AmbQuery>> = self.pool.install(|| out.par_iter_mut().zip(rays.par_iter()).enumerate().map_init(
             || Tls::new(ns),
             |t, (i, (o, r))| {
-                let (res, d) = self.primary_one(r, mode, Defer::Collect(Vec::new()), t);
+                let (res, d) = self.primary_one(r, mode, Defer::Collect(Vec::new()), &snap, t);
+                self.learn(&snap, t);
                 *o = res;
                 let Some(Defer::Collect(mut v)) = d else { return Vec::new() };
                 for q in v.iter_mut() { q.ray = i as u32; }
@@ -623,20 +655,23 @@ impl<'a> PassTracer for CpuPassTracer<'a> {
         let rd = self.rd;
         let ns = rd.sources.list.len();
         let per = per_ray(rays.len(), queries, amb);
+        let snap = self.snapshot();
         self.pool.install(|| out.par_iter_mut().zip(rays.par_iter()).zip(per.into_par_iter()).for_each_init(
             || Tls::new(ns),
             |t, ((o, r), vals)| {
                 if vals.is_empty() { return; }
                 let n = vals.len();
-                let (res, d) = self.primary_one(r, mode, Defer::Replay { vals, next: 0, bad: false }, t);
+                let (res, d) = self.primary_one(r, mode, Defer::Replay { vals, next: 0, bad: false }, &snap, t);
                 if replayed(&d, n) { *o = res; } else { o.failed = true; rd.failures.fetch_add(1, Ordering::Relaxed); }
             }));
     }
 
     fn samples(&self, s: &[SampleRay], defer: bool) -> (Vec<SampleOut>, Vec<AmbQuery>) {
         let ns = self.rd.sources.list.len();
+        let snap = self.snapshot();
         let res: Vec<(SampleOut, Vec<AmbQuery>)> = self.pool.install(|| s.par_iter().enumerate().map_init(|| Tls::new(ns), |t, (i, sr)| {
-            let (o, d) = self.sample_one(sr, if defer { Some(Defer::Collect(Vec::new())) } else { None }, t);
+            let (o, d) = self.sample_one(sr, if defer { Some(Defer::Collect(Vec::new())) } else { None }, &snap, t);
+            self.learn(&snap, t);
             let mut qs = match d { Some(Defer::Collect(v)) => v, _ => Vec::new() };
             for q in qs.iter_mut() { q.ray = i as u32; }
             (o, qs)
@@ -650,10 +685,11 @@ impl<'a> PassTracer for CpuPassTracer<'a> {
     fn complete_samples(&self, s: &[SampleRay], outs: &mut [SampleOut], queries: &[AmbQuery], amb: &[Color]) {
         let ns = self.rd.sources.list.len();
         let per = per_ray(s.len(), queries, amb);
+        let snap = self.snapshot();
         self.pool.install(|| outs.par_iter_mut().zip(s.par_iter()).zip(per.into_par_iter()).for_each_init(|| Tls::new(ns), |t, ((o, sr), vals)| {
             if vals.is_empty() { return; }
             let n = vals.len();
-            let (res, d) = self.sample_one(sr, Some(Defer::Replay { vals, next: 0, bad: false }), t);
+            let (res, d) = self.sample_one(sr, Some(Defer::Replay { vals, next: 0, bad: false }), &snap, t);
             if replayed(&d, n) { *o = res; } else { o.ok = false; }
         }));
     }
