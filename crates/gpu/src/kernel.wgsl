@@ -1031,10 +1031,10 @@ fn dn_distance(first: f32) -> f32 {
             let rotp = TS[cur_ray].dn[p].x;
             tot[p] += tot[k];
             switch rel {
-                case 2u: { mir[p] = tot[k]; rmt[p] = rotp + dist; hasm[p] = true; }
-                case 3u: { mir[p] = tot[k]; rmt[p] = rotp; hasm[p] = true; }
-                case 4u: { rxt[p] = rotp + dist; }
-                case 5u: {
+                case REL_MIRROR_EXT: { mir[p] = tot[k]; rmt[p] = rotp + dist; hasm[p] = true; }
+                case REL_MIRROR: { mir[p] = tot[k]; rmt[p] = rotp; hasm[p] = true; }
+                case REL_TRANS_EXT: { rxt[p] = rotp + dist; }
+                case REL_PASS: {
                     rxt[p] = rotp + rxt[k];
                     if (!hasm[p]) { mir[p] = mir[k]; rmt[p] = rotp + rmt[k]; }
                 }

@@ -586,7 +586,7 @@ impl<'a> CpuPassTracer<'a> {
     }
 
     /// Trace a primary ray with `defer` at level 0, its shadow statistics from `snap`
-    /// (so that a replay takes the same decisions).
+    /// (see [`CpuPassTracer::stats`]).
     fn primary_one(&self, r: &PrimaryRay, mode: TraceMode, defer: Defer, snap: &[(u32, u32)], t: &mut Tls) -> (Traced, Option<Defer>) {
         t.src_stats.copy_from_slice(snap);
         t.defer_level = 0;

@@ -311,7 +311,7 @@ impl Renderer {
     /// `r` for shading normal `rn`.
     pub(crate) fn amb_store(&self, r: &Ray, rn: DVec3, al: i32, weight: f64, sgn: f64, res: AmbResult, seq: u64) -> Color {
         let acol = res.col / AVGREFL;
-        if !res.full || res.ra[0] <= FTINY { return acol; }
+        if res.reach() <= 0.0 { return acol; }
         let n = r.ron * sgn;
         let rec = AmbRecord { pos: r.rop, ndir: n, udir: res.uv[0], val: acol, rad: res.ra, gpos: res.pg, gdir: res.dg,
             lvl: al, weight, corral: res.corral, seq };
