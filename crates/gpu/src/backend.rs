@@ -39,6 +39,7 @@ pub struct Params {
     pub budget: u32,
     /// Render: threads per primary ray (see [`GpuBackend::split_for`]).
     pub split: u32,
+    /// Render: `defer` level (`u32::MAX` none), query capacity, `-dc` (f32 bits).
     pub pad: [u32; 3],
     /// Bench: rays traced per thread (see [`GpuIntersector::bench`]).
     pub bench_n: u32,
@@ -176,6 +177,30 @@ struct Engine {
     lock: Mutex<()>,
     /// `CANDELA_GPU_TIMING`: dispatch and lookup timings on stderr (diagnostics).
     timing: bool,
+    /// Source statistics' bindings for the kernels that keep none (cast, bench, lookups).
+    nostats: SrcStats,
+    /// Replay values' binding (`RVAL`) when a dispatch has none.
+    rval_none: wgpu::Buffer,
+}
+
+/// A run's per-source shadow-test statistics on the device, for `-dt` (kernel.wgsl
+/// `direct`): (hits, tests) per source (`SSTAT`), and their copy at each dispatch's start
+/// (`SSNAP`). Each [`GpuBackend`] keeps its own, as each Radiance process does.
+struct SrcStats {
+    stat: wgpu::Buffer,
+    snap: wgpu::Buffer,
+}
+
+impl SrcStats {
+    /// Statistics for `nsrc` sources, each starting at (1, 2) as Radiance's do.
+    fn new(ctx: &GpuContext, nsrc: u32) -> SrcStats {
+        let n = nsrc.max(1) as usize;
+        let w: Vec<u32> = (0..n).flat_map(|_| [1u32, 2u32]).collect();
+        let dev = &ctx.device;
+        let stat = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("source stats"), contents: bytemuck::cast_slice(&w), usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC });
+        let snap = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("source stats snapshot"), size: stat.size(), usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
+        SrcStats { stat, snap }
+    }
 }
 
 /// The cache lookup kernel ([`Engine::amb_lookup`]): pipeline, its bind group 1 layout, and
@@ -221,6 +246,7 @@ impl Engine {
                 },
                 storage(1, true), storage(2, true), storage(3, true), storage(4, false), storage(5, false),
                 storage(6, false), storage(7, false), storage(8, false), storage(9, true),
+                storage(10, false), storage(11, true), storage(12, true),
             ],
         });
         let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("candela"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
@@ -253,19 +279,24 @@ impl Engine {
         let pending = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pending"), size: 16, usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
         let pending_rb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("pending_rb"), size: 16, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
         let budget = opts.budget.or_else(|| std::env::var("CANDELA_GPU_BUDGET").ok().and_then(|v| v.parse().ok())).unwrap_or(if !crate::device::is_software(&ctx.info) { u32::MAX } else if (pk.feat.calpat || pk.feat.virt) && opts.render { SOFTWARE_BUDGET_CALPAT } else { SOFTWARE_BUDGET });
-        Ok(Engine { ctx, pk, nodes, data, layout, cast, render, opts, pipeline_layout: pl, bench: Default::default(), amblook: Default::default(), workgroup: opts.workgroup, batch, stack, tstate, pending, pending_rb, budget,
-            last_passes: Default::default(), lock: Mutex::new(()), timing: std::env::var_os("CANDELA_GPU_TIMING").is_some() })
+        let nostats = SrcStats::new(&ctx, 1);
+        let rval_none = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("no replay"), size: 16, usage: wgpu::BufferUsages::STORAGE, mapped_at_creation: false });
+        let eng = Engine { ctx, pk, nodes, data, layout, cast, render, opts, pipeline_layout: pl, bench: Default::default(), amblook: Default::default(), workgroup: opts.workgroup, batch, stack, tstate, pending, pending_rb, budget,
+            last_passes: Default::default(), lock: Mutex::new(()), timing: std::env::var_os("CANDELA_GPU_TIMING").is_some(), nostats, rval_none };
+        Ok(eng)
     }
 
     /// Run `entry` over `rays`, in batches.
-    fn dispatch(&self, render: bool, params: Params, rays: &[RayIn]) -> Result<Vec<RayOut>, GpuError> {
-        Ok(self.dispatch_q(render, params, rays, None, 0)?.0)
+    fn dispatch(&self, render: bool, params: Params, rays: &[RayIn], stats: &SrcStats) -> Result<Vec<RayOut>, GpuError> {
+        Ok(self.dispatch_q(render, params, rays, None, 0, None, stats)?.0)
     }
 
     /// [`Engine::dispatch`] with record sample rays `samp` (mode 3, one per ray)
     /// and up to `qper` deferred ambient queries per ray (`Params::defer`);
-    /// the queries' `ray` indexes `rays`.
-    fn dispatch_q(&self, render: bool, params: Params, rays: &[RayIn], samp: Option<&[SampIn]>, qper: u32) -> Result<(Vec<RayOut>, Vec<Query>), GpuError> {
+    /// the queries' `ray` indexes `rays`. With `replay` (per ray, the values of its
+    /// ambient evaluations at `Params::defer` in the order its first trace noted them)
+    /// the kernel takes those values instead of noting queries (flag bit 4).
+    fn dispatch_q(&self, render: bool, params: Params, rays: &[RayIn], samp: Option<&[SampIn]>, qper: u32, replay: Option<&[Vec<[f32; 3]>]>, stats: &SrcStats) -> Result<(Vec<RayOut>, Vec<Query>), GpuError> {
         let _g = self.lock.lock().map_err(|_| GpuError::Runtime("lock poisoned".into()))?;
         let dev = &self.ctx.device;
         let pipe = if render { self.render.as_ref().ok_or_else(|| GpuError::Runtime("no render kernel".into()))? } else { &self.cast };
@@ -298,7 +329,17 @@ impl Engine {
             let t_k = std::time::Instant::now();
             // one params buffer and bind group per chunk; each dispatch rewrites the pass number
             let ub = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("params"), size: std::mem::size_of::<Params>() as u64, usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
-            let bg = self.bind_main("candela", &ub, &rb, &ob, &qbuf, &sbuf);
+            // replay values of the chunk: per ray (offset, count), then the values
+            let rv = replay.map(|all| {
+                let per = &all[ci * bsz..ci * bsz + chunk.len()];
+                let mut words: Vec<[f32; 4]> = Vec::with_capacity(chunk.len() + per.iter().map(|v| v.len()).sum::<usize>());
+                let mut off = 0u32;
+                for v in per { words.push([f32::from_bits(off), f32::from_bits(v.len() as u32), 0.0, 0.0]); off += v.len() as u32; }
+                for v in per { for a in v { words.push([a[0], a[1], a[2], 0.0]); } }
+                dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("replay"), contents: bytemuck::cast_slice(&words), usage: wgpu::BufferUsages::STORAGE })
+            });
+            if replay.is_some() { p.flags |= 16; }
+            let bg = self.bind_main("candela", &ub, &rb, &ob, &qbuf, &sbuf, rv.as_ref(), stats);
             loop {
                 // render: dispatch until no thread is pending (each dispatch spends at most `budget` per thread)
                 let mut pp = p;
@@ -308,6 +349,8 @@ impl Engine {
                 let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("candela") });
                 // word 0: threads pending after this dispatch; word 1: queries of the chunk
                 enc.clear_buffer(&self.pending, 0, if pass_no == 0 { None } else { Some(4) });
+                // the run's source statistics as this dispatch starts (`SSNAP`)
+                enc.copy_buffer_to_buffer(&stats.stat, 0, &stats.snap, 0, stats.stat.size());
                 {
                     let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("candela"), timestamp_writes: None });
                     pass.set_pipeline(pipe);
@@ -349,8 +392,8 @@ impl Engine {
     /// The main kernels' bind group: params, scene buffers, rays `rb`, results
     /// `ob`, the per-thread stack and state, the pending counter, queries `qb`
     /// and sample inputs `sb`.
-    fn bind_main(&self, label: &str, ub: &wgpu::Buffer, rb: &wgpu::Buffer, ob: &wgpu::Buffer, qb: &wgpu::Buffer, sb: &wgpu::Buffer) -> wgpu::BindGroup {
-        let bufs = [ub, &self.nodes, &self.data, rb, ob, &self.stack, &self.tstate, &self.pending, qb, sb];
+    fn bind_main(&self, label: &str, ub: &wgpu::Buffer, rb: &wgpu::Buffer, ob: &wgpu::Buffer, qb: &wgpu::Buffer, sb: &wgpu::Buffer, rv: Option<&wgpu::Buffer>, stats: &SrcStats) -> wgpu::BindGroup {
+        let bufs = [ub, &self.nodes, &self.data, rb, ob, &self.stack, &self.tstate, &self.pending, qb, sb, &stats.stat, &stats.snap, rv.unwrap_or(&self.rval_none)];
         let entries: Vec<wgpu::BindGroupEntry> = bufs.iter().enumerate()
             .map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() }).collect();
         self.ctx.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout: &self.layout, entries: &entries })
@@ -413,7 +456,7 @@ impl Engine {
         // group 0: the kernel's own (its params for the traversal's epsilon, the scene
         // buffers; the per-ray buffers are not used by the lookup)
         let pub_ = init("look kernel params", bytemuck::bytes_of(params), wgpu::BufferUsages::UNIFORM);
-        let bg0 = self.bind_main("amblook kernel", &pub_, &unused[0], &unused[1], &unused[2], &unused[3]);
+        let bg0 = self.bind_main("amblook kernel", &pub_, &unused[0], &unused[1], &unused[2], &unused[3], None, &self.nostats);
         let nb = init("amb nodes", bytemuck::cast_slice(nodes), st);
         let kb = init("amb keys", bytemuck::cast_slice(keys), st);
         let rb = init("amb records", bytemuck::cast_slice(recs), st);
@@ -501,7 +544,7 @@ impl Engine {
     fn intersect(&self, rays: &[PrimaryRay]) -> Result<Vec<Option<GpuHit>>, GpuError> {
         let ins: Vec<RayIn> = rays.iter().map(|r| self.ray_in(r, 0)).collect();
         let p = Params { eps: self.eps(), cube_size: self.pk.size as f32, ..Default::default() };
-        let outs = self.dispatch(false, p, &ins)?;
+        let outs = self.dispatch(false, p, &ins, &self.nostats)?;
         Ok(outs.iter().map(|o| {
             if o.surf == u32::MAX && o.failed == 0 { None } else {
                 Some(GpuHit { t: o.dist as f64, obj: o.obj, modifier: o.modifier, normal: glam::Vec3::from_array(o.normal).as_dvec3(), failed: o.failed != 0 })
@@ -617,7 +660,7 @@ impl Engine {
             BenchMode::Diffuse => {
                 let prim: Vec<RayIn> = rays.iter().map(|r| self.ray_in(r, 0)).collect();
                 let p = Params { eps: self.eps(), cube_size: self.pk.size as f32, ..Default::default() };
-                let outs = self.dispatch(false, p, &prim)?;
+                let outs = self.dispatch(false, p, &prim, &self.nostats)?;
                 outs.iter().zip(rays).zip(&prim).filter(|((o, _), ri)| ri.valid != 0 && o.surf != u32::MAX && o.failed == 0)
                     .map(|((o, r), ri)| {
                         let n = glam::Vec3::from_array(o.normal);
@@ -646,7 +689,7 @@ impl Engine {
         let sb = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("bench staging"), size: osize, usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false });
         let qdummy = mkbuf("bench queries", bytemuck::bytes_of(&Query::default()), wgpu::BufferUsages::STORAGE);
         let sdummy = mkbuf("bench samples", bytemuck::bytes_of(&SampIn::default()), wgpu::BufferUsages::STORAGE);
-        let bind = |ub: &wgpu::Buffer| self.bind_main("bench", ub, &rb, &ob, &qdummy, &sdummy);
+        let bind = |ub: &wgpu::Buffer| self.bind_main("bench", ub, &rb, &ob, &qdummy, &sdummy, None, &self.nostats);
         let ub = mkbuf("bench params", bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
         let ube = mkbuf("bench params (empty)", bytemuck::bytes_of(&empty), wgpu::BufferUsages::UNIFORM);
         let warm = Params { nrays: (n as u32).min(1024), ..params };
@@ -749,15 +792,17 @@ pub struct GpuBackend {
     lookup_failed: std::sync::atomic::AtomicBool,
     /// Leak tests the device's lookups cast (diagnostics, [`GpuBackend::leak_tests`]).
     leak_tests: std::sync::atomic::AtomicU64,
+    /// This run's source statistics (`-dt`).
+    stats: SrcStats,
 }
 
 /// Names of the kernel's failure codes (`RayOut.failed`), index = code.
 pub const FAIL_REASONS: [&str; NFAIL] = ["ok", "instance BVH stack overflow", "BVH stack overflow", "ray-tree stack overflow",
     "shadow chain > 32 surfaces", "item limit", "non-finite value", "loop limiter or other", "pattern recursion deeper than pack::PAT_RECURSION",
-    "a pattern outside the sets its call site was built for (pack.rs pat_value_fn)"];
+    "a pattern outside the sets its call site was built for (pack.rs pat_value_fn)", "a replay met other ambient evaluations than its first trace"];
 
 /// Failure codes the kernel reports (`FAIL_*` in kernel.wgsl, 0 = ok); a larger code counts as the last.
-pub const NFAIL: usize = 10;
+pub const NFAIL: usize = 11;
 
 impl GpuBackend {
     /// Set up for `rd`'s scene and settings; `Err` says why the GPU cannot do it.
@@ -790,12 +835,13 @@ impl GpuBackend {
             nrays: 0, mode: 0, ab: p.ab, ad: p.ad, lr: p.lr, lw: p.lw as f32, dt: p.dt as f32, ds: p.ds as f32,
             dj: p.dj as f32, st: p.st as f32, ss: p.ss as f32, flags: (p.dv as u32) | ((p.backvis as u32) << 1) | ((p.irradiance as u32) << 2) | ((p.eff_dist as u32) << 3),
             av: [p.av[0] as f32, p.av[1] as f32, p.av[2] as f32], eps: eng.eps(), cube_size: eng.pk.size as f32,
-            nsrc: eng.pk.nsrc, pass: 0, budget: 0, split: 1, pad: [u32::MAX, 0, 0], bench_n: 0, bench_mode: 0, bench_jitter: 0.0, pad3: 0,
+            nsrc: eng.pk.nsrc, pass: 0, budget: 0, split: 1, pad: [u32::MAX, 0, (p.dc as f32).to_bits()], bench_n: 0, bench_mode: 0, bench_jitter: 0.0, pad3: 0,
         };
         let split = std::env::var("CANDELA_GPU_SPLIT").ok().and_then(|v| v.parse().ok());
         // lookups on the device by default on hardware; a software adapter is slower at them than the host
         let gpu_lookup = std::env::var("CANDELA_GPU_LOOKUP").map(|v| v != "0").unwrap_or(!crate::device::is_software(&eng.ctx.info));
-        GpuBackend { eng, params, seed: p.seed, aa: p.aa, split, failures: Default::default(), fail_reasons: Default::default(), gpu_lookup, lookup_failed: Default::default(), leak_tests: Default::default() }
+        let stats = SrcStats::new(&eng.ctx, eng.pk.nsrc);
+        GpuBackend { eng, params, seed: p.seed, aa: p.aa, split, failures: Default::default(), fail_reasons: Default::default(), gpu_lookup, lookup_failed: Default::default(), leak_tests: Default::default(), stats }
     }
 
     /// The kernel's raw results (diagnostics: `failed` = reason code, `pad` = items | stack left << 24).
@@ -829,7 +875,7 @@ impl GpuBackend {
                 ins.push(t);
             }
         }
-        let mut outs = self.eng.dispatch(render, p, &ins)?;
+        let mut outs = self.eng.dispatch(render, p, &ins, &self.stats)?;
         if render { self.retry_limited(p, &ins, &mut outs)?; }
         if k == 1 { return Ok(outs); }
         // one result per ray: the shares' light summed, the rest from share 0
@@ -865,7 +911,7 @@ impl GpuBackend {
             again.push(ins[i]);
             for _ in 1..SPACING { again.push(none); }
         }
-        let res = self.eng.dispatch(true, p, &again)?;
+        let res = self.eng.dispatch(true, p, &again, &self.stats)?;
         for (n, &i) in idx.iter().enumerate() { outs[i] = res[n * SPACING]; }
         Ok(())
     }
@@ -942,8 +988,56 @@ impl GpuBackend {
         Ok(())
     }
 
+    /// True if the cache passes trace deferred points again with their ambient values
+    /// (`complete`, `complete_samples`): where -dt skips shadow tests, whose threshold
+    /// is a fraction of the point's light so far, ambient included (Radiance's direct()
+    /// runs after the point's ambient). At -dt 0 the host adds the values instead.
+    fn replays(&self) -> bool { self.params.dt > 0.0 && self.params.nsrc > 0 }
+
+    /// Trace record sample rays `s` (mode 3) from their own level: with `defer`, their
+    /// ambient at that level noted as queries (sorted by sample) or, with `replay`,
+    /// taken from the given values.
+    fn sample_dispatch(&self, s: &[candela_render::amb_passes::SampleRay], defer: bool, replay: Option<&[Vec<[f32; 3]>]>) -> Result<(Vec<candela_render::amb_passes::SampleOut>, Vec<Query>), GpuError> {
+        use candela_render::amb_passes::SampleOut;
+        use rayon::prelude::*;
+        let c = self.eng.pk.centre;
+        let mut p = self.params;
+        p.mode = 3;
+        p.split = 1;
+        p.pad[0] = if defer { s.first().map(|r| r.level).unwrap_or(0) as u32 } else { u32::MAX };
+        let ins: Vec<RayIn> = s.par_iter().enumerate().map(|(i, r)| RayIn {
+            org: (r.org - c).as_vec3().to_array(), rmax: 0.0, dir: r.dir.as_vec3().to_array(),
+            valid: replay.map_or(1, |v| !v[i].is_empty() as u32),
+            rng: Pcg32::for_ray(self.seed ^ SAMPLE_SALT, r.index).words(),
+        }).collect();
+        let f = |v: glam::DVec3| v.as_vec3().to_array();
+        let si: Vec<SampIn> = s.par_iter().map(|r| SampIn {
+            cext: f(r.cext), weight: r.weight as f32, rtype: r.rtype, crtype: r.crtype, rlvl: r.rlvl, level: r.level,
+            skip: r.skip, skip_inst: r.skip_inst, pad: [0; 2],
+        }).collect();
+        let qper = if defer && replay.is_none() { QUERIES_PER_RAY } else { 0 };
+        let (outs, mut qs) = self.eng.dispatch_q(true, p, &ins, Some(&si), qper, replay, &self.stats)?;
+        qs.par_sort_by_key(|q| q.ray);
+        let so: Vec<SampleOut> = outs.par_iter().map(|o| SampleOut {
+            value: glam::Vec3::from_array(o.value).as_dvec3(),
+            dist: if o.deff >= 1e9 { 1e10 } else { o.deff as f64 },
+            ok: o.failed == 0,
+        }).collect();
+        Ok((so, qs))
+    }
+
     /// Device description.
     pub fn device(&self) -> String { self.eng.ctx.describe() }
+
+    /// The run's per-source shadow-test statistics so far, (hits, tests) per source
+    /// (`-dt`: kept only where -dt > 0; each starts at (1, 2)).
+    pub fn source_stats(&self) -> Result<Vec<(u32, u32)>, GpuError> {
+        let _g = self.eng.lock.lock().map_err(|_| GpuError::Runtime("lock poisoned".into()))?;
+        let n = self.eng.pk.nsrc as usize;
+        let b = self.eng.copy_back(&self.stats.stat, self.stats.stat.size())?;
+        let w: &[u32] = bytemuck::cast_slice(&b);
+        Ok((0..n).map(|i| (w[2 * i], w[2 * i + 1])).collect())
+    }
 
     /// Leak tests (`plugaleak`) the device's cache lookups have cast so far.
     pub fn leak_tests(&self) -> u64 { self.leak_tests.load(std::sync::atomic::Ordering::Relaxed) }
@@ -984,6 +1078,14 @@ pub const GPU_BATCH_HINT: usize = 1 << 16;
 const QUERIES_PER_RAY: u32 = 16;
 const SAMPLE_SALT: u64 = 0x5EED_0F5A_3B1E_0002;
 
+/// Per ray (or sample) of a batch of `n`, its queries' values `amb` in the order the
+/// queries were noted (the kernel's replay input, `RVAL`).
+fn replay_values(n: usize, queries: &[candela_render::amb_passes::AmbQuery], amb: &[candela_render::Color]) -> Vec<Vec<[f32; 3]>> {
+    let mut per = vec![Vec::new(); n];
+    for (q, a) in queries.iter().zip(amb) { per[q.ray as usize].push(a.as_vec3().to_array()); }
+    per
+}
+
 /// The GPU's stages of the irradiance cache built in passes: the kernel notes
 /// ambient evaluations at `Params::defer` (queries with their coefficient
 /// product) and traces record sample rays (mode 3); the host resolves the
@@ -996,7 +1098,7 @@ impl candela_render::amb_passes::PassTracer for GpuBackend {
         p.pad[0] = 0;
         use rayon::prelude::*;
         let ins: Vec<RayIn> = rays.par_iter().map(|r| self.eng.ray_in(r, self.seed)).collect();
-        match self.eng.dispatch_q(mode != TraceMode::CastOnly, p, &ins, None, QUERIES_PER_RAY) {
+        match self.eng.dispatch_q(mode != TraceMode::CastOnly, p, &ins, None, QUERIES_PER_RAY, None, &self.stats) {
             Ok((outs, mut qs)) => {
                 // queries arrive in the order threads appended them: put them in ray order
                 // (stable: one ray's queries keep their order), as the CPU twin notes them,
@@ -1014,7 +1116,33 @@ impl candela_render::amb_passes::PassTracer for GpuBackend {
         }
     }
 
-    fn complete(&self, _rays: &[PrimaryRay], _mode: TraceMode, out: &mut [Traced], queries: &[candela_render::amb_passes::AmbQuery], amb: &[candela_render::Color]) {
+    fn complete(&self, rays: &[PrimaryRay], mode: TraceMode, out: &mut [Traced], queries: &[candela_render::amb_passes::AmbQuery], amb: &[candela_render::Color]) {
+        if self.replays() {
+            // traced again with the values filled in, so that -dt's test sees each point's ambient
+            let per = replay_values(rays.len(), queries, amb);
+            let mut p = self.params;
+            p.mode = Self::mode_word(mode);
+            p.split = 1;
+            p.pad[0] = 0;
+            use rayon::prelude::*;
+            let ins: Vec<RayIn> = rays.par_iter().zip(&per).map(|(r, v)| {
+                let mut i = self.eng.ray_in(r, self.seed);
+                if v.is_empty() { i.valid = 0; }
+                i
+            }).collect();
+            match self.eng.dispatch_q(true, p, &ins, None, 0, Some(&per), &self.stats) {
+                Ok((outs, _)) => {
+                    let mut again = vec![Traced::default(); rays.len()];
+                    self.to_traced(rays, mode, &outs, &mut again);
+                    for ((o, a), v) in out.iter_mut().zip(again).zip(&per) { if !v.is_empty() && !o.failed { *o = a; } }
+                }
+                Err(e) => {
+                    eprintln!("candela: GPU error: {e}");
+                    for (o, v) in out.iter_mut().zip(&per) { if !v.is_empty() { *o = Traced::failure(); } }
+                }
+            }
+            return;
+        }
         for (q, a) in queries.iter().zip(amb) {
             let o = &mut out[q.ray as usize];
             if !o.failed { o.value += q.coef * *a; }
@@ -1023,29 +1151,9 @@ impl candela_render::amb_passes::PassTracer for GpuBackend {
 
     fn samples(&self, s: &[candela_render::amb_passes::SampleRay], defer: bool) -> (Vec<candela_render::amb_passes::SampleOut>, Vec<candela_render::amb_passes::AmbQuery>) {
         use candela_render::amb_passes::SampleOut;
-        let c = self.eng.pk.centre;
-        let mut p = self.params;
-        p.mode = 3;
-        p.split = 1;
-        p.pad[0] = if defer { s.first().map(|r| r.level).unwrap_or(0) as u32 } else { u32::MAX };
         use rayon::prelude::*;
-        let ins: Vec<RayIn> = s.par_iter().map(|r| RayIn {
-            org: (r.org - c).as_vec3().to_array(), rmax: 0.0, dir: r.dir.as_vec3().to_array(), valid: 1,
-            rng: Pcg32::for_ray(self.seed ^ SAMPLE_SALT, r.index).words(),
-        }).collect();
-        let f = |v: glam::DVec3| v.as_vec3().to_array();
-        let si: Vec<SampIn> = s.par_iter().map(|r| SampIn {
-            cext: f(r.cext), weight: r.weight as f32, rtype: r.rtype, crtype: r.crtype, rlvl: r.rlvl, level: r.level,
-            skip: r.skip, skip_inst: r.skip_inst, pad: [0; 2],
-        }).collect();
-        match self.eng.dispatch_q(true, p, &ins, Some(&si), if defer { QUERIES_PER_RAY } else { 0 }) {
-            Ok((outs, mut qs)) => {
-                qs.par_sort_by_key(|q| q.ray);
-                let so: Vec<SampleOut> = outs.par_iter().map(|o| SampleOut {
-                    value: glam::Vec3::from_array(o.value).as_dvec3(),
-                    dist: if o.deff >= 1e9 { 1e10 } else { o.deff as f64 },
-                    ok: o.failed == 0,
-                }).collect();
+        match self.sample_dispatch(s, defer, None) {
+            Ok((so, qs)) => {
                 let q = qs.par_iter().filter(|q| so[q.ray as usize].ok).map(|q| self.amb_query(q)).collect();
                 (so, q)
             }
@@ -1056,7 +1164,18 @@ impl candela_render::amb_passes::PassTracer for GpuBackend {
         }
     }
 
-    fn complete_samples(&self, _s: &[candela_render::amb_passes::SampleRay], outs: &mut [candela_render::amb_passes::SampleOut], queries: &[candela_render::amb_passes::AmbQuery], amb: &[candela_render::Color]) {
+    fn complete_samples(&self, s: &[candela_render::amb_passes::SampleRay], outs: &mut [candela_render::amb_passes::SampleOut], queries: &[candela_render::amb_passes::AmbQuery], amb: &[candela_render::Color]) {
+        if self.replays() && !s.is_empty() {
+            let per = replay_values(s.len(), queries, amb);
+            match self.sample_dispatch(s, true, Some(&per)) {
+                Ok((again, _)) => { for ((o, a), v) in outs.iter_mut().zip(again).zip(&per) { if !v.is_empty() && o.ok { *o = a; } } }
+                Err(e) => {
+                    eprintln!("candela: GPU error: {e}");
+                    for (o, v) in outs.iter_mut().zip(&per) { if !v.is_empty() { o.ok = false; } }
+                }
+            }
+            return;
+        }
         for (q, a) in queries.iter().zip(amb) {
             let o = &mut outs[q.ray as usize];
             if o.ok { o.value += q.coef * *a; }

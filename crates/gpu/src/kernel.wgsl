@@ -91,7 +91,8 @@ struct Params {
     dj: f32,
     st: f32,
     ss: f32,
-    flags: u32,     // bit0 dv, bit1 backvis, bit2 -i (irradiance at the first surface), bit3 effective lengths wanted
+    flags: u32,     // bit0 dv, bit1 backvis, bit2 -i (irradiance at the first surface), bit3 effective lengths wanted,
+                    // bit4 replay (ambient at P.defer from RVAL, see `multambient`)
     av: vec3f,
     eps: f32,       // intersection epsilon (scene-scale dependent)
     cube_size: f32,
@@ -101,7 +102,7 @@ struct Params {
     split: u32,     // render: threads per primary ray (each takes every split-th cell of the first hemispheres)
     defer: i32,     // render: ambient evaluations at this level become queries (QOUT); -1 none
     qcap: u32,      // render: capacity of QOUT
-    pad2: u32,
+    dc: f32,        // -dc (the -dt test's look-ahead: ncnts^dc candidates)
     bench_n: u32,       // bench: rays traced per thread
     bench_mode: u32,    // bench: 0 primary (jittered), 1 diffuse (cosine about the hit normal)
     bench_jitter: f32,  // bench, primary: direction jitter (0: the input ray itself)
@@ -150,6 +151,7 @@ const FAIL_NONFINITE: u32 = 6u;  // non-finite value
 const FAIL_LIMIT: u32 = 7u;      // the driver's loop limiter stopped the dispatch
 const FAIL_RECURSION: u32 = 8u;  // a pattern function recursed deeper than pack::PAT_RECURSION
 const FAIL_PATCTX: u32 = 9u;     // a pattern set the srcvalue / shadow_trans copy of pat_value was not built for
+const FAIL_REPLAY: u32 = 10u;    // a replay met other ambient evaluations than the ray's first trace noted
 // loop iterations of this thread in this dispatch (every loop counts, see P.budget)
 var<private> work: u32;
 fn set_fail(why: u32) { if (fail == 0u) { fail = why; } }
@@ -1521,7 +1523,84 @@ fn sample_dir(sn: u32, ct: vec3i, sz: vec3i, org: vec3f, nparts: u32, dist: ptr<
     return vec4f(dir, dom * df(b + 19u) / (d * d));
 }
 
-/// One source sample: potential, coefficient, shadow test; adds to `acc`.
+// -------- direct light with adaptive shadow testing (source.rs `direct_in`)
+// With -dt > 0 Radiance sorts a point's source samples by their unshadowed
+// contribution, tests shadows in that order until what is left (the next ncnts^dc
+// samples) falls below -dt / weight of the ray's value so far, and adds the untested
+// rest weighted by the run's hit rate of their sources (per-source counts, SSTAT),
+// scaled by how this point's tested samples fared against theirs. The kernel keeps
+// the NCAND brightest samples (insertion-sorted as they are met); the rest are met
+// again by a second walk over the sources from the same random state (phases 2 and
+// 3): with more than NCAND samples, ones below the kept are all tested once the kept
+// are spent (Radiance may skip some of them), and a look-ahead window reaching past
+// the kept counts them at their mean brightness. The run's counts are a snapshot per
+// dispatch (SSNAP, the host copies SSTAT before each), so results do not depend on
+// thread timing; a replay (P.flags bit 4) adds nothing to them, as the CPU twin's
+// replays learn nothing.
+const NCAND: u32 = 16u;
+const MINSHADCNT: u32 = 2u;
+var<private> cd_dir: array<vec4f, NCAND>;   // direction, brightness
+var<private> cd_val: array<vec3f, NCAND>;   // contribution (source value x coefficient)
+var<private> cd_src: array<vec3f, NCAND>;   // source value
+var<private> cd_id: array<vec2u, NCAND>;    // source, walk index
+var<private> cd_n: u32;         // samples kept
+var<private> cd_all: u32;       // samples met (phase 1), or walk index (phases 2, 3)
+var<private> cd_rest: f32;      // brightness of the samples not kept
+var<private> cd_phase: u32;     // 0 test at once (-dt 0), 1 keep, 2 test the ones not kept, 3 add them at cd_prob
+var<private> cd_hits: u32;      // tested samples that reached their source
+var<private> cd_hwt: f32;       // sum of their sources' hit rates
+var<private> cd_prob: f32;      // phase 3: cd_hits / cd_hwt
+var<private> cd_rc: vec3f;      // the light the shaded node has so far (Radiance's r->rcol at direct())
+var<private> node_rc: vec3f;    // its ambient, where known when `direct` runs (`multambient`)
+@group(0) @binding(10) var<storage, read_write> SSTAT: array<atomic<u32>>;   // per source: hits, tests (run)
+@group(0) @binding(11) var<storage, read> SSNAP: array<u32>;                 // the same at this dispatch's start
+@group(0) @binding(12) var<storage, read> RVAL: array<vec4f>;                // replay: per ray (offset, count), then values
+
+/// A source's hit rate over the run so far (the dispatch's snapshot). Radiance counts a
+/// test before it weighs the source, which matters only while its counts are small; the
+/// kernel leaves the point's own tests out, so that where every source has the same rate
+/// (a fresh run's (1, 2) say) the untested samples count at the point's own hit fraction,
+/// not at a rate its own tests raised for the tested ones (cornell_box, -ab 0 -dt .5,
+/// one dispatch: 8% low with them counted).
+fn src_rate(sn: u32) -> f32 {
+    return f32(SSNAP[2u * sn]) / max(f32(SSNAP[2u * sn + 1u]), 1.0);
+}
+
+/// Shadow test of one sample: (light arriving, 1) or (0, 0) when blocked; counted in
+/// the run's statistics (not by a replay, nor at -dt 0, where they are not used).
+fn test_sample(r: Node, sn: u32, dir: vec3f, val: vec3f, srccol: vec3f) -> vec4f {
+    let db = r.dist_before + r.rot;
+    let skip = select(NONE, r.surf, r.flat || r.kind == K_MESHTRI);
+    // the shadow ray's clip set and counters (a TSHADOW ray, through the surface, is
+    // a transmitted child; the shading material has turned the surface to face it)
+    var sclip = r.clip; var scnt = r.cnt;
+//#if AMAT
+    if ((r.rod > 0.0) != (dot(r.ron, dir) > 0.0)) { sclip = r.newc; scnt = am_count(r.cnt, r.amk, true); }
+//#endif
+    let tr = shadow_trans(sn, r.rop, dir, skip, r.inst, db, r.crtype, sclip, scnt, r.cext);
+    let hit = cmean(srccol * tr) > FTINY;
+    if (cd_phase != 0u && (P.flags & 16u) == 0u && SSNAP[2u * sn + 1u] < 0x40000000u) {
+        atomicAdd(&SSTAT[2u * sn + 1u], 1u);
+        if (hit) { atomicAdd(&SSTAT[2u * sn], 1u); }
+    }
+    if (!hit) { return vec4f(0.0); }
+    return vec4f(val * tr, 1.0);
+}
+
+/// Light `v` from a source sample into the shaded node (`acc` and the node's own sum).
+fn add_direct(r: Node, v: vec3f) {
+    cd_rc += v;
+    gather(r.cp * v, r.dn);
+}
+
+/// True if walk index `k` is one of the kept samples.
+fn kept(k: u32) -> bool {
+    for (var j = 0u; j < cd_n; j++) { if (cd_id[j].y == k) { return true; } }
+    return false;
+}
+
+/// One source sample: potential and coefficient, then by `cd_phase` tested at once,
+/// kept for the sorted tests, or (not kept) tested or added at the estimated rate.
 fn direct_sample(r: Node, np: NormDat, sn: u32, ct: vec3i, sz: vec3i, nparts: u32) {
     let b = sb(sn);
     let f = D[b];
@@ -1553,23 +1632,52 @@ fn direct_sample(r: Node, np: NormDat, sn: u32, ct: vec3i, sz: vec3i, nparts: u3
         srccol *= vec3f(ext1(e.x), ext1(e.y), ext1(e.z));
     }
     let val = srccol * coef;
-    if (bright(val) <= 0.0) { return; }
-    let skip = select(NONE, r.surf, r.flat || r.kind == K_MESHTRI);
-    // the shadow ray's clip set and counters (a TSHADOW ray, through the surface, is
-    // a transmitted child; the shading material has turned the surface to face it)
-    var sclip = r.clip; var scnt = r.cnt;
-//#if AMAT
-    if ((r.rod > 0.0) != (dot(r.ron, dir) > 0.0)) { sclip = r.newc; scnt = am_count(r.cnt, r.amk, true); }
-//#endif
-    let tr = shadow_trans(sn, r.rop, dir, skip, r.inst, db, r.crtype, sclip, scnt, r.cext);
-    if (cmean(srccol * tr) <= FTINY) { return; }
-    gather(r.cp * val * tr, r.dn);
+    let brt = bright(val);
+    if (brt <= 0.0) { return; }
+    if (cd_phase == 0u) {
+        let t = test_sample(r, sn, dir, val, srccol);
+        if (t.w > 0.0) { add_direct(r, t.xyz); }
+        return;
+    }
+    let k = cd_all;
+    cd_all++;
+    if (cd_phase == 1u) {
+        // insertion after every kept sample at least as bright (a stable descending sort)
+        var at = cd_n;
+        while (at > 0u && cd_dir[at - 1u].w < brt) { at--; }
+        if (at >= NCAND) { cd_rest += brt; return; }
+        if (cd_n == NCAND) { cd_rest += cd_dir[NCAND - 1u].w; } else { cd_n++; }
+        var j = cd_n - 1u;
+        while (j > at) { cd_dir[j] = cd_dir[j - 1u]; cd_val[j] = cd_val[j - 1u]; cd_src[j] = cd_src[j - 1u]; cd_id[j] = cd_id[j - 1u]; j--; }
+        cd_dir[at] = vec4f(dir, brt);
+        cd_val[at] = val;
+        cd_src[at] = srccol;
+        cd_id[at] = vec2u(sn, k);
+        return;
+    }
+    if (kept(k)) { return; }
+    if (cd_phase == 2u) {
+        let t = test_sample(r, sn, dir, val, srccol);
+        if (t.w > 0.0) { add_direct(r, t.xyz); cd_hits++; }
+        cd_hwt += src_rate(sn);
+    } else {
+        let prob = cd_prob * src_rate(sn);
+        add_direct(r, select(val, val * prob, prob < 1.0));
+    }
 }
 
-/// Direct contribution of every source (`direct`; all samples are shadow-tested,
-/// none are skipped by the -dt/-dc heuristic).
-fn direct(r: Node, np: NormDat) {
-    if (mute) { return; }   // light this thread does not count (see `tk`)
+/// Brightness of the sorted samples from position `i` on (`ncnts` in all; past the
+/// kept ones at the mean of the rest).
+fn cd_tail(i: u32, ncnts: u32) -> f32 {
+    if (i >= ncnts) { return 0.0; }
+    if (i >= cd_n) { return cd_rest * f32(ncnts - i) / f32(ncnts - cd_n); }
+    var t = cd_rest;
+    for (var j = i; j < cd_n; j++) { t += cd_dir[j].w; }
+    return t;
+}
+
+/// Every source's samples (`direct`'s walk), handed to `direct_sample`.
+fn direct_walk(r: Node, np: NormDat) {
     for (var sn = 0u; sn < P.nsrc; sn++) {
         work++;
         let b = sb(sn);
@@ -1630,6 +1738,58 @@ fn direct(r: Node, np: NormDat) {
     }
 }
 
+/// Direct contribution of every source (`direct`): at -dt 0 every sample is tested as
+/// it is met; else the sorted, thresholded tests (see NCAND).
+fn direct(r: Node, np: NormDat) {
+    if (mute) { return; }   // light this thread does not count (see `tk`)
+    cd_rc = node_rc;
+    if (P.dt <= 0.0) { cd_phase = 0u; direct_walk(r, np); return; }
+    cd_phase = 1u; cd_n = 0u; cd_all = 0u; cd_rest = 0.0;
+    let rs0 = rs;
+    direct_walk(r, np);
+    let rs1 = rs;
+    let ncnts = cd_all;
+    if (ncnts == 0u) { return; }
+    let nshadcheck = u32(pow(f32(ncnts), P.dc) + 0.5);
+    let ourthresh = P.dt / r.weight;
+    var hits = 0u;
+    var hwt = 0.0;
+    var sn = 0u;
+    while (sn < ncnts) {
+        work++;
+        if (sn >= MINSHADCNT) {
+            let rem = cd_tail(sn, ncnts) - cd_tail(sn + nshadcheck, ncnts);
+            if (rem < ourthresh * bright(cd_rc)) { break; }
+        }
+        if (sn >= cd_n) {
+            // past the kept samples: the rest are all tested, met again in the walk
+            cd_phase = 2u; cd_all = 0u; cd_hits = hits; cd_hwt = hwt;
+            rs = rs0; direct_walk(r, np); rs = rs1;
+            hits = cd_hits; hwt = cd_hwt;
+            sn = ncnts;
+            break;
+        }
+        let c = sn;
+        let src = cd_id[c].x;
+        let t = test_sample(r, src, cd_dir[c].xyz, cd_val[c], cd_src[c]);
+        if (t.w > 0.0) { add_direct(r, t.xyz); hits++; }
+        hwt += src_rate(src);
+        sn++;
+    }
+    if (sn >= ncnts) { return; }
+    // the untested rest, at their sources' hit rates scaled by this point's
+    let f = select(0.5, f32(hits) / hwt, hwt > FTINY);
+    for (var c = sn; c < cd_n; c++) {
+        let prob = f * src_rate(cd_id[c].x);
+        let v = cd_val[c];
+        add_direct(r, select(v, v * prob, prob < 1.0));
+    }
+    if (cd_n < ncnts) {
+        cd_phase = 3u; cd_all = 0u; cd_prob = f;
+        rs = rs0; direct_walk(r, np); rs = rs1;
+    }
+}
+
 // -------- ambient (ambient.rs, -aa 0)
 fn square2disk(sx: f32, sy: f32) -> vec2f {
     let a = 2.0 * sx - 1.0;
@@ -1650,10 +1810,22 @@ fn square2disk(sx: f32, sy: f32) -> vec2f {
 /// Indirect irradiance (`multambient` with -aa 0): queue a hemisphere whose
 /// samples are drawn lazily, in the CPU's order.
 fn multambient(aval: vec3f, r: Node, nrm: vec3f) {
-    if (P.ad <= 0 || r.amb_depth >= P.ab) { gather(r.cp * aval * P.av, r.dn); return; }
+    if (P.ad <= 0 || r.amb_depth >= P.ab) { node_rc += aval * P.av; gather(r.cp * aval * P.av, r.dn); return; }
     if (P.defer >= 0 && r.amb_depth == P.defer) {
         // noted for the host's cache passes instead of sampled here
         if (intens(aval) <= FTINY) { return; }
+        if ((P.flags & 16u) != 0u) {
+            // a replay: the value the host found for this evaluation (`complete`), so that
+            // `direct`'s -dt test sees the node's ambient, as Radiance's does
+            let h = RVAL[cur_ray];
+            let k = TS[cur_ray].rq;
+            if (k >= bitcast<u32>(h.y)) { set_fail(FAIL_REPLAY); return; }
+            TS[cur_ray].rq = k + 1u;
+            let v = aval * RVAL[P.nrays + bitcast<u32>(h.x) + k].xyz;
+            node_rc += v;
+            gather(r.cp * v, r.dn);
+            return;
+        }
         let qi = atomicAdd(&PENDING[1], 1u);
         if (qi >= P.qcap) { set_fail(FAIL_ITEMS); return; }
         var q: Query;
@@ -2044,6 +2216,7 @@ fn rayshade_mat(rin: Node, mi0: u32) {
     var r = rin;
     var mi = mi0;
     var nd = nd_none();
+    node_rc = vec3f(0.0);
 //#if AMAT
     // antimatter: passed on, or shaded with its first modifier (flipped)
     if (mi != MAT_IRR && mtype(mi) == M_ANTI) { mi = m_clip(&r, mi); if (mi == NONE) { return; } }
@@ -2211,6 +2384,7 @@ struct ThreadState {
     acc: vec3f,
     flags: u32,     // bit0 first (next ray is the primary), bit1 done, bits 8.. fail code
     ndn: u32,       // distance nodes noted (`dn_open`)
+    rq: u32,        // replay: ambient values of RVAL taken so far (`multambient`)
     dn: array<vec4f, DMAX>,
 }
 @group(0) @binding(6) var<storage, read_write> TS: array<ThreadState>;
@@ -2235,6 +2409,7 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
     dtrack = (P.mode == 3u || (P.mode == 0u && (P.flags & 8u) != 0u)) && tk == 0u;
     if (P.npass == 0u) {
         TS[i].ndn = 0u;
+        TS[i].rq = 0u;
         fail = 0u;
         rs = ri.rng;
         acc = vec3f(0.0);
@@ -2323,6 +2498,7 @@ fn render_main(@builtin(global_invocation_id) gid: vec3u) {
         }
     }
     o.deff = select(o.dist, dn_distance(o.dist), dtrack);
+    if ((P.flags & 16u) != 0u && TS[i].rq != bitcast<u32>(RVAL[i].y)) { set_fail(FAIL_REPLAY); }
     let v = acc;
     if (!(abs(v.x) < 1e30 && abs(v.y) < 1e30 && abs(v.z) < 1e30)) { set_fail(FAIL_NONFINITE); }
     if (fail != 0u) {

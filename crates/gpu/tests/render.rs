@@ -14,7 +14,7 @@
 
 mod common;
 use candela_gpu::{AdapterPolicy, GpuBackend};
-use candela_render::{CpuBackend, RenderParams, Renderer, TraceMode};
+use candela_render::{CpuBackend, RenderParams, Renderer, TraceMode, Traced};
 use common::*;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
@@ -134,6 +134,41 @@ fn monte_carlo(case: &'static str, expensive: bool, split: Option<u32>) {
     assert!((0.6..=1.6).contains(&vr), "{case}: GPU variance {vr:.2}x the CPU's over the repeats");
 }
 
+/// -dt's adaptive shadow testing in the kernel (`direct`), -ab 0, fixed seed, on the
+/// irradiance sensors: at `-dt .5 -dc .25` the GPU shadow-tests fewer source samples
+/// than at a -dt that skips none (the run's statistics, `GpuBackend::source_stats`,
+/// count every test), and its answer stays what Radiance's skipping gives: within 3%
+/// overall of the answer with every sample tested, and of the CPU's at the same -dt.
+/// The CPU weighs its untested samples by statistics that change from ray to ray, the
+/// GPU by a snapshot per dispatch, so the two agree in the mean, not ray by ray.
+fn dt_skipping(case: &'static str, expensive: bool) {
+    if !gate(&format!("dt {case}"), expensive) { return; }
+    let Some(f) = fixture(case) else { return };
+    let rays = primaries(&read_rays(case, "sensors_irr.pts"));
+    let mut res = Vec::new();
+    for dt in [1e-9, 0.5] {
+        let mut p = params(0, 64, 7);
+        p.dt = dt;
+        p.dc = 0.25;
+        let rd = load(case, p).expect("scene");
+        let g = f.gpu_direct.with_params(&rd);
+        let before: u64 = g.source_stats().expect("stats").iter().map(|s| s.1 as u64).sum();
+        let gv = run(&g, &rays, TraceMode::IrradianceAtOrigin);
+        let tests = g.source_stats().expect("stats").iter().map(|s| s.1 as u64).sum::<u64>() - before;
+        assert!(gv.iter().all(|t| !t.failed), "{case} -dt {dt}: {}", g.fail_summary());
+        let cv = run(&CpuBackend::new(&rd), &rays, TraceMode::IrradianceAtOrigin);
+        let mean = |v: &[Traced]| v.iter().map(|t| lum(t.value)).sum::<f64>() / v.len() as f64;
+        eprintln!("{case} -dt {dt}: GPU {:.4} ({tests} shadow tests), CPU {:.4}", mean(&gv), mean(&cv));
+        res.push((mean(&gv), mean(&cv), tests));
+    }
+    let (all, skip) = (res[0], res[1]);
+    assert!(all.2 > 0, "{case}: no shadow test counted");
+    assert!((skip.2 as f64) < 0.9 * all.2 as f64, "{case}: -dt .5 tested {} samples, -dt 1e-9 {}", skip.2, all.2);
+    assert!((skip.0 / all.0 - 1.0).abs() < 0.03, "{case}: GPU -dt .5 {:.4} against every sample tested {:.4}", skip.0, all.0);
+    assert!((skip.0 / skip.1 - 1.0).abs() < 0.03, "{case}: GPU -dt .5 {:.4} against the CPU's {:.4}", skip.0, skip.1);
+    assert!((all.0 / all.1 - 1.0).abs() < 1e-3, "{case}: GPU {:.4} and CPU {:.4} with every sample tested", all.0, all.1);
+}
+
 // default set (CI): one scene, one kernel compile
 #[test]
 fn hits_cornell_box() { hits("cornell_box", false); }
@@ -143,6 +178,8 @@ fn direct_cornell_box() { direct_only("cornell_box", false); }
 fn mc_cornell_box() { monte_carlo("cornell_box", false, None); }
 #[test]
 fn mc_split_cornell_box() { monte_carlo("cornell_box", false, Some(7)); }
+#[test]
+fn dt_skipping_cornell_box() { dt_skipping("cornell_box", false); }
 
 /// `-i` (irradiance at the first surface: rayshade's hack of a white Lambertian, light
 /// sources kept, transparent materials passed through) on cornell_box's view rays and
