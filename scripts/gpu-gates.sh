@@ -9,6 +9,8 @@
 #   presets.txt  Radiance's defaults and the honeybee presets on the GPU (scripts/presets-check.py)
 #   env.txt      card, driver, start and end times
 #   run(carry=[".gpu", ".gl", ".whl"], command="OUT=$OUT bash scripts/gpu-gates.sh")
+# Parts and subsets: PARTS="render presets" (default all), RENDER_FILTER=office_classic (test
+# names), PRESETS="office_classic:low cornell_box:low" (case:preset).
 set -uo pipefail
 ROOT=$(pwd)
 OUTD=${OUT:-/tmp/gpu-gates}; mkdir -p "$OUTD"
@@ -24,7 +26,7 @@ on() { case " ${PARTS:-compile render passes radcheck presets} " in *" $1 "*) re
 
 on compile && CANDELA=$B/candela CAP=${COMPILE_CAP:-150} timeout 320 bash scripts/gpu-compile.sh house_pool > "$OUTD/compile.txt" 2>&1
 echo "compile done $(date -u +%T)" >> "$OUTD/env.txt"
-on render && timeout "${RENDER_TIMEOUT:-300}" "$B/test_render" --test-threads "${TEST_THREADS:-8}" > "$OUTD/render.log" 2>&1; echo "render exit $? $(date -u +%T)" >> "$OUTD/env.txt"
+on render && timeout "${RENDER_TIMEOUT:-300}" "$B/test_render" ${RENDER_FILTER:-} --test-threads "${TEST_THREADS:-8}" > "$OUTD/render.log" 2>&1; echo "render exit $? $(date -u +%T)" >> "$OUTD/env.txt"
 if on passes; then
   : > "$OUTD/passes.log"
   for t in gpu_samples_match_cpu passes_cornell_box gpu_lookups_match_host gpu_lookups_match_host_in_serial_order; do
@@ -42,8 +44,8 @@ fi
 echo "radcheck done $(date -u +%T)" >> "$OUTD/env.txt"
 if on presets; then
   : > "$OUTD/presets.txt"
-  for cp in "tutorial_room defaults" "tutorial_room low" "tutorial_room medium" "cornell_box defaults" "cornell_box low"; do
-    set -- $cp
+  for cp in ${PRESETS:-office_classic:low tutorial_room:defaults tutorial_room:low tutorial_room:medium cornell_box:defaults cornell_box:low}; do
+    set -- ${cp/:/ }
     RADCHECK=$ROOT/.gpu/radcheck.py timeout 150 python3 scripts/presets-check.py "$CANDELA_CORPUS/$1" "$2" --bin "$B/candela rtrace" --opts=-g+ --rn "${PRESET_RN:-16}" \
       >> "$OUTD/presets.txt" 2>&1 || echo "$1 $2: (exit $?)" >> "$OUTD/presets.txt"
   done

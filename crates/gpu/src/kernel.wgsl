@@ -1551,6 +1551,7 @@ var<private> cd_hits: u32;      // tested samples that reached their source
 var<private> cd_hwt: f32;       // sum of their sources' hit rates
 var<private> cd_prob: f32;      // phase 3: cd_hits / cd_hwt
 var<private> cd_rc: vec3f;      // the light the shaded node has so far (Radiance's r->rcol at direct())
+var<private> cd_rest_young: bool;  // a sample not kept is of a source without MATURE tests yet
 var<private> node_rc: vec3f;    // its ambient, where known when `direct` runs (`multambient`)
 @group(0) @binding(10) var<storage, read_write> SSTAT: array<atomic<u32>>;   // per source: hits, tests (run)
 @group(0) @binding(11) var<storage, read> SSNAP: array<u32>;                 // the same at this dispatch's start
@@ -1564,6 +1565,21 @@ var<private> node_rc: vec3f;    // its ambient, where known when `direct` runs (
 /// one dispatch: 8% low with them counted).
 fn src_rate(sn: u32) -> f32 {
     return f32(SSNAP[2u * sn]) / max(f32(SSNAP[2u * sn + 1u]), 1.0);
+}
+
+/// Tests of a source in the snapshot before its rate weighs untested samples: until then
+/// its samples are all tested. Radiance weighs them from its first rays on, but its early
+/// rays are few, and a GPU's first dispatch is all of a run's first rays at once (on a
+/// card, one dispatch is often the run: mc_office_classic, -ab 3 -aa 0 at the default -dt,
+/// with every rate at the fresh run's 0.5 failed the comparison with the CPU).
+const MATURE: u32 = 128u;
+fn mature(sn: u32) -> bool { return SSNAP[2u * sn + 1u] >= MATURE; }
+
+/// True if every sample from sorted position `i` on is of a mature source.
+fn all_mature(i: u32) -> bool {
+    if (cd_rest_young) { return false; }
+    for (var j = i; j < cd_n; j++) { if (!mature(cd_id[j].x)) { return false; } }
+    return true;
 }
 
 /// Shadow test of one sample: (light arriving, 1) or (0, 0) when blocked; counted in
@@ -1645,8 +1661,11 @@ fn direct_sample(r: Node, np: NormDat, sn: u32, ct: vec3i, sz: vec3i, nparts: u3
         // insertion after every kept sample at least as bright (a stable descending sort)
         var at = cd_n;
         while (at > 0u && cd_dir[at - 1u].w < brt) { at--; }
-        if (at >= NCAND) { cd_rest += brt; return; }
-        if (cd_n == NCAND) { cd_rest += cd_dir[NCAND - 1u].w; } else { cd_n++; }
+        if (at >= NCAND) { cd_rest += brt; cd_rest_young = cd_rest_young || !mature(sn); return; }
+        if (cd_n == NCAND) {
+            cd_rest += cd_dir[NCAND - 1u].w;
+            cd_rest_young = cd_rest_young || !mature(cd_id[NCAND - 1u].x);
+        } else { cd_n++; }
         var j = cd_n - 1u;
         while (j > at) { cd_dir[j] = cd_dir[j - 1u]; cd_val[j] = cd_val[j - 1u]; cd_src[j] = cd_src[j - 1u]; cd_id[j] = cd_id[j - 1u]; j--; }
         cd_dir[at] = vec4f(dir, brt);
@@ -1744,7 +1763,7 @@ fn direct(r: Node, np: NormDat) {
     if (mute) { return; }   // light this thread does not count (see `tk`)
     cd_rc = node_rc;
     if (P.dt <= 0.0) { cd_phase = 0u; direct_walk(r, np); return; }
-    cd_phase = 1u; cd_n = 0u; cd_all = 0u; cd_rest = 0.0;
+    cd_phase = 1u; cd_n = 0u; cd_all = 0u; cd_rest = 0.0; cd_rest_young = false;
     let rs0 = rs;
     direct_walk(r, np);
     let rs1 = rs;
@@ -1759,7 +1778,7 @@ fn direct(r: Node, np: NormDat) {
         work++;
         if (sn >= MINSHADCNT) {
             let rem = cd_tail(sn, ncnts) - cd_tail(sn + nshadcheck, ncnts);
-            if (rem < ourthresh * bright(cd_rc)) { break; }
+            if (rem < ourthresh * bright(cd_rc) && all_mature(sn)) { break; }
         }
         if (sn >= cd_n) {
             // past the kept samples: the rest are all tested, met again in the walk

@@ -46,9 +46,9 @@ fn fixture(case: &'static str) -> Option<&'static Fixture> {
     };
     cell.get_or_init(|| {
         if !gpu_ok() { return None; }
-        // -dt 0 for the direct-only comparison: the CPU then shadow-tests every source
-        // sample, as the GPU does (with -dt > 0 it skips weak ones where a point sees more
-        // than 2 samples, docs/gpu.md; office_classic's sensors differed by up to 1.9%, rt_trans's 53/60 within 1e-4)
+        // -dt 0 for the ray-by-ray direct comparison: both then shadow-test every source
+        // sample (with -dt > 0 both skip weak ones, weighted by statistics that the CPU
+        // updates ray by ray and the GPU per dispatch: equal in the mean, `dt_skipping`)
         let mut pd = params(0, 64, 7);
         pd.dt = 0.0;
         let direct = load(case, pd)?;
@@ -135,10 +135,13 @@ fn monte_carlo(case: &'static str, expensive: bool, split: Option<u32>) {
 }
 
 /// -dt's adaptive shadow testing in the kernel (`direct`), -ab 0, fixed seed, on the
-/// irradiance sensors: at `-dt .5 -dc .25` the GPU shadow-tests fewer source samples
-/// than at a -dt that skips none (the run's statistics, `GpuBackend::source_stats`,
-/// count every test), and its answer stays what Radiance's skipping gives: within 3%
-/// overall of the answer with every sample tested, and of the CPU's at the same -dt.
+/// irradiance sensors, traced twice by one backend (the first batch teaches the run's
+/// statistics: a source's samples are all tested until it has `MATURE` tests): on the
+/// second, at `-dt .5 -dc .25` the GPU shadow-tests fewer source samples than at a -dt
+/// that skips none (`GpuBackend::source_stats` counts every test), and its answer stays
+/// what Radiance's skipping gives: within 3% overall of the answer with every sample
+/// tested, and of the CPU's at the same -dt; the first batch equals the CPU's with every
+/// sample tested.
 /// The CPU weighs its untested samples by statistics that change from ray to ray, the
 /// GPU by a snapshot per dispatch, so the two agree in the mean, not ray by ray.
 fn dt_skipping(case: &'static str, expensive: bool) {
@@ -152,14 +155,15 @@ fn dt_skipping(case: &'static str, expensive: bool) {
         p.dc = 0.25;
         let rd = load(case, p).expect("scene");
         let g = f.gpu_direct.with_params(&rd);
+        let first = run(&g, &rays, TraceMode::IrradianceAtOrigin);
         let before: u64 = g.source_stats().expect("stats").iter().map(|s| s.1 as u64).sum();
         let gv = run(&g, &rays, TraceMode::IrradianceAtOrigin);
         let tests = g.source_stats().expect("stats").iter().map(|s| s.1 as u64).sum::<u64>() - before;
         assert!(gv.iter().all(|t| !t.failed), "{case} -dt {dt}: {}", g.fail_summary());
         let cv = run(&CpuBackend::new(&rd), &rays, TraceMode::IrradianceAtOrigin);
         let mean = |v: &[Traced]| v.iter().map(|t| lum(t.value)).sum::<f64>() / v.len() as f64;
-        eprintln!("{case} -dt {dt}: GPU {:.4} ({tests} shadow tests), CPU {:.4}", mean(&gv), mean(&cv));
-        res.push((mean(&gv), mean(&cv), tests));
+        eprintln!("{case} -dt {dt}: GPU {:.4} ({tests} shadow tests; first batch {:.4}), CPU {:.4}", mean(&gv), mean(&first), mean(&cv));
+        res.push((mean(&gv), mean(&cv), tests, mean(&first)));
     }
     let (all, skip) = (res[0], res[1]);
     assert!(all.2 > 0, "{case}: no shadow test counted");
@@ -167,6 +171,7 @@ fn dt_skipping(case: &'static str, expensive: bool) {
     assert!((skip.0 / all.0 - 1.0).abs() < 0.03, "{case}: GPU -dt .5 {:.4} against every sample tested {:.4}", skip.0, all.0);
     assert!((skip.0 / skip.1 - 1.0).abs() < 0.03, "{case}: GPU -dt .5 {:.4} against the CPU's {:.4}", skip.0, skip.1);
     assert!((all.0 / all.1 - 1.0).abs() < 1e-3, "{case}: GPU {:.4} and CPU {:.4} with every sample tested", all.0, all.1);
+    assert!((skip.3 / all.1 - 1.0).abs() < 1e-3, "{case}: GPU's first batch at -dt .5 {:.4} (fresh statistics: all tested) against {:.4}", skip.3, all.1);
 }
 
 // default set (CI): one scene, one kernel compile
