@@ -3,6 +3,7 @@
 //! and nearest-hit queries with Radiance's rules.
 
 pub mod bvh;
+pub mod bvh4;
 pub mod surface;
 pub mod world;
 

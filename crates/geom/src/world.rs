@@ -3,7 +3,8 @@
 //! one [`Geometry`] per distinct octree/mesh (stored once however often it is
 //! instanced), and nearest-hit queries with Radiance's tie rules.
 
-use crate::bvh::{ray_box, Aabb, Bvh};
+use crate::bvh::{Aabb, Bvh};
+use crate::bvh4::{hit4, Ray4, EMPTY};
 use crate::surface::*;
 use candela_scene::{mesh, octree, Cube, ObjType, Object, RayPath, Scene, SceneError, Xform};
 use glam::DVec3;
@@ -167,107 +168,123 @@ impl World {
     fn intersect_geom(&self, gi: u32, org: DVec3, dir: DVec3, xf: Option<(&Xform, f64)>, override_mod: u32, best: &mut Best) {
         // `best.t` is in this geometry's local units when xf is Some: callers convert
         let g = &self.geoms[gi as usize];
-        if g.bvh.prims.is_empty() { return; }
-        let inv = DVec3::new(1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z);
-        // traversal stack, left uninitialised: zeroing 1 KiB per call was a tenth of its time
+        let wide = &g.bvh.wide;
+        if wide.is_empty() { return; }
+        let ray = Ray4::new(org.to_array(), dir.to_array());
+        // the farthest a box may begin, in f32 and a little beyond (never nearer than f64's)
+        // (below 1e30, which keeps empty slots unmet)
+        let far = |t: f64| ((t + FTINY) * (1.0 + 1e-6)).min(1e29) as f32;
+        // traversal stack, left uninitialised: zeroing it per call was a tenth of its time
         let mut stack = NodeStack::new();
-        if let Some(t0) = ray_box(&g.bvh.nodes[0], org, inv, best.t + FTINY) { stack.push((0, t0)); }
-        while let Some((ni, tnear)) = stack.pop() {
-            if tnear > best.t + FTINY { continue; }
-            let node = &g.bvh.nodes[ni as usize];
-            if node.count == 0 {
-                let l = node.index;
-                let r = l + 1;
-                let dl = ray_box(&g.bvh.nodes[l as usize], org, inv, best.t + FTINY);
-                let dr = ray_box(&g.bvh.nodes[r as usize], org, inv, best.t + FTINY);
-                match (dl, dr) {
-                    (Some(a), Some(b)) => {
-                        if a <= b { stack.push((r, b)); stack.push((l, a)); } else { stack.push((l, a)); stack.push((r, b)); }
+        stack.push((0, 0.0));
+        while let Some((code, tnear)) = stack.pop() {
+            if tnear > far(best.t) { continue; }
+            if code & LEAF != 0 {
+                let n = &wide[((code & !LEAF) >> 2) as usize];
+                let s = (code & 3) as usize;
+                let prims = &g.bvh.wide_prims[n.child[s] as usize..(n.child[s] + n.count[s]) as usize];
+                self.intersect_leaf(g, prims, org, dir, xf, override_mod, best);
+                continue;
+            }
+            let n = &wide[code as usize];
+            let (t, mut mask) = hit4(n, &ray, far(best.t));
+            // the children met, farthest first on the stack (the nearest is popped next)
+            let mut met = [(0.0f32, 0u32); 4];
+            let mut k = 0;
+            while mask != 0 {
+                let s = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                debug_assert!(n.child[s] != EMPTY);
+                let c = if n.count[s] > 0 { LEAF | (code << 2) | s as u32 } else { n.child[s] };
+                let mut j = k;
+                while j > 0 && met[j - 1].0 < t[s] { met[j] = met[j - 1]; j -= 1; }
+                met[j] = (t[s], c);
+                k += 1;
+            }
+            for &(tc, c) in &met[..k] { stack.push((c, tc)); }
+        }
+    }
+
+    /// The surfaces of one leaf against the ray, keeping the nearest in `best`.
+    #[allow(clippy::too_many_arguments)]
+    fn intersect_leaf(&self, g: &Geometry, prims: &[u32], org: DVec3, dir: DVec3, xf: Option<(&Xform, f64)>, override_mod: u32, best: &mut Best) {
+        for &pi in prims {
+            let s = &g.surfaces[pi as usize];
+            let kind = s.kind();
+            let modifier = if override_mod != NONE { override_mod } else { s.modifier };
+            if kind == SurfKind::Instance {
+                let inst = &g.instances[s.index as usize];
+                let lo = inst.inv.point(org.to_array());
+                let ld = DVec3::from_array(inst.inv.vector(dir.to_array()));
+                let len = ld.length();
+                if len == 0.0 { continue; }
+                let ld = ld / len;
+                // local distance = world distance * len
+                let mut sub_hit = None;
+                let mut sub = Best { t: best.t * len, hit: &mut sub_hit, found: false };
+                let fwd = match xf { Some((outer, _)) => inst.fwd.then(outer), None => inst.fwd };
+                let om = if override_mod != NONE { override_mod } else { inst.modifier };
+                self.intersect_geom(inst.geom, DVec3::from_array(lo), ld, Some((&fwd, len)), om, &mut sub);
+                if let Some(mut h) = sub_hit {
+                    let tw = h.t / len;
+                    // transform the hit to this geometry's space
+                    h.point = DVec3::from_array(inst.fwd.point(h.point.to_array()));
+                    h.normal = DVec3::from_array(inst.fwd.vector(h.normal.to_array())).normalize();
+                    if let Some(sn) = h.smooth_normal {
+                        h.smooth_normal = Some(DVec3::from_array(inst.fwd.vector(sn.to_array())).normalize());
                     }
-                    (Some(a), None) => stack.push((l, a)),
-                    (None, Some(b)) => stack.push((r, b)),
-                    (None, None) => {}
+                    h.t = tw;
+                    h.rod = -dir.dot(h.normal);
+                    // the full transform from this geometry to world space (outer instances included)
+                    h.xf = Some(fwd);
+                    if self.better(best, tw, h.rod, h.modifier) {
+                        best.t = tw;
+                        *best.hit = Some(h);
+                        best.found = true;
+                    }
                 }
                 continue;
             }
-            for &pi in &g.bvh.prims[node.index as usize..(node.index + node.count) as usize] {
-                let s = &g.surfaces[pi as usize];
-                let kind = s.kind();
-                let modifier = if override_mod != NONE { override_mod } else { s.modifier };
-                if kind == SurfKind::Instance {
-                    let inst = &g.instances[s.index as usize];
-                    let lo = inst.inv.point(org.to_array());
-                    let ld = DVec3::from_array(inst.inv.vector(dir.to_array()));
-                    let len = ld.length();
-                    if len == 0.0 { continue; }
-                    let ld = ld / len;
-                    // local distance = world distance * len
-                    let mut sub_hit = None;
-                    let mut sub = Best { t: best.t * len, hit: &mut sub_hit, found: false };
-                    let fwd = match xf { Some((outer, _)) => inst.fwd.then(outer), None => inst.fwd };
-                    let om = if override_mod != NONE { override_mod } else { inst.modifier };
-                    self.intersect_geom(inst.geom, DVec3::from_array(lo), ld, Some((&fwd, len)), om, &mut sub);
-                    if let Some(mut h) = sub_hit {
-                        let tw = h.t / len;
-                        // transform the hit to this geometry's space
-                        h.point = DVec3::from_array(inst.fwd.point(h.point.to_array()));
-                        h.normal = DVec3::from_array(inst.fwd.vector(h.normal.to_array())).normalize();
-                        if let Some(sn) = h.smooth_normal {
-                            h.smooth_normal = Some(DVec3::from_array(inst.fwd.vector(sn.to_array())).normalize());
-                        }
-                        h.t = tw;
-                        h.rod = -dir.dot(h.normal);
-                        // the full transform from this geometry to world space (outer instances included)
-                        h.xf = Some(fwd);
-                        if self.better(best, tw, h.rod, h.modifier) {
-                            best.t = tw;
-                            *best.hit = Some(h);
-                            best.found = true;
-                        }
-                    }
-                    continue;
+            let lh = match kind {
+                SurfKind::Polygon => hit_polygon(&g.polys[s.index as usize], &g.verts, org, dir, best.t),
+                SurfKind::Sphere | SurfKind::Bubble => hit_sphere(&g.spheres[s.index as usize], kind == SurfKind::Bubble, org, dir, best.t),
+                SurfKind::Cone | SurfKind::Cup | SurfKind::Cylinder | SurfKind::Tube => hit_cone(&g.cones[s.index as usize], kind, org, dir, best.t),
+                SurfKind::Ring => hit_ring(&g.rings[s.index as usize], org, dir, best.t),
+                SurfKind::MeshTri => hit_meshtri(&g.mesh_tris[s.index as usize], &g.mesh_verts, org, dir, best.t),
+                SurfKind::Instance => None,
+            };
+            let Some(lh) = lh else { continue };
+            let rod = -dir.dot(lh.normal);
+            if !self.better(best, lh.t, rod, modifier) { continue; }
+            let mut uv = [0.0; 2];
+            let mut smooth = None;
+            if kind == SurfKind::MeshTri {
+                let tri = &g.mesh_tris[s.index as usize];
+                let [b1, b2] = lh.bary;
+                let b0 = 1.0 - b1 - b2;
+                let mv = |i: usize| &g.mesh_verts[tri.v[i] as usize];
+                let (n0, n1, n2) = (v3(mv(0).n), v3(mv(1).n), v3(mv(2).n));
+                if n0 != DVec3::ZERO && n1 != DVec3::ZERO && n2 != DVec3::ZERO {
+                    let n = (n0 * b0 + n1 * b1 + n2 * b2).normalize_or_zero();
+                    if n != DVec3::ZERO { smooth = Some(n); }
                 }
-                let lh = match kind {
-                    SurfKind::Polygon => hit_polygon(&g.polys[s.index as usize], &g.verts, org, dir, best.t),
-                    SurfKind::Sphere | SurfKind::Bubble => hit_sphere(&g.spheres[s.index as usize], kind == SurfKind::Bubble, org, dir, best.t),
-                    SurfKind::Cone | SurfKind::Cup | SurfKind::Cylinder | SurfKind::Tube => hit_cone(&g.cones[s.index as usize], kind, org, dir, best.t),
-                    SurfKind::Ring => hit_ring(&g.rings[s.index as usize], org, dir, best.t),
-                    SurfKind::MeshTri => hit_meshtri(&g.mesh_tris[s.index as usize], &g.mesh_verts, org, dir, best.t),
-                    SurfKind::Instance => None,
-                };
-                let Some(lh) = lh else { continue };
-                let rod = -dir.dot(lh.normal);
-                if !self.better(best, lh.t, rod, modifier) { continue; }
-                let mut uv = [0.0; 2];
-                let mut smooth = None;
-                if kind == SurfKind::MeshTri {
-                    let tri = &g.mesh_tris[s.index as usize];
-                    let [b1, b2] = lh.bary;
-                    let b0 = 1.0 - b1 - b2;
-                    let mv = |i: usize| &g.mesh_verts[tri.v[i] as usize];
-                    let (n0, n1, n2) = (v3(mv(0).n), v3(mv(1).n), v3(mv(2).n));
-                    if n0 != DVec3::ZERO && n1 != DVec3::ZERO && n2 != DVec3::ZERO {
-                        let n = (n0 * b0 + n1 * b1 + n2 * b2).normalize_or_zero();
-                        if n != DVec3::ZERO { smooth = Some(n); }
+                for k in 0..2 { uv[k] = mv(0).uv[k] * b0 + mv(1).uv[k] * b1 + mv(2).uv[k] * b2; }
+            }
+            best.t = lh.t;
+            best.found = true;
+            let point = org + dir * lh.t;
+            match best.hit {
+                // update in place: a Hit is large, and candidates are frequent
+                Some(h) => {
+                    h.t = lh.t; h.point = point; h.normal = lh.normal; h.rod = rod; h.obj = s.obj;
+                    h.modifier = modifier; h.kind = kind; h.uv = uv; h.smooth_normal = smooth;
+                    match (xf, &mut h.xf) {
+                        (None, hx) => { if hx.is_some() { *hx = None; } }
+                        (Some((x, _)), hx) => *hx = Some(*x),
                     }
-                    for k in 0..2 { uv[k] = mv(0).uv[k] * b0 + mv(1).uv[k] * b1 + mv(2).uv[k] * b2; }
                 }
-                best.t = lh.t;
-                best.found = true;
-                let point = org + dir * lh.t;
-                match best.hit {
-                    // update in place: a Hit is large, and candidates are frequent
-                    Some(h) => {
-                        h.t = lh.t; h.point = point; h.normal = lh.normal; h.rod = rod; h.obj = s.obj;
-                        h.modifier = modifier; h.kind = kind; h.uv = uv; h.smooth_normal = smooth;
-                        match (xf, &mut h.xf) {
-                            (None, hx) => { if hx.is_some() { *hx = None; } }
-                            (Some((x, _)), hx) => *hx = Some(*x),
-                        }
-                    }
-                    None => *best.hit = Some(Hit { t: lh.t, point, normal: lh.normal, rod, obj: s.obj,
-                        modifier, kind, uv, smooth_normal: smooth, xf: xf.map(|(x, _)| *x) }),
-                }
+                None => *best.hit = Some(Hit { t: lh.t, point, normal: lh.normal, rod, obj: s.obj,
+                    modifier, kind, uv, smooth_normal: smooth, xf: xf.map(|(x, _)| *x) }),
             }
         }
     }
@@ -306,23 +323,28 @@ impl World {
 
 const FHUGE_T: f64 = 1e10;
 
-/// The BVH traversal stack: (node, entry distance), at most [`NodeStack::CAP`]
-/// entries (a push beyond is dropped, as before: the tree is far shallower).
+/// A wide-BVH stack entry's leaf mark: the rest is (wide node << 2 | slot).
+const LEAF: u32 = 1 << 31;
+
+/// The BVH traversal stack: (node or leaf code, entry distance); past [`NodeStack::CAP`]
+/// entries it spills to the heap (a deep tree is slower, never wrong).
 struct NodeStack {
-    items: [std::mem::MaybeUninit<(u32, f64)>; NodeStack::CAP],
+    items: [std::mem::MaybeUninit<(u32, f32)>; NodeStack::CAP],
     len: usize,
+    spill: Vec<(u32, f32)>,
 }
 
 impl NodeStack {
-    const CAP: usize = 64;
+    const CAP: usize = 96;
     #[inline]
-    fn new() -> NodeStack { NodeStack { items: [std::mem::MaybeUninit::uninit(); NodeStack::CAP], len: 0 } }
+    fn new() -> NodeStack { NodeStack { items: [std::mem::MaybeUninit::uninit(); NodeStack::CAP], len: 0, spill: Vec::new() } }
     #[inline]
-    fn push(&mut self, v: (u32, f64)) {
-        if self.len < Self::CAP { self.items[self.len] = std::mem::MaybeUninit::new(v); self.len += 1; }
+    fn push(&mut self, v: (u32, f32)) {
+        if self.len < Self::CAP { self.items[self.len] = std::mem::MaybeUninit::new(v); self.len += 1; } else { self.spill.push(v); }
     }
     #[inline]
-    fn pop(&mut self) -> Option<(u32, f64)> {
+    fn pop(&mut self) -> Option<(u32, f32)> {
+        if let Some(v) = self.spill.pop() { return Some(v); }
         if self.len == 0 { return None; }
         self.len -= 1;
         // SAFETY: every slot below `len` was written by `push`
