@@ -608,6 +608,8 @@ pub(crate) struct DirectBufs {
     cnts: Vec<Contrib>,
     parts: Vec<Part>,
     tail: Vec<f64>,
+    /// The shadow ray, reused (a `Ray` is large: building one per call was 3% of a run).
+    sr: Option<Box<Ray>>,
 }
 
 pub(crate) struct Contrib {
@@ -741,10 +743,10 @@ impl Renderer {
     }
 
     fn direct_in(&self, r: &mut Ray, f: &mut dyn FnMut(DVec3, f64) -> Color, t: &mut Tls, bufs: &mut DirectBufs) {
-        let DirectBufs { cnts, parts, tail } = bufs;
+        let DirectBufs { cnts, parts, tail, sr } = bufs;
         cnts.clear();
         let org = r.rop;
-        let mut sr = Ray::blank();
+        let sr: &mut Ray = sr.get_or_insert_with(|| Box::new(Ray::blank()));
         for sn in 0..self.sources.list.len() {
             if self.srcskip(sn, org) { continue; }
             self.partitions(sn, org, r.weight, parts);
@@ -755,14 +757,14 @@ impl Renderer {
                 let coef = f(dir, dom);
                 if intens(coef) <= 0.0 { continue; }
                 // potential: shade the source alone
-                if !self.child_into(r, &mut sr, SHADOW_SRC, None, t) { continue; }
+                if !self.child_into(r, sr, SHADOW_SRC, None, t) { continue; }
                 sr.rtype = RSHADOW;
                 sr.crtype = r.crtype | RSHADOW;
                 sr.dir = dir;
                 sr.rsrc = sn as i32;
                 sr.coef = coef;
                 sr.eval = Eval::SrcValue;
-                self.rayvalue(&mut sr, t);
+                self.rayvalue(sr, t);
                 let val = sr.rcol * coef;
                 let brt = bright(val);
                 cnts.push(Contrib { sno: sn, coef, val, dir, brt });
@@ -793,31 +795,31 @@ impl Renderer {
             if st.1 > 0xffff_fff0 { st.1 >>= 1; st.0 >>= 1; }
             let mut blocked = false;
             let mut val = c.val;
-            if self.child_into(r, &mut sr, rt, None, t) {
+            if self.child_into(r, sr, rt, None, t) {
                 sr.coef = c.coef;
                 sr.dir = c.dir;
                 sr.rsrc = c.sno as i32;
                 sr.eval = Eval::Trace;
                 sr.ron = -sr.dir;
                 let src = &self.sources.list[c.sno];
-                let hit = self.localhit(&mut sr);
+                let hit = self.localhit(sr);
                 if hit && (sr.robj != src.obj || src.flags & SFOLLOW != 0 || self.follow_sources) {
                     t.depth += 1;
-                    self.raycont(&mut sr, t);
+                    self.raycont(sr, t);
                     t.depth -= 1;
                     if t.trace_out.is_some() { self.trace_record(&sr, t.depth, t); }
                     if mean(sr.rcol) <= FTINY {
                         blocked = true;
                     } else {
-                        self.rayparticipate(&mut sr, t);
+                        self.rayparticipate(sr, t);
                         val = sr.rcol * sr.coef;
                     }
                 } else if !hit && self.follow_sources && src.is_distant() && t.trace_out.is_some()
-                    && self.sources.sourcehit(self, &mut sr) {
+                    && self.sources.sourcehit(self, sr) {
                     // -o...T: show the unobstructed shadow ray reaching its distant source
                     let m = sr.rmod;
                     t.depth += 1;
-                    let shaded = self.rayshade(&mut sr, m, t);
+                    let shaded = self.rayshade(sr, m, t);
                     t.depth -= 1;
                     if shaded { self.trace_record(&sr, t.depth, t); }
                 }
