@@ -337,7 +337,12 @@ struct NodeStack {
 impl NodeStack {
     const CAP: usize = 96;
     #[inline]
-    fn new() -> NodeStack { NodeStack { items: [std::mem::MaybeUninit::uninit(); NodeStack::CAP], len: 0, spill: Vec::new() } }
+    fn new() -> NodeStack {
+        // SAFETY: an array of MaybeUninit needs no initialisation (written as one uninit
+        // value: the element-wise form was compiled to a 760-byte memset per call)
+        let items = unsafe { std::mem::MaybeUninit::<[std::mem::MaybeUninit<(u32, f32)>; NodeStack::CAP]>::uninit().assume_init() };
+        NodeStack { items, len: 0, spill: Vec::new() }
+    }
     #[inline]
     fn push(&mut self, v: (u32, f32)) {
         if self.len < Self::CAP { self.items[self.len] = std::mem::MaybeUninit::new(v); self.len += 1; } else { self.spill.push(v); }
