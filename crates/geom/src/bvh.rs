@@ -64,8 +64,12 @@ const GPU_LEAF: usize = 4;
 impl Bvh {
     /// Build over primitive boxes: both trees.
     pub fn build(boxes: &[Aabb]) -> Bvh {
-        let (nodes, prims) = binary(boxes, GPU_LEAF);
-        let (fine, wide_prims) = binary(boxes, 1);
+        // the two builds side by side (scene loading is on the critical path of short runs)
+        let ((nodes, prims), (fine, wide_prims)) = if boxes.len() > 1000 {
+            rayon::join(|| binary(boxes, GPU_LEAF), || binary(boxes, 1))
+        } else {
+            (binary(boxes, GPU_LEAF), binary(boxes, 1))
+        };
         Bvh { nodes, prims, wide: collapse(&fine), wide_prims }
     }
 
