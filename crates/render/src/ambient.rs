@@ -50,7 +50,6 @@ struct Key {
     reach2: f32,
 }
 
-#[derive(Default)]
 struct Node {
     kids: Option<usize>,
     list: Vec<Key>,
@@ -58,6 +57,30 @@ struct Node {
     nrec: u32,
     /// Bit i: child i holds records (so a lookup skips empty children without reading them).
     kid_mask: u8,
+    /// The box of the reach spheres of the records in this node and below (f32, a little
+    /// larger): a lookup outside it would reject every one of them on position, so it skips
+    /// the subtree, with the same sum (Radiance walks it: most nodes a lookup met were such).
+    reach_lo: [f32; 3],
+    reach_hi: [f32; 3],
+}
+
+impl Default for Node {
+    fn default() -> Node {
+        Node { kids: None, list: Vec::new(), nrec: 0, kid_mask: 0, reach_lo: [f32::INFINITY; 3], reach_hi: [f32::NEG_INFINITY; 3] }
+    }
+}
+
+impl Node {
+    /// Grow the reach box by one record's.
+    fn add_reach(&mut self, lo: [f32; 3], hi: [f32; 3]) {
+        for j in 0..3 { self.reach_lo[j] = self.reach_lo[j].min(lo[j]); self.reach_hi[j] = self.reach_hi[j].max(hi[j]); }
+    }
+    /// True if `p` lies outside the reach box (no record below can accept it).
+    #[inline]
+    fn out_of_reach(&self, p: [f32; 3]) -> bool {
+        p[0] < self.reach_lo[0] || p[0] > self.reach_hi[0] || p[1] < self.reach_lo[1] || p[1] > self.reach_hi[1]
+            || p[2] < self.reach_lo[2] || p[2] > self.reach_hi[2]
+    }
 }
 
 /// Per-lookup constants of `sumambient`.
@@ -71,6 +94,9 @@ struct Look<'a> {
     aa: f64,
     minarad: f64,
     seq_lim: u64,
+    /// The query point in f32 (the keys' and reach boxes' precision).
+    rop32: [f32; 3],
+    reach_skip: bool,
 }
 
 /// The irradiance cache: records in an octree over the scene cube.
@@ -82,6 +108,10 @@ pub struct AmbCache {
     pub(crate) saving: std::sync::atomic::AtomicBool,
     /// Records loaded from the `-af` file.
     pub(crate) loaded: std::sync::atomic::AtomicUsize,
+    /// Lookups skip subtrees out of their records' reach (`Node::reach_lo`); off with
+    /// `CANDELA_AMB_NOREACH=1`, which walks the tree as Radiance does (same sums, slower:
+    /// the test `reach_skip_changes_nothing` compares the two).
+    reach_skip: bool,
 }
 
 struct Tree {
@@ -97,7 +127,8 @@ struct Tree {
 impl Default for AmbCache {
     fn default() -> Self {
         AmbCache { inner: RwLock::new(Tree { nodes: vec![Node::default()], recs: Vec::new(), avsum: 0.0, navsum: 0, lograd: [(0.0, 0); 8] }),
-            sink: parking_lot::Mutex::new(None), saving: Default::default(), loaded: Default::default() }
+            sink: parking_lot::Mutex::new(None), saving: Default::default(), loaded: Default::default(),
+            reach_skip: std::env::var_os("CANDELA_AMB_NOREACH").is_none_or(|v| v == "0") }
     }
 }
 
@@ -329,6 +360,11 @@ impl Renderer {
         let bytes = (save && self.ambcache.saving.load(std::sync::atomic::Ordering::Relaxed))
             .then(|| crate::ambstore::to_file(&rec).encode());
         let aa = self.params.aa;
+        let slack = 2e-6 * (rec.pos.abs().max_element() + 1.0);
+        let reach = aa * rec.rad[0].max(rec.rad[1]) * 1.001 + slack;
+        // the reach box, a little larger than the key's test (f32 rounding of both)
+        let rb = reach * 1.0001 + slack;
+        let (rlo, rhi) = ((rec.pos - rb).as_vec3().to_array(), (rec.pos + rb).as_vec3().to_array());
         let mut tr = self.ambcache.inner.write();
         let ri = tr.recs.len();
         let mut ck0 = DVec3::from_array(self.world.cube.org);
@@ -336,6 +372,7 @@ impl Renderer {
         let mut at = 0usize;
         while s * (OCTSCALE / 2.0) > rec.rad[1] * aa {
             tr.nodes[at].nrec += 1;
+            tr.nodes[at].add_reach(rlo, rhi);
             if tr.nodes[at].kids.is_none() {
                 let k = tr.nodes.len();
                 for _ in 0..8 { tr.nodes.push(Node::default()); }
@@ -359,13 +396,12 @@ impl Renderer {
         if b > FTINY { tr.avsum += b.ln(); tr.navsum += 1; }
         let g = (rec.rad[0] * rec.rad[1]).sqrt();
         if g > 0.0 && g.is_finite() { let e = &mut tr.lograd[rec.lvl.clamp(0, 7) as usize]; e.0 += g.ln(); e.1 += 1; }
-        let slack = 2e-6 * (rec.pos.abs().max_element() + 1.0);
-        let reach = aa * rec.rad[0].max(rec.rad[1]) * 1.001 + slack;
         let key = Key { ndir: rec.ndir.as_vec3().to_array(), weight: rec.weight as f32, lvl: rec.lvl, idx: ri as u32,
             pos: rec.pos.as_vec3().to_array(), reach2: (reach * reach) as f32 };
         tr.recs.push(rec);
         tr.nodes[at].list.insert(pos, key);
         tr.nodes[at].nrec += 1;
+        tr.nodes[at].add_reach(rlo, rhi);
         drop(tr);
         if let Some(b) = bytes {
             // records other processes added to the file come back from the sync
@@ -386,7 +422,8 @@ impl Renderer {
         let mut acol = BLACK;
         let sgn = if r.ron.dot(rn) < 0.0 { -1.0 } else { 1.0 };
         let lk = Look { r, rn, al, sgn, ron: r.ron.as_vec3() * sgn as f32, wlim: (0.9 * r.weight) as f32,
-            aa: self.params.aa, minarad: self.minarad, seq_lim };
+            aa: self.params.aa, minarad: self.minarad, seq_lim, rop32: r.rop.as_vec3().to_array(),
+            reach_skip: self.ambcache.reach_skip };
         let w = self.sumamb_node(&tr, 0, &lk, DVec3::from_array(self.world.cube.org), self.world.cube.size, &mut acol, t);
         (acol, w)
     }
@@ -396,6 +433,7 @@ impl Renderer {
         let aa = lk.aa;
         let mut wsum = 0.0;
         let nd = &tr.nodes[node];
+        if lk.reach_skip && nd.out_of_reach(lk.rop32) { return 0.0; }
         if let Some(k) = nd.kids {
             let s2 = s * 0.5;
             for i in 0..8 {
@@ -416,7 +454,7 @@ impl Renderer {
             maxangle = (maxangle - PI / 2.0) * wpow(r.weight) + PI / 2.0;
         }
         let ron = lk.ron;
-        let rop32 = r.rop.as_vec3().to_array();
+        let rop32 = lk.rop32;
         let sgn = lk.sgn;
         let maxa2 = maxangle * maxangle;
         let pre = (maxa2 * 1.0001) as f32;
