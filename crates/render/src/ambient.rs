@@ -438,6 +438,8 @@ impl Renderer {
             let s2 = s * 0.5;
             for i in 0..8 {
                 if nd.kid_mask & (1 << i) == 0 { continue; }
+                // out of every record's reach below: nothing to add (no call)
+                if lk.reach_skip && tr.nodes[k + i].out_of_reach(lk.rop32) { continue; }
                 let mut ck0 = c0;
                 let mut ok = true;
                 for j in 0..3 {
