@@ -97,6 +97,10 @@ struct Look<'a> {
     /// The query point in f32 (the keys' and reach boxes' precision).
     rop32: [f32; 3],
     reach_skip: bool,
+    /// Radiance's initial limit (10 degrees plus `aa` radians) and the same widened for the
+    /// ray's weight (`pow(weight, 0.13)`, asked once per lookup, not per node).
+    maxangle0: f64,
+    maxangle_w: f64,
 }
 
 /// The irradiance cache: records in an octree over the scene cube.
@@ -423,7 +427,8 @@ impl Renderer {
         let sgn = if r.ron.dot(rn) < 0.0 { -1.0 } else { 1.0 };
         let lk = Look { r, rn, al, sgn, ron: r.ron.as_vec3() * sgn as f32, wlim: (0.9 * r.weight) as f32,
             aa: self.params.aa, minarad: self.minarad, seq_lim, rop32: r.rop.as_vec3().to_array(),
-            reach_skip: self.ambcache.reach_skip };
+            reach_skip: self.ambcache.reach_skip, maxangle0: 10.0 * PI / 180.0 + self.params.aa,
+            maxangle_w: if r.weight < 0.6 { (10.0 * PI / 180.0 + self.params.aa - PI / 2.0) * wpow(r.weight) + PI / 2.0 } else { 0.0 } };
         let w = self.sumamb_node(&tr, 0, &lk, DVec3::from_array(self.world.cube.org), self.world.cube.size, &mut acol, t);
         (acol, w)
     }
@@ -451,10 +456,7 @@ impl Renderer {
             if wsum >= 0.05 && s2 * aa > lk.minarad { return wsum; }
         }
         let Some(first) = nd.list.first() else { return wsum };
-        let mut maxangle = 10.0 * PI / 180.0 + aa;
-        if first.lvl <= lk.al && r.weight < 0.6 {
-            maxangle = (maxangle - PI / 2.0) * wpow(r.weight) + PI / 2.0;
-        }
+        let maxangle = if first.lvl <= lk.al && r.weight < 0.6 { lk.maxangle_w } else { lk.maxangle0 };
         let ron = lk.ron;
         let rop32 = lk.rop32;
         let sgn = lk.sgn;
