@@ -1,5 +1,5 @@
 //! The irradiance cache's lookups skip subtrees out of their records' reach
-//! (crates/render/src/ambient.rs, `Node::reach_lo`): that must change no sum. rtrace and
+//! (crates/render/src/ambient.rs, `Reach`): that must change no sum. rtrace and
 //! rpict with the cache (`-u- -n 1`, so every run makes the same records in the same order)
 //! print the same numbers with the skip on and off (`CANDELA_AMB_NOREACH=1`, Radiance's walk).
 

@@ -50,6 +50,7 @@ struct Key {
     reach2: f32,
 }
 
+#[derive(Default)]
 struct Node {
     kids: Option<usize>,
     list: Vec<Key>,
@@ -57,29 +58,28 @@ struct Node {
     nrec: u32,
     /// Bit i: child i holds records (so a lookup skips empty children without reading them).
     kid_mask: u8,
-    /// The box of the reach spheres of the records in this node and below (f32, a little
-    /// larger): a lookup outside it would reject every one of them on position, so it skips
-    /// the subtree, with the same sum (Radiance walks it: most nodes a lookup met were such).
-    reach_lo: [f32; 3],
-    reach_hi: [f32; 3],
 }
 
-impl Default for Node {
-    fn default() -> Node {
-        Node { kids: None, list: Vec::new(), nrec: 0, kid_mask: 0, reach_lo: [f32::INFINITY; 3], reach_hi: [f32::NEG_INFINITY; 3] }
-    }
+/// The box of the reach spheres of the records in a node and below (f32, a little larger):
+/// a lookup outside it would reject every one of them on position, so it skips the subtree,
+/// with the same sum (Radiance walks it: most nodes a lookup met were such). Kept apart from
+/// the nodes (`Tree::reach`, same index) so that eight siblings' boxes share few cache lines.
+#[derive(Clone, Copy)]
+struct Reach {
+    lo: [f32; 3],
+    hi: [f32; 3],
 }
 
-impl Node {
-    /// Grow the reach box by one record's.
-    fn add_reach(&mut self, lo: [f32; 3], hi: [f32; 3]) {
-        for j in 0..3 { self.reach_lo[j] = self.reach_lo[j].min(lo[j]); self.reach_hi[j] = self.reach_hi[j].max(hi[j]); }
+impl Reach {
+    const EMPTY: Reach = Reach { lo: [f32::INFINITY; 3], hi: [f32::NEG_INFINITY; 3] };
+    /// Grow by one record's box.
+    fn add(&mut self, lo: [f32; 3], hi: [f32; 3]) {
+        for j in 0..3 { self.lo[j] = self.lo[j].min(lo[j]); self.hi[j] = self.hi[j].max(hi[j]); }
     }
-    /// True if `p` lies outside the reach box (no record below can accept it).
+    /// True if `p` lies outside (no record below can accept it).
     #[inline]
-    fn out_of_reach(&self, p: [f32; 3]) -> bool {
-        p[0] < self.reach_lo[0] || p[0] > self.reach_hi[0] || p[1] < self.reach_lo[1] || p[1] > self.reach_hi[1]
-            || p[2] < self.reach_lo[2] || p[2] > self.reach_hi[2]
+    fn excludes(&self, p: [f32; 3]) -> bool {
+        p[0] < self.lo[0] || p[0] > self.hi[0] || p[1] < self.lo[1] || p[1] > self.hi[1] || p[2] < self.lo[2] || p[2] > self.hi[2]
     }
 }
 
@@ -112,7 +112,7 @@ pub struct AmbCache {
     pub(crate) saving: std::sync::atomic::AtomicBool,
     /// Records loaded from the `-af` file.
     pub(crate) loaded: std::sync::atomic::AtomicUsize,
-    /// Lookups skip subtrees out of their records' reach (`Node::reach_lo`); off with
+    /// Lookups skip subtrees out of their records' reach (`Reach`); off with
     /// `CANDELA_AMB_NOREACH=1`, which walks the tree as Radiance does (same sums, slower:
     /// the test `reach_skip_changes_nothing` compares the two).
     reach_skip: bool,
@@ -120,6 +120,8 @@ pub struct AmbCache {
 
 struct Tree {
     nodes: Vec<Node>,
+    /// Per node (same index): its records' reach.
+    reach: Vec<Reach>,
     recs: Vec<AmbRecord>,
     /// Sum of log brightness of stored values, and their count (for `-aw`).
     avsum: f64,
@@ -130,7 +132,7 @@ struct Tree {
 
 impl Default for AmbCache {
     fn default() -> Self {
-        AmbCache { inner: RwLock::new(Tree { nodes: vec![Node::default()], recs: Vec::new(), avsum: 0.0, navsum: 0, lograd: [(0.0, 0); 8] }),
+        AmbCache { inner: RwLock::new(Tree { nodes: vec![Node::default()], reach: vec![Reach::EMPTY], recs: Vec::new(), avsum: 0.0, navsum: 0, lograd: [(0.0, 0); 8] }),
             sink: parking_lot::Mutex::new(None), saving: Default::default(), loaded: Default::default(),
             reach_skip: std::env::var_os("CANDELA_AMB_NOREACH").is_none_or(|v| v == "0") }
     }
@@ -376,10 +378,10 @@ impl Renderer {
         let mut at = 0usize;
         while s * (OCTSCALE / 2.0) > rec.rad[1] * aa {
             tr.nodes[at].nrec += 1;
-            tr.nodes[at].add_reach(rlo, rhi);
+            tr.reach[at].add(rlo, rhi);
             if tr.nodes[at].kids.is_none() {
                 let k = tr.nodes.len();
-                for _ in 0..8 { tr.nodes.push(Node::default()); }
+                for _ in 0..8 { tr.nodes.push(Node::default()); tr.reach.push(Reach::EMPTY); }
                 tr.nodes[at].kids = Some(k);
             }
             s *= 0.5;
@@ -405,7 +407,7 @@ impl Renderer {
         tr.recs.push(rec);
         tr.nodes[at].list.insert(pos, key);
         tr.nodes[at].nrec += 1;
-        tr.nodes[at].add_reach(rlo, rhi);
+        tr.reach[at].add(rlo, rhi);
         drop(tr);
         if let Some(b) = bytes {
             // records other processes added to the file come back from the sync
@@ -438,13 +440,13 @@ impl Renderer {
         let aa = lk.aa;
         let mut wsum = 0.0;
         let nd = &tr.nodes[node];
-        if lk.reach_skip && nd.out_of_reach(lk.rop32) { return 0.0; }
+        if lk.reach_skip && tr.reach[node].excludes(lk.rop32) { return 0.0; }
         if let Some(k) = nd.kids {
             let s2 = s * 0.5;
             for i in 0..8 {
                 if nd.kid_mask & (1 << i) == 0 { continue; }
                 // out of every record's reach below: nothing to add (no call)
-                if lk.reach_skip && tr.nodes[k + i].out_of_reach(lk.rop32) { continue; }
+                if lk.reach_skip && tr.reach[k + i].excludes(lk.rop32) { continue; }
                 let mut ck0 = c0;
                 let mut ok = true;
                 for j in 0..3 {
