@@ -57,7 +57,6 @@ pub struct Bvh {
 
 const BINS: usize = 16;
 
-
 /// Largest leaf of the GPU's binary tree.
 const GPU_LEAF: usize = 4;
 
@@ -83,92 +82,90 @@ impl Bvh {
 /// A binary tree by binned SAH, leaves of at most `max_leaf` primitives unless more are
 /// cheaper by the SAH (or share one centre): nodes and the primitive order of leaves.
 fn binary(boxes: &[Aabb], max_leaf: usize) -> (Vec<BvhNode>, Vec<u32>) {
-    {
-        let mut prims: Vec<u32> = (0..boxes.len() as u32).collect();
-        let centers: Vec<DVec3> = boxes.iter().map(|b| b.center()).collect();
-        let mut nodes = Vec::with_capacity(2 * boxes.len().max(1));
-        nodes.push(BvhNode::zeroed());
-        if boxes.is_empty() {
-            nodes[0] = BvhNode { min: [0.0; 3], max: [-1.0; 3], index: 0, count: 0 };
-            // an empty leaf: count 0 with min>max never hits
-            return (nodes, prims);
-        }
-        let mut stack = vec![(0usize, 0usize, boxes.len())];
-        while let Some((ni, start, end)) = stack.pop() {
-            let mut bb = Aabb::EMPTY;
-            let mut cb = Aabb::EMPTY;
-            for &p in &prims[start..end] {
-                bb.add(&boxes[p as usize]);
-                cb.add_point(centers[p as usize]);
-            }
-            let n = end - start;
-            let leaf = |nodes: &mut Vec<BvhNode>| {
-                nodes[ni] = BvhNode { min: bb.min.to_array(), max: bb.max.to_array(), index: start as u32, count: n as u32 };
-            };
-            if n <= max_leaf { leaf(&mut nodes); continue; }
-            // find best split by binned SAH
-            let ext = cb.max - cb.min;
-            let mut best = (f64::INFINITY, 0usize, 0usize);
-            for axis in 0..3 {
-                if ext[axis] <= 0.0 { continue; }
-                let mut bins = [(Aabb::EMPTY, 0usize); BINS];
-                let scale = BINS as f64 / ext[axis];
-                for &p in &prims[start..end] {
-                    let b = (((centers[p as usize][axis] - cb.min[axis]) * scale) as usize).min(BINS - 1);
-                    bins[b].0.add(&boxes[p as usize]);
-                    bins[b].1 += 1;
-                }
-                let mut right_area = [0.0; BINS];
-                let mut acc = Aabb::EMPTY;
-                let mut cnt = 0;
-                let mut right_cnt = [0usize; BINS];
-                for i in (1..BINS).rev() {
-                    acc.add(&bins[i].0);
-                    cnt += bins[i].1;
-                    right_area[i] = acc.area();
-                    right_cnt[i] = cnt;
-                }
-                let mut acc = Aabb::EMPTY;
-                let mut cnt = 0;
-                for i in 0..BINS - 1 {
-                    acc.add(&bins[i].0);
-                    cnt += bins[i].1;
-                    if cnt == 0 || right_cnt[i + 1] == 0 { continue; }
-                    let cost = acc.area() * cnt as f64 + right_area[i + 1] * right_cnt[i + 1] as f64;
-                    if cost < best.0 { best = (cost, axis, i); }
-                }
-            }
-            let leaf_cost = bb.area() * n as f64;
-            let mid;
-            if best.0.is_finite() && (best.0 < leaf_cost || n > 16) {
-                let (axis, bin) = (best.1, best.2);
-                let scale = BINS as f64 / ext[axis];
-                let slice = &mut prims[start..end];
-                let mut i = 0;
-                let mut j = slice.len();
-                while i < j {
-                    let b = (((centers[slice[i] as usize][axis] - cb.min[axis]) * scale) as usize).min(BINS - 1);
-                    if b <= bin { i += 1; } else { j -= 1; slice.swap(i, j); }
-                }
-                mid = start + i;
-            } else if n > 16 || !best.0.is_finite() && n > max_leaf {
-                // degenerate centres: split in the middle of the list
-                if ext.max_element() <= 0.0 && n <= 64 { leaf(&mut nodes); continue; }
-                mid = start + n / 2;
-            } else {
-                leaf(&mut nodes);
-                continue;
-            }
-            if mid == start || mid == end { leaf(&mut nodes); continue; }
-            let li = nodes.len();
-            nodes.push(BvhNode::zeroed());
-            nodes.push(BvhNode::zeroed());
-            nodes[ni] = BvhNode { min: bb.min.to_array(), max: bb.max.to_array(), index: li as u32, count: 0 };
-            stack.push((li, start, mid));
-            stack.push((li + 1, mid, end));
-        }
-        (nodes, prims)
+    let mut prims: Vec<u32> = (0..boxes.len() as u32).collect();
+    let centers: Vec<DVec3> = boxes.iter().map(|b| b.center()).collect();
+    let mut nodes = Vec::with_capacity(2 * boxes.len().max(1));
+    nodes.push(BvhNode::zeroed());
+    if boxes.is_empty() {
+        nodes[0] = BvhNode { min: [0.0; 3], max: [-1.0; 3], index: 0, count: 0 };
+        // an empty leaf: count 0 with min>max never hits
+        return (nodes, prims);
     }
+    let mut stack = vec![(0usize, 0usize, boxes.len())];
+    while let Some((ni, start, end)) = stack.pop() {
+        let mut bb = Aabb::EMPTY;
+        let mut cb = Aabb::EMPTY;
+        for &p in &prims[start..end] {
+            bb.add(&boxes[p as usize]);
+            cb.add_point(centers[p as usize]);
+        }
+        let n = end - start;
+        let leaf = |nodes: &mut Vec<BvhNode>| {
+            nodes[ni] = BvhNode { min: bb.min.to_array(), max: bb.max.to_array(), index: start as u32, count: n as u32 };
+        };
+        if n <= max_leaf { leaf(&mut nodes); continue; }
+        // find best split by binned SAH
+        let ext = cb.max - cb.min;
+        let mut best = (f64::INFINITY, 0usize, 0usize);
+        for axis in 0..3 {
+            if ext[axis] <= 0.0 { continue; }
+            let mut bins = [(Aabb::EMPTY, 0usize); BINS];
+            let scale = BINS as f64 / ext[axis];
+            for &p in &prims[start..end] {
+                let b = (((centers[p as usize][axis] - cb.min[axis]) * scale) as usize).min(BINS - 1);
+                bins[b].0.add(&boxes[p as usize]);
+                bins[b].1 += 1;
+            }
+            let mut right_area = [0.0; BINS];
+            let mut acc = Aabb::EMPTY;
+            let mut cnt = 0;
+            let mut right_cnt = [0usize; BINS];
+            for i in (1..BINS).rev() {
+                acc.add(&bins[i].0);
+                cnt += bins[i].1;
+                right_area[i] = acc.area();
+                right_cnt[i] = cnt;
+            }
+            let mut acc = Aabb::EMPTY;
+            let mut cnt = 0;
+            for i in 0..BINS - 1 {
+                acc.add(&bins[i].0);
+                cnt += bins[i].1;
+                if cnt == 0 || right_cnt[i + 1] == 0 { continue; }
+                let cost = acc.area() * cnt as f64 + right_area[i + 1] * right_cnt[i + 1] as f64;
+                if cost < best.0 { best = (cost, axis, i); }
+            }
+        }
+        let leaf_cost = bb.area() * n as f64;
+        let mid;
+        if best.0.is_finite() && (best.0 < leaf_cost || n > 16) {
+            let (axis, bin) = (best.1, best.2);
+            let scale = BINS as f64 / ext[axis];
+            let slice = &mut prims[start..end];
+            let mut i = 0;
+            let mut j = slice.len();
+            while i < j {
+                let b = (((centers[slice[i] as usize][axis] - cb.min[axis]) * scale) as usize).min(BINS - 1);
+                if b <= bin { i += 1; } else { j -= 1; slice.swap(i, j); }
+            }
+            mid = start + i;
+        } else if n > 16 || !best.0.is_finite() && n > max_leaf {
+            // degenerate centres: split in the middle of the list
+            if ext.max_element() <= 0.0 && n <= 64 { leaf(&mut nodes); continue; }
+            mid = start + n / 2;
+        } else {
+            leaf(&mut nodes);
+            continue;
+        }
+        if mid == start || mid == end { leaf(&mut nodes); continue; }
+        let li = nodes.len();
+        nodes.push(BvhNode::zeroed());
+        nodes.push(BvhNode::zeroed());
+        nodes[ni] = BvhNode { min: bb.min.to_array(), max: bb.max.to_array(), index: li as u32, count: 0 };
+        stack.push((li, start, mid));
+        stack.push((li + 1, mid, end));
+    }
+    (nodes, prims)
 }
 
 #[cfg(test)]

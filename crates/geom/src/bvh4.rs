@@ -11,7 +11,7 @@ pub const EMPTY: u32 = u32::MAX;
 
 /// Four children: their boxes (`lo[axis][slot]`, `hi[axis][slot]`) and, per slot,
 /// either an inner node (`count == 0`, `child` = index into the wide nodes), a leaf
-/// (`count` primitives from `child` in [`crate::Bvh::prims`]) or nothing (`child == EMPTY`,
+/// (`count` primitives from `child` in [`crate::Bvh::wide_prims`]) or nothing (`child == EMPTY`,
 /// a box no ray meets).
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(64))]
@@ -91,8 +91,8 @@ pub fn collapse(nodes: &[BvhNode]) -> Vec<Node4> {
     out
 }
 
-/// One ray in the form the box test wants: origin widened by its own rounding, inverse
-/// direction (finite: a zero component gives 1e30 of its sign), and the farthest distance.
+/// One ray in the form the box test wants: origin widened by its own rounding, and the
+/// inverse direction (finite: a zero component gives 1e30 of its sign).
 #[derive(Clone, Copy, Debug)]
 pub struct Ray4 {
     /// Origin plus and minus its slack, per axis (the near side of a slab uses the one
@@ -186,20 +186,19 @@ mod tests {
         (*s >> 11) as f64 / (1u64 << 53) as f64
     }
 
-    fn random_tree(seed: u64, n: usize, scale: f64, off: f64) -> (Vec<Aabb>, Bvh) {
+    fn random_tree(seed: u64, n: usize, scale: f64, off: f64) -> Bvh {
         let mut s = seed;
         let boxes: Vec<Aabb> = (0..n).map(|_| {
             let c = DVec3::new(lcg(&mut s), lcg(&mut s), lcg(&mut s)) * scale + off;
             let e = DVec3::new(lcg(&mut s), lcg(&mut s), lcg(&mut s)) * scale * 0.02;
             Aabb { min: c - e, max: c + e }
         }).collect();
-        let b = Bvh::build(&boxes);
-        (boxes, b)
+        Bvh::build(&boxes)
     }
 
     #[test]
-    fn every_leaf_once_and_boxes_contain_the_binary_ones() {
-        let (_, b) = random_tree(1, 3000, 10.0, 0.0);
+    fn every_primitive_in_one_leaf() {
+        let b = random_tree(1, 3000, 10.0, 0.0);
         let mut seen = vec![0; b.wide_prims.len()];
         let mut stack = vec![0usize];
         while let Some(w) = stack.pop() {

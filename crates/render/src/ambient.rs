@@ -427,10 +427,11 @@ impl Renderer {
         if tr.recs.is_empty() { return (BLACK, 0.0); }
         let mut acol = BLACK;
         let sgn = if r.ron.dot(rn) < 0.0 { -1.0 } else { 1.0 };
+        let maxangle0 = 10.0 * PI / 180.0 + self.params.aa;
         let lk = Look { r, rn, al, sgn, ron: r.ron.as_vec3() * sgn as f32, wlim: (0.9 * r.weight) as f32,
             aa: self.params.aa, minarad: self.minarad, seq_lim, rop32: r.rop.as_vec3().to_array(),
-            reach_skip: self.ambcache.reach_skip, maxangle0: 10.0 * PI / 180.0 + self.params.aa,
-            maxangle_w: if r.weight < 0.6 { (10.0 * PI / 180.0 + self.params.aa - PI / 2.0) * wpow(r.weight) + PI / 2.0 } else { 0.0 } };
+            reach_skip: self.ambcache.reach_skip, maxangle0,
+            maxangle_w: if r.weight < 0.6 { (maxangle0 - PI / 2.0) * wpow(r.weight) + PI / 2.0 } else { maxangle0 } };
         let w = self.sumamb_node(&tr, 0, &lk, DVec3::from_array(self.world.cube.org), self.world.cube.size, &mut acol, t);
         (acol, w)
     }

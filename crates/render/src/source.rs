@@ -608,7 +608,7 @@ pub(crate) struct DirectBufs {
     cnts: Vec<Contrib>,
     parts: Vec<Part>,
     tail: Vec<f64>,
-    /// The shadow ray, reused (a `Ray` is large: building one per call was 3% of a run).
+    /// The shadow ray, reused (a `Ray` is large: building one per call copied it).
     sr: Option<Box<Ray>>,
 }
 
